@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -117,11 +117,13 @@ class Interval:
 
 
 def stratified_total(
-    values: Sequence[Sequence[float]], sizes: Sequence[int]
+    values: Sequence[Sequence[float]], sizes: Sequence[int], fpc: bool = True
 ) -> tuple[float, float, float]:
     """(Ŷ, V, df): stratified total, its variance with the finite-population correction, and
     Satterthwaite degrees of freedom, from per-stratum sampled values and stratum sizes.
-    V is NaN when a stratum with unsampled units has fewer than two samples."""
+    V is NaN when a stratum with unsampled units has fewer than two samples. `fpc=False`
+    drops the correction: the values are themselves estimates (a unit's windows were
+    sampled), and the with-replacement formula then carries their own variance too."""
     total = variance = 0.0
     df_denominator = 0.0
     for sample, size in zip(values, sizes, strict=True):
@@ -132,11 +134,12 @@ def stratified_total(
             continue
         y = np.asarray(sample, np.float64)
         total += size * float(y.mean())
-        if n >= size:
+        if fpc and n >= size:
             continue
         if n < 2:
             return total, math.nan, math.nan
-        term = size**2 * (1 - n / size) * float(y.var(ddof=1)) / n
+        shrink = (1 - n / size) if fpc else 1.0
+        term = size**2 * shrink * float(y.var(ddof=1)) / n
         variance += term
         df_denominator += term**2 / (n - 1)
     df = variance**2 / df_denominator if df_denominator > 0 else math.inf
@@ -152,20 +155,23 @@ def interval(total: float, variance: float, df: float, scale: float = 1.0) -> In
     return Interval(value, value - half, value + half)
 
 
-def total_interval(values: Sequence[Sequence[float]], sizes: Sequence[int]) -> Interval:
+def total_interval(
+    values: Sequence[Sequence[float]], sizes: Sequence[int], fpc: bool = True
+) -> Interval:
     """95% interval of a population total (stratified estimator)."""
-    return interval(*stratified_total(values, sizes))
+    return interval(*stratified_total(values, sizes, fpc))
 
 
 def ratio_interval(
     numerators: Sequence[Sequence[float]],
     denominators: Sequence[Sequence[float]],
     sizes: Sequence[int],
+    fpc: bool = True,
 ) -> Interval:
     """95% interval of Σ numerator / Σ denominator over the population (combined ratio
     estimator, linearised variance)."""
-    top, _, _ = stratified_total(numerators, sizes)
-    bottom, _, _ = stratified_total(denominators, sizes)
+    top, _, _ = stratified_total(numerators, sizes, fpc)
+    bottom, _, _ = stratified_total(denominators, sizes, fpc)
     if not bottom:
         return Interval(1.0, 1.0, 1.0)
     ratio = top / bottom
@@ -173,7 +179,7 @@ def ratio_interval(
         [u - ratio * o for u, o in zip(num, den, strict=True)]
         for num, den in zip(numerators, denominators, strict=True)
     ]
-    _, variance, df = stratified_total(residuals, sizes)
+    _, variance, df = stratified_total(residuals, sizes, fpc)
     if math.isnan(variance):
         return Interval(ratio, math.nan, math.nan)
     half = _t_quantile_975(df) * math.sqrt(variance) / abs(bottom) if variance > 0 else 0.0
@@ -259,6 +265,7 @@ class StreamMeasure:
     rays: float
     primary_rays: float
     generation_rays: tuple[float, ...] = ()
+    windowed: bool = False  # True: the steady figures are estimates from sampled windows
 
 
 def _counters_of(counters: Any, keep_dram: bool) -> Any:
@@ -343,6 +350,168 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         rays=float(job.traced_rays),
         primary_rays=float(job.primary_rays),
     )
+
+
+# =============================================================================== windows
+@dataclass(frozen=True)
+class WindowPlan:
+    """Second-stage sampling inside a stream (SMARTS's measurement units).
+
+    The stream's steps are cut into windows of consecutive steps of about equal *work*, where
+    a step's work is ⌈ids / lanes⌉ + step_overhead (SIMD groups plus the fixed cost of its
+    phases and barriers, in group issues): equal work makes the windows' cycles nearly equal,
+    so few of them estimate the stream well (equal step counts or equal ids do not: a primary
+    traversal step holds thousands of ids, a late one a handful). `lanes` and `step_overhead`
+    only shape the windows; any values leave the estimate unbiased. The windows are cut into
+    `per_stream` contiguous groups and one window is drawn at random from each (seeded by
+    `seed` and the stream id). A window is measured as a marginal cost: simulate the `warmup`
+    steps before it, then the warm-up plus the window, and take the difference of every
+    additive figure (both runs start with an empty pipeline and no fill; ray-buffer residency
+    is a static rule of the slot, so skipping the fill changes no hit). A stream of at most
+    work × per_stream is simulated whole."""
+
+    work: int = 2000
+    per_stream: int = 4
+    warmup: int = 16
+    lanes: int = 16
+    step_overhead: int = 4
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("work", "per_stream", "lanes"):
+            if getattr(self, name) < 1:
+                value = getattr(self, name)
+                raise BadInputError(None, f"windows.{name}", f"must be >= 1, got {value}")
+        for name in ("warmup", "step_overhead"):
+            if getattr(self, name) < 0:
+                value = getattr(self, name)
+                raise BadInputError(None, f"windows.{name}", f"must be >= 0, got {value}")
+
+    def step_work(self, job: StreamJob) -> list[int]:
+        """Each step's work: ⌈ids / lanes⌉ + step_overhead."""
+        lanes, extra = self.lanes, self.step_overhead
+        return [-(-len(step.ray_ids) // lanes) + extra for step in job.steps]
+
+
+@dataclass(frozen=True)
+class StreamWindows:
+    """The pieces a windowed measurement of one stream simulates: `fill` (the stream with no
+    steps: its fill and its rays) and, per drawn window, (weight, warm-up only, warm-up +
+    window), where weight is the number of windows the drawn one stands for."""
+
+    stream_id: int
+    step_count: int
+    fill: StreamJob
+    windows: tuple[tuple[float, StreamJob, StreamJob], ...]
+
+
+def window_edges(step_work: Sequence[int], work: int) -> list[int]:
+    """Step indices cutting a stream into windows of about `work` each: window w is steps
+    edges[w] .. edges[w+1] − 1; a cut falls after the step whose running total first reaches
+    the previous cut's total + `work` (a step larger than that is a window alone)."""
+    running = np.cumsum(np.asarray(step_work, np.int64))
+    if running.size == 0:
+        return [0]
+    edges = [0]
+    target = work
+    while edges[-1] < running.size:
+        cut = int(np.searchsorted(running, target, side="left")) + 1
+        cut = max(cut, edges[-1] + 1)
+        edges.append(min(cut, int(running.size)))
+        target = int(running[edges[-1] - 1]) + work
+    return edges
+
+
+def window_bounds(
+    step_work: Sequence[int], plan: WindowPlan, stream_id: int
+) -> list[tuple[int, int, int]]:
+    """(start, end, weight) of the windows drawn from a stream whose steps have `step_work`:
+    one per group of contiguous windows, weight = the group's window count (so
+    Σ weight × window is an unbiased estimate of the stream's total)."""
+    edges = window_edges(step_work, plan.work)
+    windows = len(edges) - 1
+    groups = min(plan.per_stream, windows)
+    seeds = np.random.SeedSequence([int(plan.seed), int(stream_id), 0x57494E])
+    rng = np.random.default_rng(seeds)
+    out = []
+    for g in range(groups):
+        lo, hi = g * windows // groups, (g + 1) * windows // groups
+        pick = int(rng.integers(lo, hi))
+        out.append((edges[pick], edges[pick + 1], hi - lo))
+    return out
+
+
+def stream_windows(job: StreamJob, plan: WindowPlan) -> StreamJob | StreamWindows:
+    """`job` cut into what `measure_windows` simulates (`job` itself when it is short)."""
+
+    count = len(job.steps)
+    work = plan.step_work(job)
+    if sum(work) <= plan.work * plan.per_stream:
+        return job
+    pieces = []
+    for start, end, weight in window_bounds(work, plan, job.stream_id):
+        lo = max(0, start - plan.warmup)
+        warm = replace(job, rays=0, steps=job.steps[lo:start])
+        both = replace(job, rays=0, steps=job.steps[lo:end])
+        pieces.append((float(weight), warm, both))
+    return StreamWindows(job.stream_id, count, replace(job, steps=()), tuple(pieces))
+
+
+def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) -> StreamMeasure:
+    """Σ weight × measure over every additive figure (stream id and rays of the first)."""
+
+    def total(get: Callable[[StreamMeasure], float]) -> float:
+        return float(sum(w * get(m) for w, m in terms))
+
+    def by_key(get: Callable[[StreamMeasure], dict[str, float]]) -> dict[str, float]:
+        keys = sorted({k for _, m in terms for k in get(m)})
+        return {k: float(sum(w * get(m).get(k, 0.0) for w, m in terms)) for k in keys}
+
+    first = terms[0][1]
+    return StreamMeasure(
+        stream_id=first.stream_id,
+        steady_cycles=total(lambda m: m.steady_cycles),
+        fill_cycles=total(lambda m: m.fill_cycles),
+        steady_energy_pj=total(lambda m: m.steady_energy_pj),
+        fill_energy_pj=total(lambda m: m.fill_energy_pj),
+        busy_cycles=total(lambda m: m.busy_cycles),
+        stall_cycles=by_key(lambda m: m.stall_cycles),
+        useful=by_key(lambda m: m.useful),
+        offered=by_key(lambda m: m.offered),
+        op_counts=by_key(lambda m: m.op_counts),
+        buffer_hits=total(lambda m: m.buffer_hits),
+        buffer_accesses=total(lambda m: m.buffer_accesses),
+        rays=total(lambda m: m.rays),
+        primary_rays=total(lambda m: m.primary_rays),
+        windowed=windowed,
+    )
+
+
+def measure_windows(
+    item: StreamJob | StreamWindows, arch: Any, mode: str = "fast"
+) -> StreamMeasure:
+    """A stream's additive figures from its drawn windows (`WindowPlan`): the fill run plus
+    Σ weight × (warm-up + window − warm-up); a whole `StreamJob` is measured whole."""
+    if isinstance(item, StreamJob):
+        return measure_stream(item, arch, mode)
+    terms = [(1.0, measure_stream(item.fill, arch, mode))]
+    for weight, warm, both in item.windows:
+        terms.append((weight, measure_stream(both, arch, mode)))
+        terms.append((-weight, measure_stream(warm, arch, mode)))
+    return _weighted_sum(terms, windowed=True)
+
+
+def windowed_population(population: FramePopulation, plan: WindowPlan) -> FramePopulation:
+    """`population` whose units come cut into windows (use with `measure=measure_windows`)."""
+
+    def job_of(unit: int) -> Any:
+        return stream_windows(population.job_of(unit), plan)
+
+    note = (
+        f"; {plan.per_stream} windows of ~{plan.work:,} group issues per stream, "
+        f"{plan.warmup}-step warm-up"
+    )
+    return replace(population, job_of=job_of, description=population.description + note)
 
 
 # =============================================================================== the frame
@@ -452,6 +621,10 @@ class FrameEstimate:
     seconds: float
     description: str
     history: list[tuple[int, float]] = field(default_factory=list)  # (n, max rel half-width)
+    #: the per-stratum stream measures it came from (for paired comparisons of two configs
+    #: measured on the same streams: `paired_ratio`)
+    measures: list[list[StreamMeasure]] = field(default_factory=list, repr=False)
+    strata_sizes: list[int] = field(default_factory=list, repr=False)
 
     @property
     def cycles(self) -> float:
@@ -547,11 +720,12 @@ def estimate(
 
     fill = float(np.mean([m.fill_cycles for m in flat]))
     fill_energy = float(np.mean([m.fill_energy_pj for m in flat]))
-    steady = total_interval(col(lambda m: m.steady_cycles), sizes)
+    fpc = not any(m.windowed for m in flat)
+    steady = total_interval(col(lambda m: m.steady_cycles), sizes, fpc)
     frame = Interval(
         fill + steady.value / cores, fill + steady.low / cores, fill + steady.high / cores
     )
-    e = total_interval(col(lambda m: m.steady_energy_pj), sizes)
+    e = total_interval(col(lambda m: m.steady_energy_pj), sizes, fpc)
     extra = cores * fill_energy
     energy = Interval(e.value + extra, e.low + extra, e.high + extra)
     clock = arch.clock()
@@ -571,6 +745,7 @@ def estimate(
             [[m.useful[s] for m in g] for g in measures],
             [[m.offered[s] for m in g] for g in measures],
             sizes,
+            fpc,
         )
         for s in STAGES
     }
@@ -611,8 +786,27 @@ def estimate(
         seconds=seconds,
         description=description,
         history=history,
+        measures=[list(group) for group in measures],
+        strata_sizes=list(sizes),
     )
     return result
+
+
+def paired_ratio(
+    top: FrameEstimate,
+    bottom: FrameEstimate,
+    get: Callable[[StreamMeasure], float],
+) -> Interval:
+    """95% interval of Σ get(top) / Σ get(bottom) over the frame, for two configs measured on
+    the same sampled streams (common random numbers: the ratio's interval is far narrower
+    than either total's)."""
+    numerators = [[get(m) for m in group] for group in top.measures]
+    denominators = [[get(m) for m in group] for group in bottom.measures]
+    for a, b in zip(top.measures, bottom.measures, strict=True):
+        if [m.stream_id for m in a] != [m.stream_id for m in b]:
+            raise ValueError("paired_ratio needs both estimates measured on the same streams")
+    fpc = not any(m.windowed for group in top.measures + bottom.measures for m in group)
+    return ratio_interval(numerators, denominators, top.strata_sizes, fpc)
 
 
 def estimate_frame(
@@ -719,13 +913,21 @@ __all__ = [
     "Interval",
     "StratifiedSampler",
     "StreamMeasure",
+    "StreamWindows",
+    "WindowPlan",
     "describe",
     "estimate",
     "estimate_frame",
     "measure_stream",
+    "measure_windows",
+    "paired_ratio",
     "ratio_interval",
     "recorded_population",
     "stratified_total",
+    "stream_windows",
     "total_interval",
     "traced_population",
+    "window_bounds",
+    "window_edges",
+    "windowed_population",
 ]
