@@ -114,6 +114,74 @@ _INITIAL_STEPS = 1 << 14
 _INITIAL_IDS = 1 << 18
 
 
+@njit(cache=True, nogil=True)
+def grow_records(
+    steps: np.ndarray,
+    step_total: int,
+    ids: np.ndarray,
+    active: np.ndarray,
+    id_total: int,
+    count: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, ids, active) with room for one more step of ``count`` rays: the same arrays
+    when they have it, else copies grown by doubling (the filled part kept)."""
+    if step_total >= steps.shape[0]:
+        bigger = np.empty((2 * steps.shape[0] + 1, STEP_COLUMNS), np.int64)
+        bigger[:step_total] = steps[:step_total]
+        steps = bigger
+    if id_total + count > ids.shape[0]:
+        capacity = max(2 * ids.shape[0], id_total + count)
+        bigger_ids = np.empty(capacity, np.int32)
+        bigger_ids[:id_total] = ids[:id_total]
+        ids = bigger_ids
+        bigger_active = np.empty(capacity, np.bool_)
+        bigger_active[:id_total] = active[:id_total]
+        active = bigger_active
+    return steps, ids, active
+
+
+@njit(cache=True, nogil=True)
+def has_room(steps: np.ndarray, step_total: int, ids: np.ndarray, id_total: int,
+             count: int) -> bool:  # fmt: skip
+    """True when the record arrays hold one more step of ``count`` rays (see `grow_records`)."""
+    return step_total < steps.shape[0] and id_total + count <= ids.shape[0]
+
+
+@njit(cache=True, nogil=True)
+def write_step(
+    steps: np.ndarray,
+    step_total: int,
+    ids: np.ndarray,
+    active: np.ndarray,
+    id_total: int,
+    generation: int,
+    stage: int,
+    kernel: int,
+    obj: int,
+    order: np.ndarray,
+    mask: np.ndarray,
+    begin: int,
+    end: int,
+) -> None:
+    """Write one step into arrays with room for it (`has_room`): rays ``order[begin:end]``
+    went in, ``mask[begin:end]`` came out active. The caller adds 1 to its step total and
+    ``end - begin`` to its id total."""
+    count = end - begin
+    active_count = 0
+    for k in range(count):
+        ids[id_total + k] = order[begin + k]
+        flag = mask[begin + k]
+        active[id_total + k] = flag
+        active_count += flag
+    steps[step_total, COL_GENERATION] = generation
+    steps[step_total, COL_STAGE] = stage
+    steps[step_total, COL_KERNEL] = kernel
+    steps[step_total, COL_OBJECT] = obj
+    steps[step_total, COL_OFFSET] = id_total
+    steps[step_total, COL_COUNT] = count
+    steps[step_total, COL_ACTIVE] = active_count
+
+
 @njit(cache=True, nogil=True, inline="always")
 def record_step(
     steps: np.ndarray,
@@ -133,35 +201,14 @@ def record_step(
     """Append one step: rays ``order[begin:end]`` went in, ``mask[begin:end]`` came out active.
 
     Grows (by doubling) and returns (steps, ids, active); the caller adds 1 to its step total
-    and ``end - begin`` to its id total.
+    and ``end - begin`` to its id total. (Hot loops call `has_room` / `grow_records` /
+    `write_step` instead, so that the arrays are reassigned only when they grow: every
+    reassignment of an array variable costs numba reference-count updates.)
     """
-    if step_total >= steps.shape[0]:
-        bigger = np.empty((2 * steps.shape[0] + 1, STEP_COLUMNS), np.int64)
-        bigger[:step_total] = steps[:step_total]
-        steps = bigger
-    count = end - begin
-    if id_total + count > ids.shape[0]:
-        capacity = max(2 * ids.shape[0], id_total + count)
-        bigger_ids = np.empty(capacity, np.int32)
-        bigger_ids[:id_total] = ids[:id_total]
-        ids = bigger_ids
-        bigger_active = np.empty(capacity, np.bool_)
-        bigger_active[:id_total] = active[:id_total]
-        active = bigger_active
-    active_count = 0
-    for k in range(count):
-        ids[id_total + k] = order[begin + k]
-        flag = mask[begin + k]
-        active[id_total + k] = flag
-        if flag:
-            active_count += 1
-    steps[step_total, COL_GENERATION] = generation
-    steps[step_total, COL_STAGE] = stage
-    steps[step_total, COL_KERNEL] = kernel
-    steps[step_total, COL_OBJECT] = obj
-    steps[step_total, COL_OFFSET] = id_total
-    steps[step_total, COL_COUNT] = count
-    steps[step_total, COL_ACTIVE] = active_count
+    if not has_room(steps, step_total, ids, id_total, end - begin):
+        steps, ids, active = grow_records(steps, step_total, ids, active, id_total, end - begin)
+    write_step(steps, step_total, ids, active, id_total, generation, stage, kernel, obj,
+               order, mask, begin, end)  # fmt: skip
     return steps, ids, active
 
 
@@ -223,6 +270,86 @@ class StepRecords:
         }
 
 
+@njit(cache=True, nogil=True)
+def _compact(
+    steps: np.ndarray, step_total: int, ids: np.ndarray, active: np.ndarray, id_total: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact-size copies of the filled part, as narrow columns (see `PassRecords`); the
+    offsets column is empty (length 0) when the steps do not tile the ids in order."""
+    generation = np.empty(step_total, np.int16)
+    stage = np.empty(step_total, np.int8)
+    kernel = np.empty(step_total, np.int8)
+    object_id = np.empty(step_total, np.int32)
+    offsets = np.empty(step_total + 1, np.int64)
+    position = 0
+    for s in range(step_total):
+        generation[s] = steps[s, COL_GENERATION]
+        stage[s] = steps[s, COL_STAGE]
+        kernel[s] = steps[s, COL_KERNEL]
+        object_id[s] = steps[s, COL_OBJECT]
+        if steps[s, COL_OFFSET] != position:
+            return generation, stage, kernel, object_id, offsets[:0], ids[:0], active[:0]
+        offsets[s] = position
+        position += steps[s, COL_COUNT]
+    offsets[step_total] = position
+    if position != id_total:
+        return generation, stage, kernel, object_id, offsets[:0], ids[:0], active[:0]
+    return (
+        generation,
+        stage,
+        kernel,
+        object_id,
+        offsets,
+        ids[:id_total].copy(),
+        active[:id_total].copy(),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class PassRecords:
+    """The filter steps of one traced pass, compacted: exact-size narrow columns (the
+    `workloads.workload_format.StreamSteps` layout), made once when the pass ends.
+
+    ``generation`` int16, ``stage`` int8, ``kernel`` int8, ``object_id`` int32 (S,);
+    ``ray_offsets`` int64 (S + 1,) CSR offsets into ``ray_ids`` int32 (R,) and ``active``
+    bool (R,). ~16 B per step + 5 B per id, a third of the growable table's bytes, so a pass
+    in flight costs little memory and few fresh pages.
+    """
+
+    generation: np.ndarray
+    stage: np.ndarray
+    kernel: np.ndarray
+    object_id: np.ndarray
+    ray_offsets: np.ndarray
+    ray_ids: np.ndarray
+    active: np.ndarray
+
+    @property
+    def step_total(self) -> int:
+        return int(self.generation.shape[0])
+
+    @property
+    def id_total(self) -> int:
+        return int(self.ray_ids.shape[0])
+
+    def __len__(self) -> int:
+        return self.step_total
+
+    def records(self) -> StepRecords:
+        """The steps as the tracer's step table (`StepRecords`, a new (S, 7) int64 table)."""
+        count = np.diff(self.ray_offsets)
+        cumulative = np.concatenate(([0], np.cumsum(self.active, dtype=np.int64)))
+        table = np.empty((self.step_total, STEP_COLUMNS), np.int64)
+        table[:, COL_GENERATION] = self.generation
+        table[:, COL_STAGE] = self.stage
+        table[:, COL_KERNEL] = self.kernel
+        table[:, COL_OBJECT] = self.object_id
+        table[:, COL_OFFSET] = self.ray_offsets[:-1]
+        table[:, COL_COUNT] = count
+        table[:, COL_ACTIVE] = cumulative[self.ray_offsets[1:]] - cumulative[self.ray_offsets[:-1]]
+        return StepRecords(table, self.ray_ids.copy(), self.active.copy())
+
+
 class RecordBuffer:
     """Growable storage the compiled kernels append step records to (see `record_step`)."""
 
@@ -245,6 +372,18 @@ class RecordBuffer:
         self.steps, self.ids, self.active = steps, ids, active
         self.step_total, self.id_total = int(step_total), int(id_total)
 
+    def reset(self) -> None:
+        """Empty the buffer, keeping its arrays (and their grown capacity) for reuse."""
+        self.step_total = 0
+        self.id_total = 0
+
+    def compact(self) -> PassRecords:
+        """Exact-size narrow copies of the filled part (`PassRecords`)."""
+        columns = _compact(self.steps, self.step_total, self.ids, self.active, self.id_total)
+        if columns[4].shape[0] != self.step_total + 1:
+            raise ValueError("recorded steps do not tile the ray-id array in order")
+        return PassRecords(*columns)
+
     def records(self) -> StepRecords:
         """A copy of the filled part."""
         return StepRecords(
@@ -260,8 +399,12 @@ __all__ = [
     "STAGE_NAMES",
     "STEP_COLUMN_NAMES",
     "Kernel",
+    "PassRecords",
     "RecordBuffer",
     "Stage",
     "StepRecords",
+    "grow_records",
+    "has_room",
     "record_step",
+    "write_step",
 ]

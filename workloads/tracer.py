@@ -29,7 +29,7 @@ from scenes.model import RenderSettings, Scene
 from streamray_des.errors import BadInputError
 from workloads.bvh import BVH, build_bvh
 from workloads.camera import generate_rays
-from workloads.recorder import RecordBuffer
+from workloads.recorder import PassRecords, RecordBuffer
 from workloads.rng import (
     CAMERA_BOUNCE,
     DIM_LENS_U,
@@ -89,15 +89,16 @@ class GenerationRays:
 @dataclass
 class PassResult:
     """One traced stream pass: its tile, sample index, per-tile-pixel radiance sum (P, 3),
-    rays per generation, SIMD lanes (3 stages × (used, offered)) and, when recorded, its
-    filter steps (`recorder`) and each generation's rays (`generations`)."""
+    rays per generation, SIMD lanes (3 stages × (used, offered)), when recorded its filter
+    steps (`recorder`, compacted `workloads.recorder.PassRecords`) and, when asked for
+    (``keep_rays``), each generation's rays (`generations`)."""
 
     tile: Tile
     sample: int
     radiance: np.ndarray
     generation_rays: list[int]
     lanes: np.ndarray
-    recorder: RecordBuffer | None
+    recorder: PassRecords | None
     generations: list[GenerationRays] | None = None
 
 
@@ -185,6 +186,10 @@ class StreamTracer:
         self.bvh = bvh if bvh is not None else build_bvh(scene.triangles)
         self.tiles = image_tiles(settings.width, settings.height, stream_size)
         self._stack_size = stack_size(self.bvh)
+        # One record buffer per thread, reused pass after pass: grown once to a pass's size,
+        # it is not regrown (copied) nor freshly paged in (page faults are most of the cost
+        # of writing new memory) on every pass; each pass ends with one compact copy.
+        self._scratch = threading.local()
 
     def _params(self, sample: int) -> tuple[int, int, int, int, float, float, bool]:
         return (
@@ -215,13 +220,25 @@ class StreamTracer:
         stream.ints[I_FLAGS, : stream.count] = FLAG_COUNT_EMISSION
         return stream
 
-    def trace_pass(self, tile: Tile, sample: int, record: bool = False) -> PassResult:
-        """Trace one stream (a tile at one sample index) through all its generations."""
+    def _record_buffer(self) -> RecordBuffer:
+        """This thread's (emptied) record buffer."""
+        buffer: RecordBuffer | None = getattr(self._scratch, "buffer", None)
+        if buffer is None:
+            buffer = RecordBuffer()
+            self._scratch.buffer = buffer
+        buffer.reset()
+        return buffer
+
+    def trace_pass(
+        self, tile: Tile, sample: int, record: bool = False, *, keep_rays: bool = False
+    ) -> PassResult:
+        """Trace one stream (a tile at one sample index) through all its generations;
+        ``record``: keep its filter steps; ``keep_rays``: keep every generation's rays."""
         stream = self.camera_stream(tile, sample)
         spare = RayStream.allocate(stream.capacity)
         radiance = np.zeros((tile.pixel_count, 3))
         lanes = np.zeros((3, 2), np.int64)
-        recorder = RecordBuffer() if record else None
+        recorder = self._record_buffer() if record else None
         buffer = recorder if recorder is not None else _NO_RECORDS
         steps, step_total = buffer.steps, buffer.step_total
         ids, active, id_total = buffer.ids, buffer.active, buffer.id_total
@@ -229,7 +246,7 @@ class StreamTracer:
         tile_tuple = (tile.x0, tile.y0, tile.width, self.settings.width)
         params = self._params(sample)
         generation_rays: list[int] = []
-        generations: list[GenerationRays] | None = [] if record else None
+        generations: list[GenerationRays] | None = [] if keep_rays else None
         generation = 0
         while stream.count > 0:
             generation_rays.append(stream.count)
@@ -251,11 +268,12 @@ class StreamTracer:
             spare.count = int(spawned)
             stream, spare = spare, stream
             generation += 1
+        records = None
         if recorder is not None:
             recorder.update(steps, step_total, ids, active, id_total)
-        return PassResult(
-            tile, int(sample), radiance, generation_rays, lanes, recorder, generations
-        )
+            records = recorder.compact()
+            recorder.reset()
+        return PassResult(tile, int(sample), radiance, generation_rays, lanes, records, generations)
 
     def render(
         self, progress: ProgressCallback | None = None, threads: int | None = None

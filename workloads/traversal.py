@@ -41,7 +41,7 @@ from workloads.ray_queries import (
     watertight_hit,
     watertight_setup,
 )
-from workloads.recorder import Kernel, RecordBuffer, Stage, record_step
+from workloads.recorder import Kernel, RecordBuffer, Stage, grow_records, has_room, write_step
 from workloads.stream import (
     F_DIRECTION,
     F_ORIGIN,
@@ -147,7 +147,11 @@ def traverse_stream(
         lanes[_STAGE_TRAVERSAL, 0] += end - begin
         lanes[_STAGE_TRAVERSAL, 1] += lanes_offered(end - begin, simd_width)
         if record:
-            steps, ids, active = record_step(
+            if not has_room(steps, step_total, ids, id_total, end - begin):
+                steps, ids, active = grow_records(
+                    steps, step_total, ids, active, id_total, end - begin
+                )
+            write_step(
                 steps, step_total, ids, active, id_total, generation,
                 _STAGE_TRAVERSAL, _KERNEL_BOX, node, order, mask, begin, end,
             )  # fmt: skip
@@ -183,7 +187,11 @@ def traverse_stream(
                 lanes[_STAGE_INTERSECTION, 0] += survivors
                 lanes[_STAGE_INTERSECTION, 1] += lanes_offered(survivors, simd_width)
                 if record:
-                    steps, ids, active = record_step(
+                    if not has_room(steps, step_total, ids, id_total, survivors):
+                        steps, ids, active = grow_records(
+                            steps, step_total, ids, active, id_total, survivors
+                        )
+                    write_step(
                         steps, step_total, ids, active, id_total, generation,
                         _STAGE_INTERSECTION, _KERNEL_TRIANGLE, slot, order, mask, begin, last,
                     )  # fmt: skip

@@ -318,10 +318,24 @@ def pass_meta(result: PassResult, tile_index: int) -> dict[str, Any]:
 
 
 def steps_from_pass(stream_id: int, result: PassResult, tile_index: int) -> StreamSteps:
-    """The records of a pass traced with ``record=True`` (`StreamTracer.trace_pass`)."""
-    if result.recorder is None:
+    """The records of a pass traced with ``record=True`` (`StreamTracer.trace_pass`).
+
+    The columns are the pass's compacted records themselves (no copy): the `StreamSteps`
+    shares its arrays with ``result.recorder``."""
+    records = result.recorder
+    if records is None:
         raise ValueError("the pass was traced without recording")
-    return steps_from_records(stream_id, result.recorder.records(), pass_meta(result, tile_index))
+    return StreamSteps(
+        int(stream_id),
+        records.generation,
+        records.stage,
+        records.kernel,
+        records.object_id,
+        records.ray_offsets,
+        records.ray_ids,
+        records.active,
+        pass_meta(result, tile_index),
+    )
 
 
 def stream_id_of(tile_index: int, sample: int, spp: int) -> int:

@@ -167,7 +167,7 @@ def test_recorded_generations_and_triangle_steps_replay_to_the_hits():
 
     scene = all_materials_scene()
     tracer = StreamTracer(scene, RenderSettings(16, 16, 1, 8), seed=8, stream_size=(16, 16))
-    result = tracer.trace_pass(tracer.tiles[0], 0, record=True)
+    result = tracer.trace_pass(tracer.tiles[0], 0, record=True, keep_rays=True)
     assert result.generations is not None and result.recorder is not None
     records = result.recorder.records()
     for g, rays in enumerate(result.generations):
