@@ -72,8 +72,10 @@ if TYPE_CHECKING:
     from workloads.bvh import BVH
     from workloads.tracer import PassResult
 
-#: Version of the per-stream file layout and of the manifest; a reader refuses any other.
-FORMAT_VERSION = 1
+#: Version of the per-stream file layout and of the manifest that the writer writes.
+FORMAT_VERSION = 2
+#: Versions the reader reads (version 2 added the ``replayed`` and ``kernel`` encodings).
+READABLE_VERSIONS = (1, 2)
 #: First eight bytes of every stream file.
 STREAM_MAGIC = b"SRWSTEP\0"
 #: ``format`` value of a workload manifest.
@@ -453,7 +455,259 @@ def rebuild_ray_ids(offsets: np.ndarray, sources: np.ndarray, active: np.ndarray
     return -1 if j == literal.shape[0] else offsets.shape[0] - 1
 
 
-def _delta(values: np.ndarray) -> tuple[bytes, str]:
+_KERNEL_BOX = 0  # workloads.recorder.Kernel.BOX_TEST
+_KERNEL_TRIANGLE = 1  # workloads.recorder.Kernel.TRIANGLE_TEST
+_ENTRY_ROOT = 0
+_ENTRY_NEAR = 1
+_ENTRY_FAR = 2
+
+
+@njit(cache=True, nogil=True)
+def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
+                 segment_counts: np.ndarray, object_codes: np.ndarray, offsets: np.ndarray,
+                 ids: np.ndarray, object_id: np.ndarray, check: bool) -> int:  # fmt: skip
+    """The ``replayed`` encoding: a stream's offsets, ray ids and object ids from its kernels,
+    generations and active mask, by re-running the tracer's stream discipline.
+
+    A *segment* is a generation's traversal (box and triangle tests) or its shading filters,
+    over the rays 0 .. n - 1 (n = its first step's count, from ``segment_counts``) in a
+    working order array. Traversal: a stack of (position, count) ranges starting with (0, n);
+    a popped range is the next box test's input; the test's active rays move to the front of
+    the range (stable partition) and, when some are, either the triangle tests that follow
+    take exactly them (a leaf; no partition) or two entries for the children are pushed.
+    Shading: each filter takes the range the previous left inactive. Object ids are stored as
+    zigzag differences from a prediction (box test: the parent's node, or the sibling visited
+    first; triangle test: the previous step's object + 1; else the previous object).
+
+    ``check`` True: offsets, ids and object_id are the stream's; fills segment_counts and
+    object_codes and returns the segment count, or -1 if the stream does not follow the
+    discipline (then it cannot be stored this way). ``check`` False: fills offsets, ids and
+    object_id from segment_counts and object_codes; returns -1, or the first bad step.
+    """
+    steps = generation.shape[0]
+    total = active.shape[0]
+    capacity = 64
+    order = np.empty(capacity, np.int32)
+    scratch = np.empty(capacity, np.int32)
+    stack_position = np.empty(capacity, np.int64)
+    stack_count = np.empty(capacity, np.int64)
+    stack_kind = np.empty(capacity, np.int64)
+    stack_step = np.empty(capacity, np.int64)  # near / root: parent step; far: sibling step
+    s = 0
+    id_pos = 0
+    segment = 0
+    while s < steps:
+        g = generation[s]
+        if check:
+            n0 = offsets[s + 1] - offsets[s]
+            segment_counts[segment] = n0
+        else:
+            if segment >= segment_counts.shape[0]:
+                return s
+            n0 = segment_counts[segment]
+        segment += 1
+        if n0 < 1 or n0 > total:
+            return -1 if check else s
+        if n0 > order.shape[0]:
+            order = np.empty(n0, np.int32)
+            scratch = np.empty(n0, np.int32)
+        for k in range(n0):
+            order[k] = k
+        traversal = kernel[s] == _KERNEL_BOX
+        if kernel[s] == _KERNEL_TRIANGLE:
+            return -1 if check else s
+        sp = 0
+        if traversal:
+            stack_position[0] = 0
+            stack_count[0] = n0
+            stack_kind[0] = _ENTRY_ROOT
+            stack_step[0] = -1
+            sp = 1
+        position = 0
+        count = n0
+        while True:
+            kind = _ENTRY_ROOT
+            link = -1
+            if traversal:
+                if sp == 0:
+                    break
+                sp -= 1
+                position = stack_position[sp]
+                count = stack_count[sp]
+                kind = stack_kind[sp]
+                link = stack_step[sp]
+                if s >= steps or generation[s] != g or kernel[s] != _KERNEL_BOX:
+                    return -1 if check else s
+                if kind == _ENTRY_NEAR:
+                    stack_step[sp - 1] = s  # the far sibling, just below: predicted from s
+            elif s >= steps or generation[s] != g or kernel[s] <= _KERNEL_TRIANGLE or count < 1:
+                break
+            # step s took order[position : position + count]
+            if kind == _ENTRY_ROOT:
+                if traversal:
+                    predicted = 0  # the root
+                elif position == 0:
+                    predicted = -1  # shadow, miss, light_hit have no object
+                else:
+                    predicted = object_id[s - 1]
+            else:
+                predicted = object_id[link]
+            if check:
+                if offsets[s] != id_pos or offsets[s + 1] - id_pos != count:
+                    return -1
+                difference = np.int64(object_id[s]) - predicted
+                object_codes[s] = (difference << 1) ^ (difference >> 63)
+            else:
+                if id_pos + count > total:
+                    return s
+                offsets[s] = id_pos
+                code = object_codes[s]
+                value = predicted + ((code >> 1) ^ -(code & 1))
+                if value < -2147483648 or value > 2147483647:
+                    return s
+                object_id[s] = value
+            # the ids (compared or written), and the stable partition of the range by the
+            # mask, branch-free: every id is written to both sides, the counts say which holds
+            survivors = 0
+            parked = 0
+            differ = False
+            for k in range(count):
+                r = order[position + k]
+                if check:
+                    differ |= ids[id_pos + k] != r
+                else:
+                    ids[id_pos + k] = r
+                flag = int(active[id_pos + k])
+                order[position + survivors] = r
+                scratch[parked] = r
+                survivors += flag
+                parked += 1 - flag
+            if differ:
+                return -1
+            for k in range(parked):
+                order[position + survivors + k] = scratch[k]
+            id_pos += count
+            s += 1
+            if not traversal:
+                position += survivors
+                count -= survivors
+                continue
+            if survivors == 0:
+                continue
+            if s < steps and generation[s] == g and kernel[s] == _KERNEL_TRIANGLE:
+                while s < steps and generation[s] == g and kernel[s] == _KERNEL_TRIANGLE:
+                    predicted = object_id[s - 1] + (1 if kernel[s - 1] == _KERNEL_TRIANGLE else 0)
+                    if check:
+                        if offsets[s] != id_pos or offsets[s + 1] - id_pos != survivors:
+                            return -1
+                        differ = False
+                        for k in range(survivors):
+                            differ |= ids[id_pos + k] != order[position + k]
+                        if differ:
+                            return -1
+                        difference = np.int64(object_id[s]) - predicted
+                        object_codes[s] = (difference << 1) ^ (difference >> 63)
+                    else:
+                        if id_pos + survivors > total:
+                            return s
+                        offsets[s] = id_pos
+                        for k in range(survivors):
+                            ids[id_pos + k] = order[position + k]
+                        code = object_codes[s]
+                        value = predicted + ((code >> 1) ^ -(code & 1))
+                        if value < -2147483648 or value > 2147483647:
+                            return s
+                        object_id[s] = value
+                    id_pos += survivors
+                    s += 1
+                continue
+            if sp + 2 > stack_position.shape[0]:
+                bigger = 2 * stack_position.shape[0]
+                stack_position = _grown(stack_position, bigger)
+                stack_count = _grown(stack_count, bigger)
+                stack_kind = _grown(stack_kind, bigger)
+                stack_step = _grown(stack_step, bigger)
+            parent = s - 1
+            stack_position[sp] = position
+            stack_count[sp] = survivors
+            stack_kind[sp] = _ENTRY_FAR
+            stack_step[sp] = -1
+            stack_position[sp + 1] = position
+            stack_count[sp + 1] = survivors
+            stack_kind[sp + 1] = _ENTRY_NEAR
+            stack_step[sp + 1] = parent
+            sp += 2
+    if id_pos != total:
+        return -1 if check else steps
+    if check:
+        return segment
+    offsets[steps] = id_pos
+    return -1 if segment == segment_counts.shape[0] else steps
+
+
+@njit(cache=True, nogil=True)
+def _grown(values: np.ndarray, size: int) -> np.ndarray:
+    bigger = np.empty(size, values.dtype)
+    bigger[: values.shape[0]] = values
+    return bigger
+
+
+@njit(cache=True, nogil=True)
+def varint_encode(values: np.ndarray) -> np.ndarray:
+    """Non-negative int64 values as LEB128 bytes (7 bits a byte, low first; the top bit set
+    on every byte but a value's last): most object-id codes take one byte."""
+    out = np.empty(10 * values.shape[0], np.uint8)
+    j = 0
+    for i in range(values.shape[0]):
+        v = np.uint64(values[i])
+        while v >= 128:
+            out[j] = np.uint8((v & np.uint64(127)) | np.uint64(128))
+            v >>= np.uint64(7)
+            j += 1
+        out[j] = np.uint8(v)
+        j += 1
+    return out[:j].copy()
+
+
+@njit(cache=True, nogil=True)
+def varint_decode(data: np.ndarray, count: int, out: np.ndarray) -> bool:
+    """Inverse of `varint_encode` into ``out`` (``count`` values); False when the bytes do
+    not hold exactly ``count`` values below 2**63."""
+    j = 0
+    for i in range(count):
+        v = np.uint64(0)
+        shift = np.uint64(0)
+        while True:
+            if j >= data.shape[0] or shift > np.uint64(56):
+                return False
+            byte = np.uint64(data[j])
+            j += 1
+            v |= (byte & np.uint64(127)) << shift
+            if byte < 128:
+                break
+            shift += np.uint64(7)
+        if v >= np.uint64(9223372036854775808):
+            return False
+        out[i] = np.int64(v)
+    return j == data.shape[0]
+
+
+def _little(values: np.ndarray) -> np.ndarray:
+    """``values`` as a C-contiguous little-endian array (no copy when it already is)."""
+    return np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("<"))
+
+
+def _bytes_view(values: np.ndarray) -> memoryview:
+    """The bytes of a C-contiguous array, without a copy."""
+    return memoryview(values).cast("B")  # type: ignore[arg-type]
+
+
+def _checksum(values: np.ndarray) -> int:
+    """CRC-32 of a column's canonical (little-endian) bytes, without copying them."""
+    return zlib.crc32(_bytes_view(_little(values)))
+
+
+def _delta(values: np.ndarray) -> tuple[np.ndarray, str]:
     """(payload, stored dtype) of the wrapping first differences of non-negative values."""
     stored_dtype = _unsigned_for(values)
     wide = values.astype(stored_dtype, copy=False)
@@ -461,39 +715,95 @@ def _delta(values: np.ndarray) -> tuple[bytes, str]:
     if wide.size:
         deltas[0] = wide[0]
         np.subtract(wide[1:], wide[:-1], out=deltas[1:])  # wraps: decoded by cumsum
-    little = stored_dtype.newbyteorder("<")
-    return deltas.astype(little, copy=False).tobytes(), little.str
+    little = _little(deltas)
+    return little, little.dtype.str
 
 
-def _encode(name: str, values: np.ndarray, steps: StreamSteps) -> tuple[dict[str, Any], bytes]:
-    """(column table entry, uncompressed payload) of one column."""
-    crc = zlib.crc32(np.ascontiguousarray(values).tobytes())
+def _narrow(values: np.ndarray) -> tuple[np.ndarray, str]:
+    """(payload, stored dtype) of non-negative values in the narrowest unsigned dtype."""
+    little = _little(values.astype(_unsigned_for(values), copy=False))
+    return little, little.dtype.str
+
+
+#: Stage of each kernel code (`workloads.recorder.KERNEL_STAGES`), for the ``kernel`` encoding.
+KERNEL_STAGE_CODES = np.asarray([int(stage) for stage in KERNEL_STAGES], np.int8)
+
+
+@dataclass(frozen=True)
+class _ReplayPlan:
+    """What the ``replayed`` encodings store of a stream that follows the tracer's
+    discipline (`replay_steps`): each segment's first count and the object-id codes."""
+
+    segment_counts: np.ndarray
+    object_codes: np.ndarray
+
+
+def _replay_plan(steps: StreamSteps) -> _ReplayPlan | None:
+    """The replay encoding of ``steps``, or None when replaying would not reproduce them."""
+    segment_counts = np.empty(steps.step_count, np.int64)
+    object_codes = np.empty(steps.step_count, np.int64)
+    segments = replay_steps(
+        steps.generation, steps.kernel, steps.active, segment_counts, object_codes,
+        steps.ray_offsets, steps.ray_ids, steps.object_id, True,
+    )  # fmt: skip
+    if segments < 0:
+        return None
+    return _ReplayPlan(segment_counts[:segments], object_codes)
+
+
+def _stage_follows_kernel(steps: StreamSteps) -> bool:
+    """True when every step's stage is its kernel's (so the ``kernel`` encoding applies)."""
+    kernel = steps.kernel.astype(np.intp)
+    if kernel.size and (kernel.min() < 0 or kernel.max() >= KERNEL_STAGE_CODES.shape[0]):
+        return False
+    return bool(np.array_equal(steps.stage, KERNEL_STAGE_CODES[kernel]))
+
+
+def _encode(
+    name: str, values: np.ndarray, steps: StreamSteps, plan: _ReplayPlan | None
+) -> tuple[dict[str, Any], list[Any]]:
+    """(column table entry, uncompressed payload as buffers) of one column; ``plan`` None
+    gives the version-1 encodings. A column the replay or the kernels determine (``replayed``
+    offsets and ids, ``kernel`` stages) has no checksum (``crc32`` null): it is a function of
+    checksummed columns, and the writer checked that replaying reproduces it."""
+    derived = plan is not None and (
+        name in ("ray_offsets", "ray_ids") or (name == "stage" and _stage_follows_kernel(steps))
+    )
+    crc = None if derived else _checksum(values)
     extra: dict[str, Any] = {}
+    payload: list[Any]
     if name == "active":
-        payload = np.packbits(values, bitorder="little").tobytes()
+        payload = [np.packbits(values, bitorder="little")]
         encoding, stored = "bits", "|u1"
+    elif name == "ray_offsets" and plan is not None:  # replayed with the ray ids
+        payload, encoding, stored = [], "replayed", ""
     elif name == "ray_offsets":  # non-decreasing: store the counts, as narrow as they fit
-        counts = np.diff(values, prepend=0)
-        narrow = _unsigned_for(counts).newbyteorder("<")
-        payload, stored = counts.astype(narrow).tobytes(), narrow.str
-        encoding = "counts"
+        counts, stored = _narrow(np.diff(values, prepend=0))
+        payload, encoding = [counts], "counts"
+    elif name == "object_id" and plan is not None:  # codes as LEB128 bytes
+        payload, encoding, stored = [varint_encode(plan.object_codes)], "replayed_delta", "|u1"
     elif name == "object_id":  # node / slot / material ids: successive steps' are close
-        payload, stored = _delta(values.view(np.uint32))  # -1 wraps; decoded back by astype
-        encoding = "delta"
+        deltas, stored = _delta(values.view(np.uint32))  # -1 wraps; decoded back by astype
+        payload, encoding = [deltas], "delta"
+    elif name == "ray_ids" and plan is not None:
+        counts, stored = _narrow(plan.segment_counts)
+        payload, encoding = [counts], "replayed"
+        extra = {"segments": int(plan.segment_counts.shape[0])}
     elif name == "ray_ids":
         sources = np.empty(steps.step_count, np.int8)
         literal = np.empty(
             _derive_sources(steps.ray_offsets, values, steps.active, sources), RAY_IDS_DTYPE
         )
         _gather_literal(steps.ray_offsets, values, sources, literal)
-        literal_bytes, stored = _delta(literal)
-        payload = sources.tobytes() + literal_bytes
+        literal_deltas, stored = _delta(literal)
+        payload = [sources, literal_deltas]
         encoding = "derived"
         extra = {"steps": steps.step_count, "literal_length": int(literal.shape[0])}
+    elif name == "stage" and plan is not None and _stage_follows_kernel(steps):
+        payload, encoding, stored = [], "kernel", ""
     else:
-        little = values.dtype.newbyteorder("<")
-        payload = values.astype(little, copy=False).tobytes()
-        encoding, stored = "raw", little.str
+        little = _little(values)
+        payload, encoding, stored = [little], "raw", little.dtype.str
     entry = {
         "name": name,
         "dtype": values.dtype.str,
@@ -506,13 +816,30 @@ def _encode(name: str, values: np.ndarray, steps: StreamSteps) -> tuple[dict[str
     return entry, payload
 
 
-def encode_stream(steps: StreamSteps, level: int = ZLIB_LEVEL) -> bytes:
-    """The bytes of one stream file (preamble, JSON header, compressed columns)."""
+def _compress(parts: list[Any], level: int) -> bytes:
+    """One zlib stream of the concatenated buffers (no intermediate copy)."""
+    compressor = zlib.compressobj(level)
+    blobs = [compressor.compress(_bytes_view(part)) for part in parts]
+    blobs.append(compressor.flush())
+    return b"".join(blobs)
+
+
+def encode_stream(
+    steps: StreamSteps, level: int = ZLIB_LEVEL, version: int = FORMAT_VERSION
+) -> bytes:
+    """The bytes of one stream file (preamble, JSON header, compressed columns).
+
+    ``version`` 2 (the default) stores a stream that follows the tracer's discipline by
+    replay (`replay_steps`) and any other as version 1 does; ``version`` 1 writes the
+    version-1 layout (for readers of that version, and tests)."""
+    if version not in READABLE_VERSIONS:
+        raise ValueError(f"format version {version}: this writer writes {READABLE_VERSIONS}")
+    plan = _replay_plan(steps) if version >= 2 and steps.kernel.size else None
     entries: list[dict[str, Any]] = []
     blobs: list[bytes] = []
     for name, values in steps.columns().items():
-        entry, payload = _encode(name, values, steps)
-        blob = zlib.compress(payload, level)
+        entry, payload = _encode(name, values, steps, plan)
+        blob = _compress(payload, level)
         entry["stored_bytes"] = len(blob)
         entries.append(entry)
         blobs.append(blob)
@@ -524,7 +851,7 @@ def encode_stream(steps: StreamSteps, level: int = ZLIB_LEVEL) -> bytes:
         "columns": entries,
     }
     header_bytes = json.dumps(header, separators=(",", ":")).encode("utf-8")
-    preamble = _PREAMBLE.pack(STREAM_MAGIC, FORMAT_VERSION, len(header_bytes))
+    preamble = _PREAMBLE.pack(STREAM_MAGIC, version, len(header_bytes))
     return b"".join([preamble, header_bytes, *blobs])
 
 
@@ -775,8 +1102,10 @@ __all__ = [
     "COLUMN_NAMES",
     "FIRST_SECONDARY_GENERATION",
     "FORMAT_VERSION",
+    "KERNEL_STAGE_CODES",
     "MANIFEST_FORMAT",
     "MANIFEST_NAME",
+    "READABLE_VERSIONS",
     "STREAMS_DIR",
     "STREAM_MAGIC",
     "SUMMARY_NAME",
@@ -788,10 +1117,13 @@ __all__ = [
     "encode_stream",
     "pass_meta",
     "record_workload",
+    "replay_steps",
     "stage_totals",
     "steps_from_pass",
     "steps_from_records",
     "stream_file_name",
     "stream_id_of",
+    "varint_decode",
+    "varint_encode",
     "write_stream_file",
 ]

@@ -21,19 +21,23 @@ from workloads.workload_format import (
     _PREAMBLE,
     ACTIVE_DTYPE,
     COLUMN_NAMES,
-    FORMAT_VERSION,
+    KERNEL_STAGE_CODES,
     MANIFEST_FORMAT,
     MANIFEST_NAME,
     RAY_IDS_DTYPE,
     RAY_OFFSETS_DTYPE,
+    READABLE_VERSIONS,
     STEP_COLUMN_DTYPES,
     STREAM_MAGIC,
     STREAMS_DIR,
     SUMMARY_NAME,
     StreamSteps,
+    _checksum,
     rebuild_ray_ids,
+    replay_steps,
     stage_totals,
     stream_file_name,
+    varint_decode,
 )
 
 _DTYPES: dict[str, np.dtype[Any]] = {
@@ -45,12 +49,17 @@ _DTYPES: dict[str, np.dtype[Any]] = {
 _UNSIGNED = ("<u2", "<u4", "<u8")
 _STORED = {"raw": None, "delta": _UNSIGNED, "counts": _UNSIGNED, "derived": _UNSIGNED,
            "bits": ("|u1",)}  # fmt: skip
+#: Encodings added by format version 2, and the columns they apply to (no payload: "").
+_STORED_V2 = {"replayed_delta": ("|u1",), "kernel": ("",)}
+_REPLAYED = {"ray_offsets": ("",), "ray_ids": _UNSIGNED}
+_VERSIONS_TEXT = " and ".join(str(v) for v in READABLE_VERSIONS)
 _MANIFEST_KEYS = ("format", "format_version", "scene", "settings", "seed", "stream_count",
                   "complete")  # fmt: skip
 
 
-def _decode_column(source: Path, entry: dict[str, Any], blob: bytes) -> Any:
-    """A column's values (for ``derived`` ray ids: the source codes and literal ids)."""
+def _decode_column(source: Path, entry: dict[str, Any], blob: bytes, version: int) -> Any:
+    """A column's values (for ``derived`` ray ids: the source codes and literal ids; for the
+    ``replayed`` encodings: what `replay_steps` takes; for ``kernel``: None)."""
     name = entry["name"]
     where = f"column {name}"
     try:
@@ -60,12 +69,33 @@ def _decode_column(source: Path, entry: dict[str, Any], blob: bytes) -> Any:
     length = entry["length"]
     encoding = entry["encoding"]
     target = _DTYPES[name]
-    if encoding not in _STORED:
+    known: dict[str, tuple[str, ...] | None] = dict(_STORED)
+    if version >= 2:
+        known.update(_STORED_V2)
+        if name in _REPLAYED:
+            known["replayed"] = _REPLAYED[name]
+    if (
+        encoding not in known
+        or (encoding == "kernel" and name != "stage")
+        or (encoding == "replayed_delta" and name != "object_id")
+    ):
         raise BadInputError(source, where, f"unknown encoding {encoding!r}")
-    allowed = _STORED[encoding]
+    allowed = known[encoding]
     stored = entry["stored_dtype"]
     if allowed is not None and stored not in allowed:
         raise BadInputError(source, where, f"stored dtype {stored!r} not valid for {encoding}")
+    if stored == "":
+        if payload:
+            raise BadInputError(source, where, f"{len(payload)} bytes; {encoding} stores none")
+        return None
+    if encoding == "replayed":  # ray_ids: each segment's first count
+        count = int(entry["segments"])
+        return _unsigned_payload(source, where, payload, np.dtype(stored), count)
+    if encoding == "replayed_delta":  # object_id: zigzag codes as LEB128, for the replay
+        codes = np.empty(length, np.int64)
+        if not varint_decode(np.frombuffer(payload, np.uint8), length, codes):
+            raise BadInputError(source, where, f"{len(payload)} bytes are not {length} codes")
+        return codes
     try:
         stored_dtype = np.dtype(stored)
     except TypeError:
@@ -87,6 +117,45 @@ def _decode_column(source: Path, entry: dict[str, Any], blob: bytes) -> Any:
     return raw.astype(target)
 
 
+def _unsigned_payload(source: Path, where: str, payload: bytes, stored_dtype: np.dtype[Any],
+                      count: int) -> np.ndarray:  # fmt: skip
+    """``count`` unsigned values, as int64 (the replay's input)."""
+    if len(payload) != count * stored_dtype.itemsize:
+        raise BadInputError(source, where, f"{len(payload)} bytes for {count} values")
+    values = np.frombuffer(payload, stored_dtype)
+    if stored_dtype.itemsize == 8 and count and int(values.max()) > np.iinfo(np.int64).max:
+        raise BadInputError(source, where, "value out of range")
+    return values.astype(np.int64)
+
+
+def _replay(source: Path, columns: dict[str, Any], values: dict[str, Any]) -> None:
+    """Fill ``values`` with the offsets, ray ids and object ids of a ``replayed`` stream."""
+    if columns["ray_offsets"]["encoding"] != "replayed" or (
+        columns["object_id"]["encoding"] != "replayed_delta"
+    ):
+        raise BadInputError(source, "column ray_ids", "replayed ray ids need replayed "
+                            "offsets and object ids")  # fmt: skip
+    steps = int(columns["generation"]["length"])
+    length = int(columns["ray_ids"]["length"])
+    codes = values["object_id"]
+    for name, expected in (("kernel", steps), ("object_id", steps), ("active", length),
+                           ("ray_offsets", steps + 1)):  # fmt: skip
+        if int(columns[name]["length"]) != expected or (
+            name != "ray_offsets" and values[name].shape[0] != expected
+        ):
+            raise BadInputError(source, f"column {name}", "length does not fit the steps")
+    offsets = np.empty(steps + 1, RAY_OFFSETS_DTYPE)
+    ids = np.empty(length, RAY_IDS_DTYPE)
+    object_id = np.empty(steps, STEP_COLUMN_DTYPES["object_id"])
+    bad = replay_steps(
+        values["generation"], values["kernel"], values["active"], values["ray_ids"], codes,
+        offsets, ids, object_id, False,
+    )  # fmt: skip
+    if bad >= 0:
+        raise BadInputError(source, "column ray_ids", f"step {bad}: does not replay")
+    values["ray_offsets"], values["ray_ids"], values["object_id"] = offsets, ids, object_id
+
+
 def _literal_part(source: Path, where: str, entry: dict[str, Any], payload: bytes,
                   stored_dtype: np.dtype[Any]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """(per-step source codes, literal ids) of a ``derived`` ray-id column."""
@@ -101,8 +170,11 @@ def _literal_part(source: Path, where: str, entry: dict[str, Any], payload: byte
     return sources, literal
 
 
-def _check_crc(source: Path, entry: dict[str, Any], values: np.ndarray) -> None:
-    if zlib.crc32(np.ascontiguousarray(values).tobytes()) != entry["crc32"]:
+def _check_crc(source: Path, entry: dict[str, Any], values: np.ndarray, version: int) -> None:
+    """Compare a column with its checksum (version 2: none for derived columns)."""
+    if entry["crc32"] is None and version >= 2 and entry["encoding"] in ("replayed", "kernel"):
+        return
+    if _checksum(values) != entry["crc32"]:
         raise BadInputError(source, f"column {entry['name']}", "checksum mismatch (corrupt file)")
 
 
@@ -129,9 +201,9 @@ def decode_stream(data: bytes, source: str | Path = "<bytes>") -> StreamSteps:
     magic, version, header_length = _PREAMBLE.unpack_from(data)
     if magic != STREAM_MAGIC:
         raise BadInputError(source, "magic", "not a streamray stream file")
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
         raise BadInputError(source, "format_version",
-                            f"version {version}; this reader reads {FORMAT_VERSION}")  # fmt: skip
+                            f"version {version}; this reader reads {_VERSIONS_TEXT}")  # fmt: skip
     start = _PREAMBLE.size
     try:
         header = json.loads(data[start : start + header_length].decode("utf-8"))
@@ -152,15 +224,26 @@ def decode_stream(data: bytes, source: str | Path = "<bytes>") -> StreamSteps:
                 raise BadInputError(source, f"column {entry['name']}", "file truncated")
             if entry["name"] in _DTYPES:
                 values[entry["name"]] = _decode_column(
-                    source, entry, data[position : position + size]
+                    source, entry, data[position : position + size], version
                 )
             position += size
     except (KeyError, TypeError, ValueError) as error:
         raise BadInputError(source, "header", f"bad column entry ({error})") from None
+    if columns["stage"]["encoding"] == "kernel":
+        kernel = values["kernel"].astype(np.intp)
+        if kernel.size and (kernel.min() < 0 or kernel.max() >= KERNEL_STAGE_CODES.shape[0]):
+            raise BadInputError(source, "column stage", "a kernel code has no stage")
+        values["stage"] = KERNEL_STAGE_CODES[kernel]
+    if columns["ray_ids"]["encoding"] == "replayed":
+        _replay(source, columns, values)
+    elif columns["ray_offsets"]["encoding"] == "replayed" or (
+        columns["object_id"]["encoding"] == "replayed_delta"
+    ):
+        raise BadInputError(source, "column ray_ids", "replayed columns need replayed ray ids")
     if columns["ray_ids"]["encoding"] == "derived":
         values["ray_ids"] = _rebuild(source, columns, values)
     for name in COLUMN_NAMES:
-        _check_crc(source, columns[name], values[name])
+        _check_crc(source, columns[name], values[name], version)
     try:
         steps = StreamSteps(stream_id, meta=meta, **values)
     except ValueError as error:
@@ -214,9 +297,9 @@ class WorkloadReader:
         if manifest["format"] != MANIFEST_FORMAT:
             raise BadInputError(path, "format", f"is {manifest['format']!r}, "
                                 f"expected {MANIFEST_FORMAT!r}")  # fmt: skip
-        if manifest["format_version"] != FORMAT_VERSION:
+        if manifest["format_version"] not in READABLE_VERSIONS:
             raise BadInputError(path, "format_version", f"version {manifest['format_version']}; "
-                                f"this reader reads {FORMAT_VERSION}")  # fmt: skip
+                                f"this reader reads {_VERSIONS_TEXT}")  # fmt: skip
         if manifest["complete"] is not True:
             raise BadInputError(path, "complete", "the workload was not finished writing")
         return manifest

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import sys
+import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from workload_strategies import chained_stream_steps, random_stream_steps, strea
 
 from scenes import load_scene
 from scenes.model import RenderSettings
+from streamray_des.errors import BadInputError
 from workloads.bvh import build_bvh
 from workloads.recorder import KERNEL_NAMES, RecordBuffer
 from workloads.stream import FLAG_SHADOW, I_FLAGS, RayStream
@@ -225,3 +228,194 @@ def test_conservation_random_rays_random_scene(seed: int, rays: int,
     steps = steps_from_records(0, recorder.records())
     assert steps.structure_errors() == []
     assert flow_errors(steps, bvh, [rays]) == []
+
+
+# --------------------------------------------------------------------------- replayed encoding
+
+
+def replayable() -> StreamSteps:
+    """A generation traced by the stream discipline, worked by hand. Traversal: the root's
+    box test of rays 0-3 keeps 1 and 3 (order 1 3 0 2); the near child's takes 1 3 and keeps
+    3 (order 3 1); a leaf: its triangle test takes 3; the far child's box test takes 3 1 and
+    keeps none. Shading over 0-3: shadow keeps none, miss keeps 0 1 2, light_hit takes 3
+    (keeps none), lambert_direct (material 0) takes 3."""
+    return StreamSteps(
+        stream_id=8,
+        generation=[0] * 8,
+        stage=[0, 0, 1, 0, 2, 2, 2, 2],
+        kernel=[0, 0, 1, 0, 2, 3, 4, 5],
+        object_id=[0, 1, 12, 2, -1, -1, -1, 0],
+        ray_offsets=[0, 4, 6, 7, 9, 13, 17, 18, 19],
+        ray_ids=[0, 1, 2, 3, 1, 3, 3, 3, 1, 0, 1, 2, 3, 0, 1, 2, 3, 3, 3],
+        active=[False, True, False, True, False, True, True, False, False,
+                False, False, False, False, True, True, True, False, False, True],
+    )  # fmt: skip
+
+
+def _header(data: bytes) -> dict[str, Any]:
+    return dict(json.loads(data[16 : 16 + int.from_bytes(data[12:16], "little")]))
+
+
+def test_replay_hand_worked() -> None:
+    from workloads.workload_format import _replay_plan
+
+    steps = replayable()
+    plan = _replay_plan(steps)
+    assert plan is not None
+    assert plan.segment_counts.tolist() == [4, 4]
+    # zigzag(object - prediction): root vs 0; near child vs parent 0 (+1); triangle vs the
+    # previous object (+11); far child vs its sibling 1 (+1); shadow, miss vs -1; light_hit
+    # vs miss's -1; lambert vs light_hit's -1 (+1)
+    assert plan.object_codes.tolist() == [0, 2, 22, 2, 0, 0, 0, 2]
+    data = encode_stream(steps)
+    encodings = {c["name"]: c["encoding"] for c in _header(data)["columns"]}
+    assert encodings == {"generation": "raw", "stage": "kernel", "kernel": "raw",
+                         "object_id": "replayed_delta", "ray_offsets": "replayed",
+                         "ray_ids": "replayed", "active": "bits"}  # fmt: skip
+    assert decode_stream(data).equals(steps)
+
+
+def test_replay_refuses_what_it_cannot_reproduce() -> None:
+    from workloads.workload_format import _replay_plan
+
+    assert _replay_plan(hand_made()) is None  # the far child's box test is missing
+    swapped = replayable()
+    swapped.ray_ids[4:6] = [3, 1]  # the near child's ids out of stream order
+    assert _replay_plan(swapped) is None
+    assert decode_stream(encode_stream(swapped)).equals(swapped)  # stored as version 1 does
+
+
+def test_version_1_files_still_read() -> None:
+    for steps in (replayable(), hand_made(), random_stream_steps(3)):
+        data = encode_stream(steps, version=1)
+        assert int.from_bytes(data[8:12], "little") == 1
+        encodings = {c["name"]: c["encoding"] for c in _header(data)["columns"]}
+        assert encodings["ray_ids"] == "derived" and encodings["stage"] == "raw"
+        assert decode_stream(data).equals(steps)
+
+
+def _split(data: bytes) -> tuple[dict[str, Any], list[bytes]]:
+    """(header, compressed column payloads) of a stream file."""
+    length = int.from_bytes(data[12:16], "little")
+    header = json.loads(data[16 : 16 + length])
+    blobs, position = [], 16 + length
+    for column in header["columns"]:
+        blobs.append(data[position : position + column["stored_bytes"]])
+        position += column["stored_bytes"]
+    return header, blobs
+
+
+def _join(data: bytes, header: dict[str, Any], blobs: list[bytes]) -> bytes:
+    text = json.dumps(header, separators=(",", ":")).encode()
+    return data[:12] + len(text).to_bytes(4, "little") + text + b"".join(blobs)
+
+
+def test_corrupt_replayed_stream_is_named() -> None:
+    """A mask that no longer replays to the stored id count (checksum kept consistent)."""
+    data = encode_stream(replayable())
+    header, blobs = _split(data)
+    names = [c["name"] for c in header["columns"]]
+    mask = replayable().active
+    mask[13] = False
+    column = header["columns"][names.index("active")]
+    blobs[names.index("active")] = zlib.compress(np.packbits(mask, bitorder="little").tobytes())
+    column["stored_bytes"] = len(blobs[names.index("active")])
+    column["crc32"] = zlib.crc32(mask.tobytes())
+    with pytest.raises(BadInputError, match="column ray_ids: step"):
+        decode_stream(_join(data, header, blobs))
+    codes = header["columns"][names.index("object_id")]
+    blobs[names.index("active")] = _split(data)[1][names.index("active")]
+    header["columns"][names.index("active")] = _split(data)[0]["columns"][names.index("active")]
+    blobs[names.index("object_id")] = zlib.compress(b"\x80")  # a code cut short
+    codes["stored_bytes"] = len(blobs[names.index("object_id")])
+    with pytest.raises(BadInputError, match="column object_id: 1 bytes are not 8 codes"):
+        decode_stream(_join(data, header, blobs))
+
+
+def _disciplined(seed: int, generations: int, rays: int) -> StreamSteps:
+    """A random stream made by the tracer's discipline (random masks, random leaves)."""
+    rng = np.random.default_rng(seed)
+    columns: dict[str, list[int]] = {k: [] for k in ("generation", "stage", "kernel", "object_id")}
+    ids: list[int] = []
+    active: list[bool] = []
+    offsets = [0]
+
+    def step(g: int, kernel: int, obj: int, taken: np.ndarray, mask: np.ndarray) -> None:
+        columns["generation"].append(g)
+        columns["stage"].append(0 if kernel == 0 else 1 if kernel == 1 else 2)
+        columns["kernel"].append(kernel)
+        columns["object_id"].append(obj)
+        ids.extend(int(i) for i in taken)
+        active.extend(bool(m) for m in mask)
+        offsets.append(len(ids))
+
+    n = rays
+    for g in range(generations):
+        order = np.arange(n, dtype=np.int32)
+        stack = [(0, n)]
+        node = 0
+        while stack and len(offsets) < 400:
+            begin, count = stack.pop()
+            mask = rng.random(count) < 0.6
+            step(g, 0, node, order[begin : begin + count].copy(), mask)
+            taken = order[begin : begin + count]
+            order[begin : begin + count] = np.concatenate([taken[mask], taken[~mask]])
+            node += int(rng.integers(1, 40))
+            kept = int(mask.sum())
+            if kept and rng.random() < 0.4:
+                for t in range(int(rng.integers(1, 4))):
+                    hits = rng.random(kept) < 0.3
+                    step(g, 1, 1000 + node + t, order[begin : begin + kept].copy(), hits)
+            elif kept:
+                stack += [(begin, kept), (begin, kept)]
+        if stack:  # cut short: the generation ends with its traversal
+            break
+        order = np.arange(n, dtype=np.int32)
+        begin, count = 0, n
+        for kernel in (2, 3, 4, 5, 6):
+            if count == 0:
+                break
+            mask = rng.random(count) < 0.5
+            step(g, kernel, -1 if kernel < 5 else int(rng.integers(0, 4)),
+                 order[begin : begin + count].copy(), mask)  # fmt: skip
+            taken = order[begin : begin + count]
+            order[begin : begin + count] = np.concatenate([taken[mask], taken[~mask]])
+            begin, count = begin + int(mask.sum()), count - int(mask.sum())
+        n = max(1, n // 2)
+    return StreamSteps(seed, **columns, ray_offsets=offsets, ray_ids=ids, active=active)  # type: ignore[arg-type]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 70))
+def test_disciplined_streams_replay_exactly(seed: int, generations: int, rays: int) -> None:
+    """Any stream the discipline makes is stored by replay and decodes identically."""
+    steps = _disciplined(seed, generations, rays)
+    data = encode_stream(steps)
+    encodings = {c["name"]: c["encoding"] for c in _header(data)["columns"]}
+    assert encodings["ray_ids"] == "replayed"
+    assert decode_stream(data).equals(steps)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 2**63 - 1), max_size=50))
+def test_varint_round_trip(values: list[int]) -> None:
+    from workloads.workload_format import varint_decode, varint_encode
+
+    array = np.asarray(values, np.int64)
+    data = varint_encode(array)
+    out = np.empty(len(values), np.int64)
+    assert varint_decode(data, len(values), out) and out.tolist() == values
+    assert data.shape[0] == sum(max(1, (v.bit_length() + 6) // 7) for v in values)
+    if values:
+        assert not varint_decode(data[:-1], len(values), out)
+
+
+def test_traced_pass_is_stored_by_replay() -> None:
+    tracer = cornell_tracer()
+    steps = steps_from_pass(3, tracer.trace_pass(Tile(8, 8, 16, 16), 1, record=True), 3)
+    data = encode_stream(steps)
+    encodings = {c["name"]: c["encoding"] for c in _header(data)["columns"]}
+    assert encodings["ray_ids"] == "replayed" and encodings["ray_offsets"] == "replayed"
+    assert decode_stream(data).equals(steps)
+    old = encode_stream(steps, version=1)
+    assert decode_stream(old).equals(steps) and len(data) < len(old)

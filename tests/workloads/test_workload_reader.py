@@ -121,9 +121,9 @@ def test_manifest_missing_key(workload: Path) -> None:
 def test_wrong_version_stream_file(workload: Path) -> None:
     path = WorkloadReader(workload).stream_path(3)
     data = bytearray(path.read_bytes())
-    data[8:12] = (2).to_bytes(4, "little")
+    data[8:12] = (99).to_bytes(4, "little")
     path.write_bytes(bytes(data))
-    with pytest.raises(BadInputError, match=r"stream_000003.srw: format_version: version 2"):
+    with pytest.raises(BadInputError, match=r"stream_000003.srw: format_version: version 99"):
         read_stream_file(path)
 
 
