@@ -37,6 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from components.fast_pricing import TAKE_RESULTS, StepGathers
 from components.messages import AddressToAfu, LaneResult
 from components.ray_buffer import (
     ArbitratedBlock,
@@ -381,10 +382,39 @@ class AddressFetchUnit(AfuLogic, ArbitratedBlock):
 
 
 class FastAfu(AfuLogic):
-    """The AFU's logic for the fast path (hooks from a `FastEngine`)."""
+    """The AFU's logic for the fast path (hooks from a `FastEngine`).
+
+    With a `components.fast_pricing.GroupPricer` attached (`pricer`), it also takes a whole
+    step's gathers as one `StepGathers` and has the pricer book them (the system's fast path);
+    without one it is the message path alone.
+    """
+
+    pricer: Any = None
 
     def __init__(self, config: AfuConfig) -> None:
         self._init_logic(config)
+
+    def key_of(self, msg: Any) -> Any:
+        if type(msg) is StepGathers:
+            return (msg.step, -1, -1, 0, 0)
+        return super().key_of(msg)
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        if self.pricer is None:
+            super().handle(batch)
+            return
+        now = self.now_cycle()
+        for pair in batch:
+            msg = pair[1]
+            if type(msg) is StepGathers:
+                self.pricer.gathers(msg, now)
+                continue
+            if msg is TAKE_RESULTS:
+                self.pricer.take_results(now)
+                continue
+            # results on their way arrive before a fill (and after a swap) in this cycle
+            self.pricer.take_results(now - 1 if type(msg) is ActiveBuffer else now)
+            super().handle([pair])
 
 
 def agu_group_cycles(slots: list[int], config: AfuConfig, ready: int = 0) -> list[int]:

@@ -38,6 +38,7 @@ from simpy.events import Event
 
 from components.afu import ActiveBuffer, AfuRequest
 from components.dram import DramClocks, DramConfig, DramRequest, DramResponse, make_engine
+from components.fast_pricing import CAUSE_NAMES, StepGathers
 from components.filter_accelerator import (
     ADDRESS_KINDS,
     LANE_OP_KINDS,
@@ -62,6 +63,8 @@ from workloads.ray_layout import KERNEL_RAY_ACCESS, AddressMap, field_bytes
 from workloads.recorder import KERNEL_NAMES as KERNELS
 
 NEVER = 1 << 62
+#: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
+LANE_RESULT_BYTES = 16
 
 
 @dataclass(frozen=True)
@@ -104,10 +107,18 @@ class StepJob:
     operand_bytes: int
     scene_address: int = 0
     scene_bytes: int = 0
+    #: ray_ids as an int64 array (fast path; made from ray_ids when not given)
+    slots: Any = field(default=None, compare=False, repr=False)
 
     @property
     def n_active(self) -> int:
         return sum(self.mask)
+
+    def slot_array(self) -> Any:
+        """`ray_ids` as an int64 numpy array."""
+        if self.slots is None:
+            object.__setattr__(self, "slots", np.asarray(self.ray_ids, dtype=np.int64))
+        return self.slots
 
 
 @dataclass(frozen=True)
@@ -177,6 +188,7 @@ def stream_job(steps: Any, address_map: AddressMap, step_base: int) -> StreamJob
                 operand_bytes=read_bytes[name],
                 scene_address=int(max(0, addresses[index])),
                 scene_bytes=int(sizes[index]),
+                slots=ids[lo:hi],
             )
         )
     working_set = int(ids.max()) + 1 if ids.size else 0
@@ -546,10 +558,17 @@ class FastCompute:
         self.group = 0
         self.t = 0
         self.ends: list[int] = []
-        #: (step, group) -> {lane: (arrival cycle, operand)}, recorded when the route is booked
-        self.operands: dict[tuple[int, int], dict[int, tuple[int, Any]]] = {}
+        #: (step, group) -> [operands arrived, latest arrival, lowest lane arriving then, its
+        #: cause], recorded when the memory side books the routes (ahead of the arrivals)
+        self.operands: dict[tuple[int, int], list[Any]] = {}
         self.waiting: tuple[int, int, int] | None = None  # (step, group, elements) incomplete
-        self.ray_ids: dict[tuple[int, int, int], int] = {}
+        #: (step, group) -> lanes whose ray ids the group's operands brought (results use them)
+        self.recorded: dict[tuple[int, int], int] = {}
+        #: step -> its slots in stream order and bytes per operand (told by the AFU)
+        self.step_slots: dict[int, Any] = {}
+        self.operand_bytes: dict[int, int] = {}
+        self.pricer: Any = None  # the memory side's `GroupPricer` (set when it is built)
+        self.masks: list[tuple[bool, ...]] = []  # every partitioned group's verdicts
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
         self.request_start = 0
@@ -587,17 +606,53 @@ class FastCompute:
         return (2,)
 
     def operand(self, cycle: int, operand: TimedLaneOperand) -> None:
-        """Lane `operand.lane`'s operand arrives at `cycle` (told when the interconnect books
-        its route, ahead of `cycle`: no event per operand). Wakes kernel control at the last
-        arrival of the group it waits for."""
+        """Lane `operand.lane`'s operand arrives at `cycle` (a message-path element, e.g. a
+        capacity miss; told when the interconnect books its route). Wakes kernel control at
+        the last arrival of the group it waits for."""
         self.lane_counts["operands_received"][operand.lane] += 1
         key = (operand.step, operand.group)
-        got = self.operands.setdefault(key, {})
-        got[operand.lane] = (cycle, operand)
+        record = self.operands.get(key)
+        if record is None:
+            record = self.operands[key] = [0, -1, 0, ""]
+        record[0] += 1
+        if cycle > record[1] or (cycle == record[1] and operand.lane < record[2]):
+            record[1], record[2], record[3] = cycle, operand.lane, operand.cause
+        self._check_waiting(key, record)
+
+    def eager_operands(self, step: int, records: list[list[int]]) -> None:
+        """Group g of `step` has ``records[g]`` = [arrived, latest arrival, lowest lane then,
+        cause code] from the pricer (elements left to the message path come later)."""
+        operands = self.operands
+        names = CAUSE_NAMES
+        for group, (count, latest, lane, cause) in enumerate(records):
+            if count:
+                operands[(step, group)] = [count, latest, lane, names[cause]]
         waiting = self.waiting
-        if waiting is not None and waiting[:2] == key and len(got) >= waiting[2]:
+        if waiting is not None and waiting[0] == step:
+            self._check_waiting(waiting[:2], operands.get(waiting[:2]))
+
+    def _merge_record(self, key: tuple[int, int], new: list[int]) -> None:
+        """Fold a priced record (cause as a code) into the group's."""
+        if not new[0]:
+            return
+        record = self.operands.get(key)
+        if record is None:
+            record = self.operands[key] = [0, -1, 0, ""]
+        record[0] += new[0]
+        if new[1] > record[1] or (new[1] == record[1] and new[2] < record[2]):
+            record[1], record[2], record[3] = new[1], new[2], CAUSE_NAMES[new[3]]
+        self._check_waiting(key, record)
+
+    def _check_waiting(self, key: tuple[int, int], record: list[Any] | None) -> None:
+        waiting = self.waiting
+        if (
+            record is not None
+            and waiting is not None
+            and waiting[:2] == key
+            and record[0] >= waiting[2]
+        ):
             self.waiting = None
-            self._tick(max(arrival for arrival, _op in got.values()))
+            self._tick(record[1])
 
     def _account(self, cause: str, length: int) -> None:
         if length:
@@ -621,6 +676,9 @@ class FastCompute:
         request = self.queue.popleft()
         self.request = request
         self.request_start = now
+        for old in [step for step in self.step_slots if step < request.step - 1]:
+            del self.step_slots[old]
+            self.operand_bytes.pop(old, None)
         self.plans = plan_request(request, self.microcode[request.kernel], self.params)
         self.phase = self.group = 0
         self.ends = []
@@ -670,29 +728,26 @@ class FastCompute:
 
     def _operands_ready(self, issue: Any, now: int) -> bool:
         """Whether every operand of `issue` has arrived by `now` (else: arrange a wake-up)."""
-        got = self.operands.get((issue.step, issue.group))
-        if got is None or len(got) < issue.elements:
+        record = self.operands.get((issue.step, issue.group))
+        if record is None or record[0] < issue.elements:
             self.waiting = (issue.step, issue.group, issue.elements)
             return False
-        latest = max(arrival for arrival, _op in got.values())
-        if latest > now:
-            self._tick(latest)
+        if record[1] > now:
+            self._tick(record[1])
             return False
         return True
 
     def _start_group(self, issue: Any, begin: int) -> None:
         if issue.needs_operands:
-            got = self.operands.pop((issue.step, issue.group))
+            key = (issue.step, issue.group)
             # the last arrival names the cause (same-cycle arrivals: the lowest lane's)
-            latest = max(arrival for arrival, _op in got.values())
-            operand = got[min(lane for lane, (arrival, _op) in got.items() if arrival == latest)][1]
-            cause = operand.cause or self.params.accelerator.operand_wait_cause
+            record = self.operands.pop(key)
+            cause = record[3] or self.params.accelerator.operand_wait_cause
             stall = begin - self.t
             if stall:
                 self._account(cause, stall)
                 self.counts["operand_stall_cycles"] += stall
-            for lane, (_cycle, op) in got.items():
-                self.ray_ids[(issue.step, issue.group, lane)] = op.ray_id
+            self.recorded[key] = issue.elements
         self.counts["groups_issued"] += 1
         self.counts["microcode_reads"] += issue.initiation_interval
         work = issue.initiation_interval - issue.partition_slots
@@ -708,49 +763,62 @@ class FastCompute:
         if issue.mask:
             self.rf_by_size["rf_reads"][elements] += self.record_words
             self.rf_by_size["rf_writes"][elements] += self.record_words
-            active, inactive = self.lane_counts["moves_active"], self.lane_counts["moves_inactive"]
-            for lane, verdict in enumerate(issue.mask):
-                if verdict:
-                    active[lane] += 1
-                else:
-                    inactive[lane] += 1
+            self.masks.append(issue.mask)
         if issue.address_group >= 0 and issue.address_elements:
             n = issue.address_elements
             for kind, count in issue.ops:
                 if kind in ADDRESS_KINDS:
                     ops[kind][n] += count
-            sent = self.lane_counts["addresses_sent"]
-            for lane in range(n):
-                for access, offset in enumerate(issue.address_offsets):
-                    sent[lane] += 1
-                    self.emit(
-                        "lane_out",
-                        begin + offset,
-                        AddressToAfu(
-                            issue.step,
-                            issue.phase,
-                            issue.address_group,
-                            lane,
-                            access,
-                            issue.address_kinds[access],
-                        ),
-                    )
+            self._address_issue = issue
+            record = self.pricer.addresses(
+                issue.step, issue.address_group, n, issue.address_offsets, begin
+            )
+            self._merge_record((issue.step, issue.address_group), record)
         end = begin + max(issue.latency_cycles, issue.initiation_interval)
         self.ends.append(end)
         if issue.mask:
-            results = self.lane_counts["results_sent"]
-            lanes = self.lanes
-            for lane in range(elements):
-                ray_id = self.ray_ids.pop(
-                    (issue.step, issue.group, lane), issue.group * lanes + lane
-                )
-                results[lane] += 1
+            self._result_issue = issue
+            self.pricer.results(issue.step, issue.group, self._group_ray_ids(issue), end)
+        self.t = begin + issue.initiation_interval
+
+    def send_addresses(
+        self, step: int, group: int, elements: int, offsets: tuple[int, ...], begin: int
+    ) -> None:
+        """The message path: one `AddressToAfu` per lane and access, at ``begin + offset``."""
+        issue = self._address_issue
+        sent = self.lane_counts["addresses_sent"]
+        for lane in range(elements):
+            for access, offset in enumerate(offsets):
+                sent[lane] += 1
                 self.emit(
                     "lane_out",
-                    end,
-                    LaneResult(issue.step, issue.group, lane, ray_id, issue.mask[lane]),
+                    begin + offset,
+                    AddressToAfu(
+                        step, issue.phase, group, lane, access, issue.address_kinds[access]
+                    ),
                 )
-        self.t = begin + issue.initiation_interval
+
+    def send_results(self, step: int, group: int, ray_ids: Any, sent: int) -> None:
+        """The message path: one `LaneResult` per lane, at `sent`."""
+        results = self.lane_counts["results_sent"]
+        mask = self._result_issue.mask
+        for lane, ray_id in enumerate(ray_ids.tolist()):
+            results[lane] += 1
+            self.emit("lane_out", sent, LaneResult(step, group, lane, ray_id, mask[lane]))
+
+    def _group_ray_ids(self, issue: Any) -> Any:
+        """The ray ids of `issue`'s lanes: those its operands brought (the gather's slots),
+        else ``group * N + lane`` (as the lanes, which hold no operand then)."""
+        elements, group = issue.elements, issue.group
+        known = self.recorded.pop((issue.step, group), 0)
+        slots = self.step_slots.get(issue.step)
+        start = group * self.lanes
+        if known >= elements and slots is not None and start + elements <= len(slots):
+            return slots[start : start + elements]
+        ids = np.arange(start, start + elements, dtype=np.int64)
+        if slots is not None and known:
+            ids[:known] = slots[start : start + known]
+        return ids
 
     def _finish(self, now: int) -> None:
         request = self.request
@@ -770,6 +838,21 @@ class FastCompute:
             suffix = np.cumsum(np.asarray(by_size[::-1]))[::-1]  # suffix[e] = sum sizes >= e
             out[name] = [int(suffix[lane + 1]) for lane in range(lanes)]
         out.update(self.lane_counts)
+        moves = np.zeros((2, lanes), dtype=np.int64)
+        for mask in self.masks:
+            verdicts = np.asarray(mask, dtype=bool)
+            moves[0, : len(verdicts)] += verdicts
+            moves[1, : len(verdicts)] += ~verdicts
+        pricer = self.pricer
+        for name, extra in (
+            ("moves_active", moves[0]),
+            ("moves_inactive", moves[1]),
+            ("operands_received", pricer.lane_operands if pricer is not None else None),
+            ("results_sent", pricer.lane_results if pricer is not None else None),
+            ("addresses_sent", pricer.lane_addresses if pricer is not None else None),
+        ):
+            if extra is not None:
+                out[name] = [int(a + b) for a, b in zip(out[name], extra.tolist(), strict=True)]
         return out
 
 
@@ -873,8 +956,18 @@ class FastStreamControl:
                         )
                     self.sent_at = now
                     self.emit("kernel", now, kernel_request(step))
-                    for gather in gather_requests(step, active, self.simd_width, self._tags):
-                        self.emit("afu", now, gather)
+                    if step.ray_ids:  # one message for the step's gathers (one per group)
+                        self.emit(
+                            "afu",
+                            now,
+                            StepGathers(
+                                step.step,
+                                step.slot_array(),
+                                active,
+                                step.operand_bytes,
+                                self.simd_width,
+                            ),
+                        )
                     self.state = "kernel"
                     return
                 self.state = "swap"

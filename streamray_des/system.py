@@ -31,6 +31,7 @@ import pandas as pd
 
 from components.afu import AddressFetchUnit, AfuConfig, FastAfu
 from components.dram import Dram, DramConfig
+from components.fast_pricing import GroupPricer
 from components.filter_accelerator import FilterEngine
 from components.interconnect import FastInterconnect, Interconnect, InterconnectConfig
 from components.kernel_control import ComputeParams, KernelControl, MicroCodeStore
@@ -41,6 +42,7 @@ from streamray_des.block import Block, Simulation
 from streamray_des.config import ArchConfig
 from streamray_des.replay import (
     BURST_CAPACITY,
+    LANE_RESULT_BYTES,
     LINKS,
     ControlLog,
     FastCompute,
@@ -287,6 +289,7 @@ def run_fast(
     rows: list[tuple[str, float, str, str]] = []
     cores = []
     for core, parts in enumerate(built):
+        parts["kernel_control"].pricer.merge_counts()
         prefix = _prefix(configs.cores, core)
         control: FastStreamControl = parts["stream_control"]
         compute: FastCompute = parts["kernel_control"]
@@ -352,6 +355,7 @@ def _fast_core(
         FastStreamControl(core, queue, lanes, configs.ray_buffer.record_bytes), "stream_control"
     )
     compute = add(FastCompute(configs.compute, microcode), "kernel_control")
+    GroupPricer(afu, ray_buffer, interconnect, compute, LANE_RESULT_BYTES)
 
     def route(src: str, port: str, dst: Any, latency: int) -> None:
         engine.route(names[src], port, dst, latency)

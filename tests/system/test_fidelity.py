@@ -25,14 +25,28 @@ def both(scene: str, *overrides: str) -> tuple:
     )
 
 
+#: Stall cycles by cause may differ by this fraction of the run's cycles: the fast path books
+#: a gather's whole chain when the AFU accepts it, so a mux slot two transfers want goes to the
+#: one booked first rather than the one ready first (components.fast_pricing; SYSTEM.md).
+STALL_TOLERANCE = 0.01
+
+
 def assert_agree(fast, detailed) -> None:
     assert abs(fast.cycles - detailed.cycles) <= 0.02 * detailed.cycles
     assert fast.op_counts == detailed.op_counts
     assert fast.busy_cycles == detailed.busy_cycles
 
 
+def assert_stalls_agree(fast, detailed) -> None:
+    assert fast.stall_cycles.keys() == detailed.stall_cycles.keys()
+    for cause, cycles in detailed.stall_cycles.items():
+        assert abs(fast.stall_cycles[cause] - cycles) <= STALL_TOLERANCE * detailed.cycles, cause
+
+
 def test_fast_and_detailed_agree_on_a_small_case() -> None:
-    assert_agree(*both("cornell", "simd_width=8"))
+    fast, detailed = both("cornell", "simd_width=8")
+    assert_agree(fast, detailed)
+    assert_stalls_agree(fast, detailed)
 
 
 SUITE = list(
@@ -54,7 +68,10 @@ def test_fast_and_detailed_agree_on_the_suite(
         scene, f"simd_width={simd}", f"interconnect={interconnect}", f"integer_units={placement}"
     )
     assert_agree(fast, detailed)
-    assert fast.stall_cycles == detailed.stall_cycles
+    assert_stalls_agree(fast, detailed)
+    if interconnect == "simple":  # bank copies: the message path, exactly detailed's order
+        assert fast.cycles == detailed.cycles
+        assert fast.stall_cycles == detailed.stall_cycles
 
 
 @pytest.mark.slow
@@ -67,3 +84,33 @@ def test_fast_and_detailed_agree_on_a_multicore_machine() -> None:
     assert {core for _stream, core, _cycle in runs[0].handed} == {0, 1, 2}
     fast, detailed = (summarize(r, scene="cornell", streams_total=len(jobs)) for r in runs)
     assert_agree(fast, detailed)
+    assert_stalls_agree(fast, detailed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("simd", "buffer_kb", "placement"),
+    [(8, 4, "ray_engine"), (12, 4, "filter_engine"), (16, 2, "ray_engine")],
+)
+def test_fast_and_detailed_agree_with_capacity_misses(
+    simd: int, buffer_kb: int, placement: str
+) -> None:
+    """A buffer far smaller than the stream: most accesses miss to DRAM (the message path)."""
+    config = load_config(
+        overrides=[
+            "cores=1",
+            "stream_size=16x16",
+            f"simd_width={simd}",
+            f"buffer_kb={buffer_kb}",
+            f"integer_units={placement}",
+        ]
+    )
+    jobs = tiny_jobs("cornell", 16)
+    fast, detailed = (
+        summarize(run_machine(config, jobs, mode), scene="cornell", streams_total=len(jobs))
+        for mode in ("fast", "detailed")
+    )
+    assert detailed.buffer_hit_rate < 0.5
+    assert fast.buffer_hit_rate == detailed.buffer_hit_rate
+    assert_agree(fast, detailed)
+    assert_stalls_agree(fast, detailed)

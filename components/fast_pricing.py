@@ -1,0 +1,747 @@
+"""Fast path: a SIMD group's gathers and scatters priced in one call on per-resource arrays.
+
+The detailed blocks move one message per element: AGU -> bank port -> mux route -> lane, and
+lane -> mux route -> AGU -> bank port for a result. Every hop books its resource with the
+blocks' own rules (`AguSchedule.reserve`: busy-until; `BankSchedule.reserve`: busy-until,
+FCFS; `MuxCalendar.take`: the first free slot at or after the cycle the transfer is ready).
+Here the whole chain of an element is booked at once, when its first hop is booked (the AFU
+accepting a gather, a lane issuing its result or address), on numpy arrays the fast path's
+logics share (`ArrayAguSchedule`, `ArrayBankSchedule`, `ArrayMuxCalendar`), by the numba
+functions below, with the link latencies of `streamray_des.replay.LINKS` (every memory-side
+link is one cycle).
+
+Exactness: bank ``b``'s requests all come from AGU ``b mod N`` (ray-engine placement, no bank
+copies), which issues them one at a time in order, so booking the port when the AGU books
+the address gives the same port cycles as booking it when the request arrives. A mux slot
+is the first free one, and the chain books it before transfers that are ready earlier but are
+booked later (a result of an earlier group, a broadcast): those then take the next free slot
+instead of it. That, and bank copies (``simple``) and lane-sent addresses (``filter_engine``)
+whose order at a port may differ, are where the fast path's cycles can differ from detailed
+(`tests/system/test_fidelity.py` bounds it). A capacity miss is left to the message path
+(the AFU sends its `BankRequest` at the cycle the AGU has it ready): the DRAM's timing
+is the DRAM block's.
+
+Counts (AFU, ray buffer, interconnect energy activities) are those the message path would
+have counted for the same elements; `COUNT_NAMES` gives each block's names.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from components.ray_buffer import home_lane_of_bank
+
+NEVER = 1 << 62
+#: The AFU's wake-up item: take the results that have reached it (`GroupPricer.take_results`).
+TAKE_RESULTS = "take_results"
+#: Slots per mux kept in the ring (a booking this far ahead of the oldest live one overflows).
+RING_SLOTS = 1 << 16
+
+# indices into the shared count array
+A_COMPUTED, A_RECEIVED, A_BANK_REQUESTS = 0, 1, 2
+R_HITS, R_BANK_ACCESSES, R_COPIES, R_CONFLICT = 3, 4, 5, 6
+I_MUX, I_CONFLICT, I_OPERANDS, I_RESULTS, I_ADDRESSES, I_MULTI_HOP = 7, 8, 9, 10, 11, 12
+OVERFLOW = 13
+COUNT_SLOTS = 14
+#: (block, counter, index) of every count the functions keep.
+COUNT_NAMES: tuple[tuple[str, str, int], ...] = (
+    ("afu", "address_computations", A_COMPUTED),
+    ("afu", "addresses_received", A_RECEIVED),
+    ("afu", "bank_requests", A_BANK_REQUESTS),
+    ("ray_buffer", "hits", R_HITS),
+    ("ray_buffer", "bank_accesses", R_BANK_ACCESSES),
+    ("ray_buffer", "bank_copies", R_COPIES),
+    ("ray_buffer", "conflict_wait_cycles", R_CONFLICT),
+    ("interconnect", "mux_transfers", I_MUX),
+    ("interconnect", "conflict_wait_cycles", I_CONFLICT),
+    ("interconnect", "operands", I_OPERANDS),
+    ("interconnect", "results", I_RESULTS),
+    ("interconnect", "addresses", I_ADDRESSES),
+    ("interconnect", "multi_hop_transfers", I_MULTI_HOP),
+)
+#: Operand causes by code (`components.interconnect.operand_cause`'s values).
+CAUSE_NONE, CAUSE_DRAM, CAUSE_BANK, CAUSE_MUX = 0, 1, 2, 3
+CAUSE_NAMES = ("", "dram_wait", "bank_conflict", "interconnect_conflict")
+
+
+# =============================================================================== rules
+@njit(cache=True)
+def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
+    """`MuxCalendar.take` on a ring: book the first free slot of `lane` at or after `ready`.
+
+    ``booked[lane, c % W]`` holds ``c`` when slot ``c`` is booked; an entry holding a later
+    cycle means the ring is too short for the bookings' span (counted in ``OVERFLOW``).
+    """
+    mask = booked.shape[1] - 1
+    cycle = ready
+    while True:
+        held = booked[lane, cycle & mask]
+        if held == cycle:
+            cycle += 1
+            continue
+        if held > cycle:
+            counts[OVERFLOW] += 1
+        booked[lane, cycle & mask] = cycle
+        return cycle
+
+
+@njit(cache=True)
+def book_route(
+    booked: Any, counts: Any, routes: Any, lengths: Any, src: int, lane: int, ready: int, delay: int
+) -> tuple[int, int]:
+    """`InterconnectLogic._book` of route ``routes[src, lane]`` from `ready`: (arrival, waits)."""
+    length = lengths[src, lane]
+    waited = 0
+    for hop in range(length):
+        slot = take_slot(booked, counts, routes[src, lane, hop], ready)
+        waited += slot - ready
+        ready = slot + delay
+    counts[I_MUX] += length
+    counts[I_CONFLICT] += waited
+    if length > 1:
+        counts[I_MULTI_HOP] += 1
+    return ready, waited
+
+
+@njit(cache=True)
+def reserve_bank(
+    bank_free: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
+) -> tuple[int, int]:
+    """`BankSchedule.reserve` plus the buffer's access counts: (end cycle, waited cycles)."""
+    start = max(ready, bank_free[buffer, bank])
+    end = start + occupancy
+    bank_free[buffer, bank] = end
+    counts[R_BANK_ACCESSES] += 1
+    counts[R_CONFLICT] += start - ready
+    return end, start - ready
+
+
+@njit(cache=True)
+def reserve_agu(agu_free: Any, agu: int, ready: int, cycles: int) -> int:
+    """`AguSchedule.reserve`: the cycle the address is ready (its end)."""
+    start = max(ready, agu_free[agu])
+    agu_free[agu] = start + cycles
+    return start + cycles
+
+
+@njit(cache=True)
+def _cause(bank_wait: int, mux_wait: int) -> int:
+    """`operand_cause` without a DRAM wait (resident elements)."""
+    if bank_wait <= 0 and mux_wait <= 0:
+        return CAUSE_NONE
+    if bank_wait >= mux_wait:
+        return CAUSE_BANK
+    return CAUSE_MUX
+
+
+@njit(cache=True)
+def _read_chain(
+    bank_free: Any,
+    booked: Any,
+    counts: Any,
+    routes: Any,
+    lengths: Any,
+    slot: int,
+    lane: int,
+    at_buffer: int,
+    buffer: int,
+    occupancy: int,
+    banks: int,
+    lanes: int,
+    simple: bool,
+    delay: int,
+) -> tuple[int, int]:
+    """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause)."""
+    bank = slot % banks
+    counts[R_HITS] += 1
+    end, wait = reserve_bank(bank_free, counts, buffer, bank, at_buffer, occupancy)
+    source = bank
+    if simple and bank % lanes != lane:  # copy into the lane's own bank, read it there
+        counts[R_COPIES] += 1
+        end, more = reserve_bank(bank_free, counts, buffer, lane, end, occupancy)
+        wait += more
+        end, more = reserve_bank(bank_free, counts, buffer, lane, end, occupancy)
+        wait += more
+        source = lane
+    arrival, mux_wait = book_route(booked, counts, routes, lengths, source, lane, end + 1, delay)
+    counts[I_OPERANDS] += 1
+    return arrival + 1, _cause(wait, mux_wait)
+
+
+@njit(cache=True)
+def _note(record: Any, arrival: int, lane: int, cause: int) -> None:
+    """Fold one lane's arrival into a group record [count, latest, lowest lane there, cause]."""
+    record[0] += 1
+    if arrival > record[1] or (arrival == record[1] and lane < record[2]):
+        record[1] = arrival
+        record[2] = lane
+        record[3] = cause
+
+
+@njit(cache=True)
+def price_gathers(
+    agu_free: Any,
+    bank_free: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    routes: Any,
+    lengths: Any,
+    slots: Any,
+    now: int,
+    buffer: int,
+    occupancy: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    simple: bool,
+    delay: int,
+    agu_cycles: int,
+    records: Any,
+    miss_ready: Any,
+) -> None:
+    """A step's gathers accepted by the AFU at `now` (ray-engine placement), element by element
+    in (group, lane) order: AGU of the slot's bank, bank port, route to the lane.
+
+    records[g] = [arrived, latest arrival at the lane, its lowest lane, cause code] per group;
+    miss_ready[i] = the cycle a missing element's address is ready (-1: resident).
+    """
+    for i in range(slots.shape[0]):
+        slot = slots[i]
+        lane = i % lanes
+        ready = reserve_agu(agu_free, (slot % banks) % lanes, now, agu_cycles)
+        counts[A_COMPUTED] += 1
+        counts[A_BANK_REQUESTS] += 1
+        if slot >= resident:
+            miss_ready[i] = ready
+            continue
+        miss_ready[i] = -1
+        arrival, cause = _read_chain(
+            bank_free, booked, counts, routes, lengths, slot, lane, ready + 1,
+            buffer, occupancy, banks, lanes, simple, delay,
+        )  # fmt: skip
+        lane_operands[lane] += 1
+        _note(records[i // lanes], arrival, lane, cause)
+
+
+@njit(cache=True)
+def price_addresses(
+    agu_free: Any,
+    bank_free: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    lane_addresses: Any,
+    routes: Any,
+    lengths: Any,
+    order_lane: Any,
+    order_access: Any,
+    order_offset: Any,
+    slots: Any,
+    begin: int,
+    buffer: int,
+    occupancy: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    simple: bool,
+    delay: int,
+    agu_cycles: int,
+    record: Any,
+    miss_ready: Any,
+) -> None:
+    """A filter-lane group's addresses (filter-engine placement), sent at ``begin + offset``:
+    one slot of the lane's mux, the lane's AGU; access 0 of an element of the announced
+    gather (`slots`, empty when none) starts its read (as `AfuLogic._address`).
+
+    The (lane, access, offset) triples come in the order the interconnect books them
+    (send cycle, then lane, then access). record: the group's [arrived, latest, lane, cause];
+    miss_ready[lane]: as in `price_gathers`.
+    """
+    for k in range(order_lane.shape[0]):
+        lane = order_lane[k]
+        access = order_access[k]
+        lane_addresses[lane] += 1
+        counts[I_ADDRESSES] += 1
+        at_afu = take_slot(booked, counts, lane, begin + order_offset[k] + 1)
+        wait = at_afu - (begin + order_offset[k] + 1)
+        counts[I_MUX] += 1
+        counts[I_CONFLICT] += wait
+        ready = reserve_agu(agu_free, lane, at_afu + delay + 1, agu_cycles)
+        counts[A_RECEIVED] += 1
+        if access != 0 or lane >= slots.shape[0]:
+            continue  # another field block, or no announced element: the AGU cycle only
+        counts[A_BANK_REQUESTS] += 1
+        slot = slots[lane]
+        if slot >= resident:
+            miss_ready[lane] = ready
+            continue
+        arrival, cause = _read_chain(
+            bank_free, booked, counts, routes, lengths, slot, lane, ready + 1,
+            buffer, occupancy, banks, lanes, simple, delay,
+        )  # fmt: skip
+        lane_operands[lane] += 1
+        _note(record, arrival, lane, cause)
+
+
+@njit(cache=True)
+def route_results(
+    booked: Any,
+    counts: Any,
+    lane_results: Any,
+    routes: Any,
+    lengths: Any,
+    ray_ids: Any,
+    step: int,
+    group: int,
+    sent: int,
+    banks: int,
+    delay: int,
+    pending: Any,
+    count: int,
+) -> int:
+    """A group's results sent by lanes 0.. at `sent`: each books its route to the bank's side
+    now and waits in `pending` (rows [cycle it reaches the AFU, slot, lane, step, group]) from
+    row `count` for its AGU. Returns the new row count."""
+    for lane in range(ray_ids.shape[0]):
+        slot = ray_ids[lane]
+        lane_results[lane] += 1
+        counts[I_RESULTS] += 1
+        arrival, _wait = book_route(
+            booked, counts, routes, lengths, slot % banks, lane, sent + 1, delay
+        )
+        pending[count, 0] = arrival + 1
+        pending[count, 1] = slot
+        pending[count, 2] = lane
+        pending[count, 3] = step
+        pending[count, 4] = group
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def write_results(
+    agu_free: Any,
+    bank_free: Any,
+    counts: Any,
+    pending: Any,
+    count: int,
+    until: int,
+    buffer: int,
+    occupancy: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    simple: bool,
+    agu_cycles: int,
+    computed: bool,
+    misses: Any,
+) -> tuple[int, int]:
+    """The AFU takes the pending results that reached it by `until`, in (arrival, sending)
+    order (its arbitration order): the AGU (the lane's own under ``simple``, else the bank's
+    home), then the write into `buffer` (through the lane's own bank under ``simple`` when the
+    slot's bank is another's). Capacity misses go to `misses` as rows [AGU ready, slot, lane,
+    step, group]. Returns (rows still pending, misses)."""
+    chosen = np.flatnonzero(pending[:count, 0] <= until)
+    taken = chosen.shape[0]
+    missed = 0
+    order = np.argsort(pending[chosen, 0], kind="mergesort")  # by arrival, then sending
+    for k in range(taken):
+        row = chosen[order[k]]
+        arrived, slot, lane = pending[row, 0], pending[row, 1], pending[row, 2]
+        pending[row, 0] = NEVER
+        bank = slot % banks
+        agu = lane if simple else bank % lanes
+        ready = reserve_agu(agu_free, agu, arrived, agu_cycles)
+        counts[A_COMPUTED if computed else A_RECEIVED] += 1
+        counts[A_BANK_REQUESTS] += 1
+        if slot >= resident:
+            misses[missed, 0] = ready
+            misses[missed, 1] = slot
+            misses[missed, 2] = lane
+            misses[missed, 3] = pending[row, 3]
+            misses[missed, 4] = pending[row, 4]
+            missed += 1
+            continue
+        counts[R_HITS] += 1
+        at = ready + 1
+        if simple and bank % lanes != lane:  # into the lane's bank, out, then to its own
+            at, _w = reserve_bank(bank_free, counts, buffer, lane, at, occupancy)
+            at, _w = reserve_bank(bank_free, counts, buffer, lane, at, occupancy)
+            counts[R_COPIES] += 1
+        reserve_bank(bank_free, counts, buffer, bank, at, occupancy)
+    if taken:  # compact, keeping the sending order
+        kept = 0
+        for row in range(count):
+            if pending[row, 0] != NEVER:
+                pending[kept] = pending[row]
+                kept += 1
+        count = kept
+    return count, missed
+
+
+# =============================================================================== glue
+class StepGathers:
+    """Fast path: one filter step's gathers for the AFU (one `AfuRequest` per SIMD group in
+    the message path): the step's slots in stream order, the buffer, bytes per element."""
+
+    __slots__ = ("buffer", "data_bytes", "groups", "slots", "step")
+
+    def __init__(self, step: int, slots: Any, buffer: int, data_bytes: int, lanes: int) -> None:
+        self.step = step
+        self.slots = slots
+        self.buffer = buffer
+        self.data_bytes = data_bytes
+        self.groups = -(-len(slots) // lanes)
+
+    def __repr__(self) -> str:
+        return f"StepGathers(step={self.step}, groups={self.groups}, buffer={self.buffer})"
+
+
+class ArrayAguSchedule:
+    """`AguSchedule` on a numpy array (shared with the numba pricing)."""
+
+    __slots__ = ("cycles", "free_at")
+
+    def __init__(self, lanes: int, cycles: int) -> None:
+        self.cycles = cycles
+        self.free_at = np.zeros(lanes, dtype=np.int64)
+
+    def reserve(self, lane: int, ready: int) -> tuple[int, int]:
+        """Book one address on AGU `lane`, ready at `ready`: (start, end) cycles."""
+        start = max(ready, int(self.free_at[lane]))
+        end = start + self.cycles
+        self.free_at[lane] = end
+        return start, end
+
+
+class ArrayBankSchedule:
+    """`BankSchedule` on a numpy array (shared with the numba pricing)."""
+
+    __slots__ = ("_occupancy", "_resident", "config", "free_at")
+
+    def __init__(self, config: Any) -> None:
+        self.config = config
+        self.free_at = np.zeros((2, config.banks), dtype=np.int64)
+        self._occupancy: dict[int, int] = {}
+        self._resident = config.resident_slots
+
+    def occupancy(self, data_bytes: int) -> int:
+        """Port cycles of one access of `data_bytes` (memoised)."""
+        cycles = self._occupancy.get(data_bytes)
+        if cycles is None:
+            cycles = self._occupancy[data_bytes] = self.config.occupancy_cycles(data_bytes)
+        return cycles
+
+    def reserve(self, buffer: int, bank: int, ready: int, data_bytes: int) -> tuple[int, int]:
+        """Book bank `bank` of `buffer` for an access ready at `ready`: (start, end) cycles."""
+        start = max(ready, int(self.free_at[buffer, bank]))
+        end = start + self.occupancy(data_bytes)
+        self.free_at[buffer, bank] = end
+        return start, end
+
+    def resident(self, slot: int) -> bool:
+        """Whether `slot` is held in the buffer (else it lives in DRAM only)."""
+        return slot < self._resident
+
+
+class ArrayMuxCalendar:
+    """`MuxCalendar` on a ring of slots per lane (shared with the numba pricing)."""
+
+    __slots__ = ("booked", "counts", "delay")
+
+    def __init__(self, lanes: int, delay_cycles: int, counts: Any) -> None:
+        self.booked = np.full((lanes, RING_SLOTS), -1, dtype=np.int64)
+        self.counts = counts
+        self.delay = delay_cycles
+
+    def take(self, lane: int, ready: int) -> int:
+        """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle."""
+        return int(take_slot(self.booked, self.counts, lane, ready))
+
+    def forget_before(self, cycle: int) -> None:
+        """Nothing to drop: the ring reuses a slot's entry once its cycle is long past."""
+
+    def transfer(self, positions: list[int], ready: int) -> tuple[int, list[tuple[int, int, int]]]:
+        """Book a route: (arrival cycle, [(mux, ready, slot) per slot taken])."""
+        booked: list[tuple[int, int, int]] = []
+        for mux in positions:
+            slot = self.take(mux, ready)
+            booked.append((mux, ready, slot))
+            ready = slot + self.delay
+        return ready, booked
+
+
+def _route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any, Any]:
+    """Padded (banks, lanes, hops) positions and (banks, lanes) lengths (0: unreachable)."""
+    longest = max((len(r) for row in routes for r in row if r is not None), default=1)
+    table = np.zeros((len(routes), lanes, longest), dtype=np.int64)
+    lengths = np.zeros((len(routes), lanes), dtype=np.int64)
+    for bank, row in enumerate(routes):
+        for lane, positions in enumerate(row):
+            if positions is not None:
+                table[bank, lane, : len(positions)] = positions
+                lengths[bank, lane] = len(positions)
+    return table, lengths
+
+
+class GroupPricer:
+    """The fast path's memory side for gathers, scatters and lane addresses, one call per SIMD
+    group (or step), on the AFU's, ray buffer's and interconnect's shared arrays.
+
+    `attach` swaps those logics' schedules for the array ones (their message path, used for
+    fills, broadcasts and capacity misses, books the same arrays). The AFU calls `gathers` and
+    `announce`; kernel control calls `addresses` and `results`; `merge_counts` adds the counts
+    to the logics' own at the end of a run.
+    """
+
+    def __init__(
+        self, afu: Any, ray_buffer: Any, interconnect: Any, compute: Any, result_bytes: int
+    ) -> None:
+        config = interconnect.config
+        lanes = self.lanes = config.simd_width
+        self.banks = ray_buffer.config.banks
+        self.afu, self.ray_buffer, self.interconnect, self.compute = (
+            afu,
+            ray_buffer,
+            interconnect,
+            compute,
+        )
+        self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)
+        afu.agus = ArrayAguSchedule(lanes, afu.config.agu_cycles_per_address)
+        ray_buffer.schedule = ArrayBankSchedule(ray_buffer.config)
+        interconnect.calendar = ArrayMuxCalendar(
+            lanes, config.interconnect_delay_cycles, self.counts
+        )
+        afu.pricer = self
+        compute.pricer = self
+        self.agu_free = afu.agus.free_at
+        self.bank_free = ray_buffer.schedule.free_at
+        self.booked = interconnect.calendar.booked
+        self.simple = config.interconnect == "simple"
+        self.delay = config.interconnect_delay_cycles
+        self.agu_cycles = afu.config.agu_cycles_per_address
+        self.resident = ray_buffer.config.resident_slots
+        self.ray_engine = afu.config.integer_units == "ray_engine"
+        #: whole chains booked at once; not under ``simple``, whose bank copies share the
+        #: lane's own bank with its direct reads in an order only the message path keeps
+        self.eager = not self.simple
+        self.operand_routes = _route_table(interconnect._operand_routes, lanes)
+        self.result_routes = _route_table(interconnect._result_routes, lanes)
+        self.lane_operands = np.zeros(lanes, dtype=np.int64)
+        self.lane_results = np.zeros(lanes, dtype=np.int64)
+        self.lane_addresses = np.zeros(lanes, dtype=np.int64)
+        self._orders: dict[tuple[tuple[int, ...], int], tuple[Any, Any, Any]] = {}
+        self._no_slots = np.zeros(0, dtype=np.int64)
+        self.result_bytes = result_bytes
+        self.pending = np.empty((1024, 5), dtype=np.int64)  # results on their way to the AFU
+        self.pending_count = 0
+        self.misses = np.empty((1024, 5), dtype=np.int64)
+
+    # -- gathers (AFU)
+    def gathers(self, request: StepGathers, now: int) -> None:
+        """The AFU accepts a step's gathers at `now`: price them (ray engine) or keep them
+        for the lanes' addresses (filter engine); tell kernel control the arrivals."""
+        self.compute.step_slots[request.step] = request.slots
+        self.compute.operand_bytes[request.step] = request.data_bytes
+        if not self.eager:
+            self._gathers_as_messages(request, now)
+            return
+        self.take_results(now)
+        self.afu.counts["groups"] += request.groups
+        if not self.ray_engine:
+            return
+        slots = request.slots
+        records = np.zeros((request.groups, 4), dtype=np.int64)
+        records[:, 1] = -1
+        miss_ready = np.empty(len(slots), dtype=np.int64)
+        routes, lengths = self.operand_routes
+        price_gathers(
+            self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
+            routes, lengths, slots, now, request.buffer,
+            self.ray_buffer.schedule.occupancy(request.data_bytes), self.resident, self.banks,
+            self.lanes, self.simple, self.delay, self.agu_cycles, records, miss_ready,
+        )  # fmt: skip
+        if len(slots) and int(slots.max()) >= self.resident:
+            lanes = self.lanes
+            for i in np.flatnonzero(miss_ready >= 0).tolist():
+                self._send_miss(
+                    request.step, i // lanes, i % lanes, request.buffer, int(slots[i]),
+                    "read", request.data_bytes, int(miss_ready[i]),
+                )  # fmt: skip
+        self.compute.eager_operands(request.step, records.tolist())
+
+    def _gathers_as_messages(self, request: StepGathers, now: int) -> None:
+        """The message path: one `AfuRequest` per SIMD group, as stream control's."""
+        from components.afu import AfuRequest
+
+        afu, lanes = self.afu, self.lanes
+        ids = tuple(request.slots.tolist())
+        for group in range(request.groups):
+            afu._tag += 1
+            afu._request(
+                AfuRequest(
+                    -afu._tag,
+                    request.step,
+                    group,
+                    request.buffer,
+                    "gather",
+                    ids[group * lanes : (group + 1) * lanes],
+                    data_bytes=request.data_bytes,
+                ),
+                now,
+            )
+
+    def _send_miss(
+        self,
+        step: int,
+        group: int,
+        lane: int,
+        buffer: int,
+        slot: int,
+        kind: str,
+        data_bytes: int,
+        ready: int,
+    ) -> None:
+        """A capacity miss goes on as the message path's `BankRequest`, at its AGU's cycle."""
+        from components.ray_buffer import BankRequest
+
+        afu = self.afu
+        via = -1
+        if self.simple and home_lane_of_bank(slot % self.banks, self.lanes) != lane:
+            via = lane
+        afu._tag += 1
+        size = data_bytes + 8 if kind == "write" else 8
+        request = BankRequest(
+            afu._tag, step, group, lane, buffer, slot, kind, data_bytes, via, -1, 1, size
+        )
+        afu.emit("to_buffer", ready, request)
+
+    # -- lanes (kernel control)
+    def _order(self, offsets: tuple[int, ...], elements: int) -> tuple[Any, Any, Any]:
+        key = (offsets, elements)
+        order = self._orders.get(key)
+        if order is None:
+            triples = sorted(
+                (offset, lane, access)
+                for lane in range(elements)
+                for access, offset in enumerate(offsets)
+            )
+            order = self._orders[key] = (
+                np.array([t[1] for t in triples], dtype=np.int64),
+                np.array([t[2] for t in triples], dtype=np.int64),
+                np.array([t[0] for t in triples], dtype=np.int64),
+            )
+        return order
+
+    def addresses(
+        self, step: int, group: int, elements: int, offsets: tuple[int, ...], begin: int
+    ) -> list[int]:
+        """Lanes 0..elements-1 send group `group`'s addresses at ``begin + offset``: price
+        them and the reads they start; the group's record [arrived, latest, lane, cause]."""
+        if not self.eager:
+            self.compute.send_addresses(step, group, elements, offsets, begin)
+            return [0, -1, 0, 0]
+        slots_of_step = self.compute.step_slots.get(step)
+        lanes = self.lanes
+        slots = self._no_slots
+        if slots_of_step is not None and group >= 0 and group * lanes < len(slots_of_step):
+            slots = slots_of_step[group * lanes : (group + 1) * lanes]
+        order_lane, order_access, order_offset = self._order(offsets, elements)
+        # results reaching the AFU before the first of these addresses can go first
+        self.take_results(
+            begin + int(order_offset[0]) + self.delay + 1 if len(order_offset) else begin
+        )
+        record = np.array([0, -1, 0, 0], dtype=np.int64)
+        miss_ready = np.full(lanes, -1, dtype=np.int64)
+        routes, lengths = self.operand_routes
+        buffer = self.afu.active_buffer
+        data_bytes = self.compute.operand_bytes.get(step, 32)
+        price_addresses(
+            self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
+            self.lane_addresses, routes, lengths, order_lane, order_access, order_offset,
+            slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes),
+            self.resident, self.banks, lanes, self.simple, self.delay, self.agu_cycles,
+            record, miss_ready,
+        )  # fmt: skip
+        for lane in np.flatnonzero(miss_ready >= 0).tolist():
+            self._send_miss(
+                step, group, lane, buffer, int(slots[lane]), "read", data_bytes,
+                int(miss_ready[lane]),
+            )  # fmt: skip
+        return record.tolist()
+
+    def results(self, step: int, group: int, ray_ids: Any, sent: int) -> None:
+        """Lanes 0.. send a group's results at `sent`: their routes are booked now; each waits
+        for the AFU (`take_results`) from the cycle it reaches it."""
+        if not self.eager:
+            self.compute.send_results(step, group, ray_ids, sent)
+            return
+        needed = self.pending_count + len(ray_ids)
+        if needed > len(self.pending):
+            grown = np.empty((2 * needed, 5), dtype=np.int64)
+            grown[: self.pending_count] = self.pending[: self.pending_count]
+            self.pending = grown
+        routes, lengths = self.result_routes
+        first = self.pending_count
+        self.pending_count = route_results(
+            self.booked, self.counts, self.lane_results, routes, lengths, ray_ids, step,
+            group, sent, self.banks, self.delay, self.pending, self.pending_count,
+        )  # fmt: skip
+        if int(ray_ids.max()) >= self.resident:  # a write miss goes to DRAM when it arrives
+            rows = self.pending[first : self.pending_count]
+            for cycle in np.unique(rows[rows[:, 1] >= self.resident, 0]).tolist():
+                self.afu.at(cycle, (step, group, -1, 2, 0), TAKE_RESULTS)
+
+    def take_results(self, until: int) -> None:
+        """The AFU takes the results that reached it by `until` (into its active buffer)."""
+        if not self.pending_count:
+            return
+        if len(self.misses) < self.pending_count:
+            self.misses = np.empty((len(self.pending), 5), dtype=np.int64)
+        buffer = self.afu.active_buffer
+        self.pending_count, missed = write_results(
+            self.agu_free, self.bank_free, self.counts, self.pending, self.pending_count, until,
+            buffer, self.ray_buffer.schedule.occupancy(self.result_bytes), self.resident,
+            self.banks, self.lanes, self.simple, self.agu_cycles, self.ray_engine, self.misses,
+        )  # fmt: skip
+        for ready, slot, lane, step, group in self.misses[:missed].tolist():
+            self._send_miss(step, group, lane, buffer, slot, "write", self.result_bytes, ready)
+
+    def merge_counts(self) -> None:
+        """Add the priced elements' counts to the AFU's, ray buffer's, interconnect's own."""
+        from streamray_des.model_errors import ModelError
+
+        self.take_results(NEVER)
+        counts = self.counts.tolist()
+        if counts[OVERFLOW]:
+            raise ModelError(
+                f"fast path: mux bookings spanned more than {RING_SLOTS} cycles "
+                "(raise components.fast_pricing.RING_SLOTS)"
+            )
+        blocks = {"afu": self.afu, "ray_buffer": self.ray_buffer, "interconnect": self.interconnect}
+        for block, name, index in COUNT_NAMES:
+            blocks[block].counts[name] += counts[index]
+        self.counts[:] = 0
+
+
+__all__ = [
+    "CAUSE_NAMES",
+    "COUNT_NAMES",
+    "ArrayAguSchedule",
+    "ArrayBankSchedule",
+    "ArrayMuxCalendar",
+    "GroupPricer",
+    "StepGathers",
+    "book_route",
+    "price_addresses",
+    "price_gathers",
+    "reserve_agu",
+    "reserve_bank",
+    "route_results",
+    "take_slot",
+    "write_results",
+]

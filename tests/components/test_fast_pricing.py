@@ -1,0 +1,115 @@
+"""Group pricing of the fast path (components.fast_pricing): hand-worked cycles."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from components import fast_pricing as fp
+from components.interconnect import InterconnectConfig, InterconnectLogic, MuxCalendar
+
+
+def _state(lanes: int, banks: int) -> tuple:
+    agu_free = np.zeros(lanes, dtype=np.int64)
+    bank_free = np.zeros((2, banks), dtype=np.int64)
+    booked = np.full((lanes, 64), -1, dtype=np.int64)
+    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    return agu_free, bank_free, booked, counts
+
+
+def _routes(lanes: int, banks: int, variant: str = "neighbours") -> tuple:
+    logic = InterconnectLogic()
+    logic._init_logic(
+        InterconnectConfig(simd_width=lanes, banks=banks, interconnect=variant)  # type: ignore[arg-type]
+    )
+    return fp._route_table(logic._operand_routes, lanes), fp._route_table(
+        logic._result_routes, lanes
+    )
+
+
+def test_take_slot_books_the_first_free_slot_like_the_mux_calendar() -> None:
+    _agu, _bank, booked, counts = _state(2, 2)
+    calendar = MuxCalendar(2, 1)
+    for ready, expected in [(5, 5), (5, 6), (4, 4), (5, 7), (3, 3), (3, 8)]:
+        assert fp.take_slot(booked, counts, 0, ready) == expected
+        assert calendar.take(0, ready) == expected
+    assert counts[fp.OVERFLOW] == 0
+
+
+def test_take_slot_counts_a_ring_overflow() -> None:
+    _agu, _bank, booked, counts = _state(1, 1)
+    fp.take_slot(booked, counts, 0, 64 + 3)  # same ring entry as cycle 3
+    fp.take_slot(booked, counts, 0, 3)
+    assert counts[fp.OVERFLOW] == 1
+
+
+def test_book_route_two_hops_waits_for_a_taken_slot() -> None:
+    _agu, _bank, booked, counts = _state(4, 4)
+    routes = np.array([[[1, 2]]], dtype=np.int64)
+    lengths = np.array([[2]], dtype=np.int64)
+    booked[2, 11] = 11  # mux 2's slot 11 is taken
+    arrival, waited = fp.book_route(booked, counts, routes, lengths, 0, 0, 10, 1)
+    # mux 1 at 10 (ready 11), mux 2 at 12 (11 taken): arrives 13, one cycle waited
+    assert (arrival, waited) == (13, 1)
+    assert counts[fp.I_MUX] == 2 and counts[fp.I_CONFLICT] == 1 and counts[fp.I_MULTI_HOP] == 1
+
+
+def test_price_gathers_two_elements_in_one_bank() -> None:
+    """N = B = 2, slots 0 and 2 (both bank 0, AGU 0), 2-cycle port, 1-cycle links and muxes.
+
+    element 0 (lane 0): AGU [0,1), buffer at 2, port [2,4), mux 0 at 5 -> 6, lane at 7.
+    element 1 (lane 1): AGU [1,2), buffer at 3, port [4,6) (1 cycle waited), mux 1 at 7 -> 8,
+    lane at 9: the group's last arrival, its cause the bank conflict.
+    """
+    agu_free, bank_free, booked, counts = _state(2, 2)
+    (routes, lengths), _ = _routes(2, 2)
+    lane_operands = np.zeros(2, dtype=np.int64)
+    records = np.array([[0, -1, 0, 0]], dtype=np.int64)
+    miss = np.zeros(2, dtype=np.int64)
+    slots = np.array([0, 2], dtype=np.int64)
+    fp.price_gathers(
+        agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots,
+        0, 0, 2, 1000, 2, 2, False, 1, 1, records, miss,
+    )  # fmt: skip
+    assert records.tolist() == [[2, 9, 1, fp.CAUSE_BANK]]
+    assert miss.tolist() == [-1, -1]
+    assert agu_free.tolist() == [2, 0]
+    assert bank_free[0].tolist() == [6, 0]
+    assert booked[0, 5] == 5 and booked[1, 7] == 7
+    assert counts[fp.R_CONFLICT] == 1 and counts[fp.R_HITS] == 2
+    assert counts[fp.A_COMPUTED] == 2 and counts[fp.I_OPERANDS] == 2
+
+
+def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
+    agu_free, bank_free, booked, counts = _state(2, 2)
+    (routes, lengths), _ = _routes(2, 2)
+    records = np.array([[0, -1, 0, 0]], dtype=np.int64)
+    miss = np.zeros(2, dtype=np.int64)
+    fp.price_gathers(
+        agu_free, bank_free, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
+        np.array([0, 5], dtype=np.int64), 0, 0, 2, 4, 2, 2, False, 1, 1, records, miss,
+    )  # fmt: skip
+    # slot 5 >= 4 resident slots: its address is ready at 1 (AGU 1), nothing else booked
+    assert miss.tolist() == [-1, 1]
+    assert records.tolist() == [[1, 7, 0, fp.CAUSE_NONE]]
+    assert counts[fp.R_HITS] == 1 and counts[fp.A_BANK_REQUESTS] == 2
+
+
+def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
+    """Lanes 0, 1 send results for slots 1, 0 at 10: mux 1 / mux 0 at 11 -> 12, AFU at 13;
+    AGU 1 / AGU 0 [13,14), ports of bank 1 / bank 0 [15,17)."""
+    agu_free, bank_free, booked, counts = _state(2, 2)
+    _, (routes, lengths) = _routes(2, 2)
+    pending = np.zeros((4, 5), dtype=np.int64)
+    count = fp.route_results(
+        booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
+        np.array([1, 0], dtype=np.int64), 7, 3, 10, 2, 1, pending, 0,
+    )  # fmt: skip
+    assert count == 2
+    assert pending[:2].tolist() == [[13, 1, 0, 7, 3], [13, 0, 1, 7, 3]]
+    misses = np.zeros((4, 5), dtype=np.int64)
+    args = (0, 2, 1000, 2, 2, False, 1, True, misses)
+    assert fp.write_results(agu_free, bank_free, counts, pending, count, 12, *args) == (2, 0)
+    assert fp.write_results(agu_free, bank_free, counts, pending, count, 13, *args) == (0, 0)
+    assert agu_free.tolist() == [14, 14]
+    assert bank_free[0].tolist() == [17, 17]
+    assert counts[fp.I_RESULTS] == 2 and counts[fp.R_BANK_ACCESSES] == 2
