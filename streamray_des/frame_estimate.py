@@ -38,6 +38,7 @@ interval through that decreasing function. Energy = Ê_steady + C · (mean fill 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
@@ -362,13 +363,14 @@ class WindowPlan:
     phases and barriers, in group issues): equal work makes the windows' cycles nearly equal,
     so few of them estimate the stream well (equal step counts or equal ids do not: a primary
     traversal step holds thousands of ids, a late one a handful). `lanes` and `step_overhead`
-    only shape the windows; any values leave the estimate unbiased. The windows are cut into
-    `per_stream` contiguous groups and one window is drawn at random from each (seeded by
-    `seed` and the stream id). A window is measured as a marginal cost: simulate the `warmup`
-    steps before it, then the warm-up plus the window, and take the difference of every
-    additive figure (both runs start with an empty pipeline and no fill; ray-buffer residency
-    is a static rule of the slot, so skipping the fill changes no hit). A stream of at most
-    work × per_stream is simulated whole."""
+    only shape the windows; any values leave the estimate unbiased. Shading steps are always
+    measured (`window_bounds`); the other windows are cut into `per_stream` contiguous groups
+    and one window is drawn at random from each (seeded by `seed` and the stream id). A window
+    is measured as a marginal cost: simulate the `warmup` steps before it, then the warm-up
+    plus the window, and take the difference of every additive figure (both runs start with
+    an empty pipeline and no fill; ray-buffer residency is a static rule of the slot, so
+    skipping the fill changes no hit). A stream of at most work × per_stream is simulated
+    whole."""
 
     work: int = 2000
     per_stream: int = 4
@@ -423,38 +425,55 @@ def window_edges(step_work: Sequence[int], work: int) -> list[int]:
 
 
 def window_bounds(
-    step_work: Sequence[int], plan: WindowPlan, stream_id: int
+    step_work: Sequence[int], stages: Sequence[int], plan: WindowPlan, stream_id: int
 ) -> list[tuple[int, int, int]]:
-    """(start, end, weight) of the windows drawn from a stream whose steps have `step_work`:
-    one per group of contiguous windows, weight = the group's window count (so
-    Σ weight × window is an unbiased estimate of the stream's total)."""
-    edges = window_edges(step_work, plan.work)
-    windows = len(edges) - 1
-    groups = min(plan.per_stream, windows)
+    """(start, end, weight) of the step windows measured for one stream.
+
+    Every run of consecutive shading steps (a generation's filter stack: few steps, many
+    rays, and the only shading work) is measured whole, weight 1. The steps between them
+    (traversal and intersection) are cut into equal-work windows (`window_edges`, never
+    across a shading run); those windows are split into `plan.per_stream` contiguous groups
+    and one is drawn at random from each, weight = its group's window count. Σ weight ×
+    window is then an unbiased estimate of the stream's total."""
+    shading = np.asarray(stages, np.int64) == STAGES.index("shading")
+    count = int(shading.size)
+    certain: list[tuple[int, int, int]] = []
+    sampled: list[tuple[int, int]] = []
+    start = 0
+    while start < count:
+        end = start + 1
+        while end < count and shading[end] == shading[start]:
+            end += 1
+        if shading[start]:
+            certain.append((start, end, 1))
+        else:
+            edges = window_edges(step_work[start:end], plan.work)
+            sampled += [(start + lo, start + hi) for lo, hi in itertools.pairwise(edges)]
+        start = end
+    groups = min(plan.per_stream, len(sampled))
     seeds = np.random.SeedSequence([int(plan.seed), int(stream_id), 0x57494E])
     rng = np.random.default_rng(seeds)
-    out = []
+    drawn = []
     for g in range(groups):
-        lo, hi = g * windows // groups, (g + 1) * windows // groups
+        lo, hi = g * len(sampled) // groups, (g + 1) * len(sampled) // groups
         pick = int(rng.integers(lo, hi))
-        out.append((edges[pick], edges[pick + 1], hi - lo))
-    return out
+        drawn.append((*sampled[pick], hi - lo))
+    return sorted(certain + drawn)
 
 
 def stream_windows(job: StreamJob, plan: WindowPlan) -> StreamJob | StreamWindows:
     """`job` cut into what `measure_windows` simulates (`job` itself when it is short)."""
-
-    count = len(job.steps)
     work = plan.step_work(job)
     if sum(work) <= plan.work * plan.per_stream:
         return job
+    stages = [step.stage for step in job.steps]
     pieces = []
-    for start, end, weight in window_bounds(work, plan, job.stream_id):
+    for start, end, weight in window_bounds(work, stages, plan, job.stream_id):
         lo = max(0, start - plan.warmup)
         warm = replace(job, rays=0, steps=job.steps[lo:start])
         both = replace(job, rays=0, steps=job.steps[lo:end])
         pieces.append((float(weight), warm, both))
-    return StreamWindows(job.stream_id, count, replace(job, steps=()), tuple(pieces))
+    return StreamWindows(job.stream_id, len(job.steps), replace(job, steps=()), tuple(pieces))
 
 
 def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) -> StreamMeasure:

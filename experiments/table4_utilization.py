@@ -1,0 +1,100 @@
+"""Table 4: stall-adjusted SIMD utilisation (T / I / S) of secondary rays over the grid,
+beside the paper's figures and the no-stall oracle of the same streams."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from experiments.grid import SIMD_WIDTHS, STAGE_LETTERS, STREAM_SIZES, paper_lookup, run_grid
+from experiments.output import ExperimentResult, experiment_main, paper_table, save_figure
+from experiments.runner import Runner
+
+
+def run(runner: Runner, out: Path) -> ExperimentResult:
+    grid = run_grid(runner)
+    paper = paper_lookup(paper_table("table4_utilization_secondary"), "scene", "simd", "stream")
+    rows = []
+    for (scene, n, stream), (p, est) in grid.items():
+        oracle = runner.oracle(p)
+        row: dict[str, object] = {"scene": scene, "N": n, "stream": stream}
+        ref = paper.get((scene, n, stream))
+        for stage, letter in STAGE_LETTERS.items():
+            u = est.utilization[stage]
+            row[f"{letter} model %"] = 100 * u.value
+            row[f"{letter} ±"] = 100 * (u.high - u.low) / 2
+            row[f"{letter} oracle %"] = 100 * oracle[stage]
+            row[f"{letter} paper %"] = float(ref[f"{stage}_pct"]) if ref else None
+            row[f"{letter} model−paper"] = (
+                100 * u.value - float(ref[f"{stage}_pct"]) if ref else None
+            )
+        rows.append(row)
+    table = (
+        pd.DataFrame(rows).sort_values(["scene", "stream", "N"], key=_order).reset_index(drop=True)
+    )
+    result = ExperimentResult("table4_utilization", "Table 4: SIMD utilisation, secondary rays")
+    result.tables[result.name] = table
+    result.figures.append(_plot(table, out))
+    result.notes += _trends(table)
+    result.notes.append(
+        "Cause of the gap below the paper: kernel control drains its pipeline at every phase "
+        "barrier (setup, test, partition, shade) of every filter step; most secondary steps hold "
+        "a few SIMD groups, so the drain dominates (stall `kernel_dependency` in `simulate`). "
+        "The paper does not say how its kernel control overlaps phases; nothing is tuned to it."
+    )
+    return result
+
+
+def _order(column: pd.Series) -> pd.Series:
+    orders = {"scene": ["rtrt", "conf", "kala"], "stream": list(STREAM_SIZES)}
+    if column.name in orders:
+        known = orders[str(column.name)]
+        return column.map(lambda v: known.index(v) if v in known else len(known))
+    return column
+
+
+def _trends(table: pd.DataFrame) -> list[str]:
+    """Which of the paper's trends the model reproduces (computed, not asserted)."""
+    notes = []
+    for letter in STAGE_LETTERS.values():
+        column = f"{letter} model %"
+        rows = [g.sort_values("N")[column].tolist() for _, g in table.groupby(["scene", "stream"])]
+        falls = sum(all(a >= b for a, b in itertools.pairwise(v)) for v in rows)
+        cells = [dict(zip(g["stream"], g[column], strict=True))
+                 for _, g in table.groupby(["scene", "N"])]  # fmt: skip
+        rises = sum(c.get("64x64", 0) >= c.get("32x32", 0) for c in cells)
+        notes.append(
+            f"{letter}: utilisation falls with N in {falls} of {len(rows)} (scene, stream) rows "
+            f"(paper: all); 64x64 >= 32x32 in {rises} of {len(cells)} (scene, N) cells "
+            "(paper: all)"
+        )
+    return notes
+
+
+def _plot(table: pd.DataFrame, out: Path) -> Path:
+    scenes = list(dict.fromkeys(table["scene"]))
+    fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 3.4), squeeze=False)
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        rows = table[(table["scene"] == scene) & (table["stream"] == "64x64")].sort_values("N")
+        for letter, colour in zip(STAGE_LETTERS.values(), ("C0", "C1", "C2"), strict=True):
+            ax.plot(
+                rows["N"], rows[f"{letter} model %"], "o-", color=colour, label=f"{letter} model"
+            )
+            ax.plot(rows["N"], rows[f"{letter} paper %"], "s--", color=colour, alpha=0.6,
+                    label=f"{letter} paper")  # fmt: skip
+            ax.plot(rows["N"], rows[f"{letter} oracle %"], ":", color=colour, alpha=0.6,
+                    label=f"{letter} oracle")  # fmt: skip
+        ax.set_title(f"{scene}, 64x64 streams")
+        ax.set_xlabel("SIMD width N")
+        ax.set_xticks(list(SIMD_WIDTHS))
+        ax.set_ylim(0, 100)
+    axes[0][0].set_ylabel("secondary-ray utilisation (%)")
+    axes[0][-1].legend(fontsize=7, ncol=3, loc="lower left")
+    return save_figure(fig, out, "table4_utilization")
+
+
+if __name__ == "__main__":
+    raise SystemExit(experiment_main(run))
