@@ -115,6 +115,34 @@ _INITIAL_IDS = 1 << 18
 
 
 @njit(cache=True, nogil=True)
+def reserve_records(
+    steps: np.ndarray,
+    step_total: int,
+    ids: np.ndarray,
+    active: np.ndarray,
+    id_total: int,
+    more_steps: int,
+    more_ids: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, ids, active) with room for ``more_steps`` more steps of ``more_ids`` ids in
+    all: the same arrays when they have it, else copies grown by doubling (filled part kept)."""
+    if step_total + more_steps > steps.shape[0]:
+        bigger = np.empty((max(2 * steps.shape[0], step_total + more_steps), STEP_COLUMNS),
+                          np.int64)  # fmt: skip
+        bigger[:step_total] = steps[:step_total]
+        steps = bigger
+    if id_total + more_ids > ids.shape[0]:
+        capacity = max(2 * ids.shape[0], id_total + more_ids)
+        bigger_ids = np.empty(capacity, np.int32)
+        bigger_ids[:id_total] = ids[:id_total]
+        ids = bigger_ids
+        bigger_active = np.empty(capacity, np.bool_)
+        bigger_active[:id_total] = active[:id_total]
+        active = bigger_active
+    return steps, ids, active
+
+
+@njit(cache=True, nogil=True)
 def grow_records(
     steps: np.ndarray,
     step_total: int,
@@ -123,21 +151,8 @@ def grow_records(
     id_total: int,
     count: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(steps, ids, active) with room for one more step of ``count`` rays: the same arrays
-    when they have it, else copies grown by doubling (the filled part kept)."""
-    if step_total >= steps.shape[0]:
-        bigger = np.empty((2 * steps.shape[0] + 1, STEP_COLUMNS), np.int64)
-        bigger[:step_total] = steps[:step_total]
-        steps = bigger
-    if id_total + count > ids.shape[0]:
-        capacity = max(2 * ids.shape[0], id_total + count)
-        bigger_ids = np.empty(capacity, np.int32)
-        bigger_ids[:id_total] = ids[:id_total]
-        ids = bigger_ids
-        bigger_active = np.empty(capacity, np.bool_)
-        bigger_active[:id_total] = active[:id_total]
-        active = bigger_active
-    return steps, ids, active
+    """(steps, ids, active) with room for one more step of ``count`` rays (`reserve_records`)."""
+    return reserve_records(steps, step_total, ids, active, id_total, 1, count)
 
 
 @njit(cache=True, nogil=True)
@@ -406,5 +421,6 @@ __all__ = [
     "grow_records",
     "has_room",
     "record_step",
+    "reserve_records",
     "write_step",
 ]

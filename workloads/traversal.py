@@ -41,7 +41,7 @@ from workloads.ray_queries import (
     watertight_hit,
     watertight_setup,
 )
-from workloads.recorder import Kernel, RecordBuffer, Stage, grow_records, has_room, write_step
+from workloads.recorder import Kernel, RecordBuffer, Stage, reserve_records, write_step
 from workloads.stream import (
     F_DIRECTION,
     F_ORIGIN,
@@ -127,11 +127,51 @@ def traverse_stream(
     stack_begin[0] = 0
     stack_end[0] = count
     sp = 1
+    while True:
+        sp, step_total, id_total, more_steps, more_ids = _traverse_core(
+            nodes, node_words, node_axis, triangles, prim_order, floats, ray, axes, shear,
+            shadow, prim, order, scratch, mask, stack_node, stack_begin, stack_end, sp, lanes,
+            simd_width, record, generation, steps, step_total, ids, active, id_total,
+        )  # fmt: skip
+        if sp == 0:
+            break
+        steps, ids, active = reserve_records(
+            steps, step_total, ids, active, id_total, more_steps, more_ids
+        )
+    for r in range(count):
+        floats[F_TMAX, r] = ray[r, 7]
+        ints[I_PRIM, r] = prim[r]
+    return steps, step_total, ids, active, id_total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _traverse_core(
+    nodes: np.ndarray, node_words: np.ndarray, node_axis: np.ndarray, triangles: np.ndarray,
+    prim_order: np.ndarray, floats: np.ndarray, ray: np.ndarray, axes: np.ndarray,
+    shear: np.ndarray, shadow: np.ndarray, prim: np.ndarray, order: np.ndarray,
+    scratch: np.ndarray, mask: np.ndarray, stack_node: np.ndarray, stack_begin: np.ndarray,
+    stack_end: np.ndarray, sp: int, lanes: np.ndarray, simd_width: int, record: bool,
+    generation: int, steps: np.ndarray, step_total: int, ids: np.ndarray, active: np.ndarray,
+    id_total: int,
+) -> tuple[int, int, int, int, int]:  # fmt: skip
+    """Run the traversal loop from stack depth ``sp`` until the stack is empty, or until the
+    next node's steps would not fit the record arrays; returns (sp, step total, id total,
+    steps and ids that node needs). ``sp`` 0: done; else grow the arrays and call again.
+
+    The record arrays are never reassigned in here (growing happens in the caller): a
+    reassignable array in the loop costs numba reference-count updates on every step.
+    """
     while sp > 0:
         sp -= 1
         node = stack_node[sp]
         begin = stack_begin[sp]
         end = stack_end[sp]
+        leaf_count = node_words[node, NODE_COUNT_WORD]
+        if record:  # room for the box test and, at a leaf, every triangle test
+            more_steps = 1 + leaf_count
+            more_ids = (end - begin) * (1 + leaf_count)
+            if step_total + more_steps > steps.shape[0] or id_total + more_ids > ids.shape[0]:
+                return sp + 1, step_total, id_total, more_steps, more_ids
 
         # filter<box_test>(sub-stream)
         for k in range(begin, end):
@@ -147,10 +187,6 @@ def traverse_stream(
         lanes[_STAGE_TRAVERSAL, 0] += end - begin
         lanes[_STAGE_TRAVERSAL, 1] += lanes_offered(end - begin, simd_width)
         if record:
-            if not has_room(steps, step_total, ids, id_total, end - begin):
-                steps, ids, active = grow_records(
-                    steps, step_total, ids, active, id_total, end - begin
-                )
             write_step(
                 steps, step_total, ids, active, id_total, generation,
                 _STAGE_TRAVERSAL, _KERNEL_BOX, node, order, mask, begin, end,
@@ -162,7 +198,6 @@ def traverse_stream(
             continue
         last = begin + survivors
 
-        leaf_count = node_words[node, NODE_COUNT_WORD]
         if leaf_count > 0:
             first = node_words[node, NODE_OFFSET_WORD]
             for slot in range(first, first + leaf_count):
@@ -187,10 +222,6 @@ def traverse_stream(
                 lanes[_STAGE_INTERSECTION, 0] += survivors
                 lanes[_STAGE_INTERSECTION, 1] += lanes_offered(survivors, simd_width)
                 if record:
-                    if not has_room(steps, step_total, ids, id_total, survivors):
-                        steps, ids, active = grow_records(
-                            steps, step_total, ids, active, id_total, survivors
-                        )
                     write_step(
                         steps, step_total, ids, active, id_total, generation,
                         _STAGE_INTERSECTION, _KERNEL_TRIANGLE, slot, order, mask, begin, last,
@@ -213,10 +244,7 @@ def traverse_stream(
         stack_begin[sp + 1] = begin
         stack_end[sp + 1] = last
         sp += 2
-    for r in range(count):
-        floats[F_TMAX, r] = ray[r, 7]
-        ints[I_PRIM, r] = prim[r]
-    return steps, step_total, ids, active, id_total
+    return 0, step_total, id_total, 0, 0
 
 
 def stack_size(bvh: BVH) -> int:

@@ -126,3 +126,29 @@ def test_an_empty_scene_or_stream_traverses_to_misses():
     assert np.all(stream.prim == -1)
     empty = RayStream.allocate(0)
     traverse(build_bvh(np.eye(3)[None]), empty)
+
+
+def test_records_do_not_depend_on_the_buffer_growing():
+    """Record arrays of one entry grow while traversing (the traversal stops, the arrays
+    grow, it resumes): the same steps, ids, masks and hits as with room to spare, appended
+    after what the buffer already held."""
+    _, triangles, origins, directions = random_scene_and_rays(11, 150, 300)
+    bvh = build_bvh(triangles)
+    results = []
+    for capacity in (None, 1):
+        stream = RayStream.allocate(300)
+        stream.set_rays(origins, directions, 1e-9, np.inf)
+        recorder = RecordBuffer()
+        if capacity is not None:
+            recorder.steps = np.full((capacity, recorder.steps.shape[1]), 7, np.int64)
+            recorder.ids = np.full(capacity, 5, np.int32)
+            recorder.active = np.ones(capacity, np.bool_)
+        traverse(bvh, stream, simd_width=8, recorder=recorder)
+        traverse(bvh, stream, simd_width=8, recorder=recorder, generation=1)
+        results.append((recorder.records(), stream.prim.copy(), stream.t_max.copy()))
+    (big, prim_big, t_big), (small, prim_small, t_small) = results
+    assert small.steps.shape[0] > 1 and small.conservation_errors() == []
+    assert np.array_equal(big.steps, small.steps)
+    assert np.array_equal(big.ray_ids, small.ray_ids)
+    assert np.array_equal(big.active, small.active)
+    assert np.array_equal(prim_big, prim_small) and np.array_equal(t_big, t_small)
