@@ -9,7 +9,8 @@ issued by kernel control per wall second, and element messages (every message cr
 detailed mode) per wall second. In the same run it prints SimPy's raw rate on this machine as
 the ceiling: a loop of ``yield env.timeout(1)``, and a Store ping-pong between two processes.
 Targets (issue 7): fast >= 100k group ops/s; detailed >= 1/10 of the ping-pong rate in element
-messages/s. `--profile` prints cProfile's top entries for each mode.
+messages/s. `--profile` prints cProfile's top entries for each mode. A short fast run before
+the timed ones loads the fast path's numba functions (a one-off per process).
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ def main() -> None:
         f"[{time.perf_counter() - start:.1f} s]"
     )
     microcode_for(compute_params(arch))  # build the micro-code store before timing
+    # load the fast path's numba functions (compiled once, cached on disk) before timing
+    run_machine(arch, [replace(job, steps=job.steps[:20])], "fast")
     for mode in ("fast", "detailed"):
         profiler = cProfile.Profile() if args.profile else None
         start = time.perf_counter()
