@@ -488,7 +488,6 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
     total = active.shape[0]
     capacity = 64
     order = np.empty(capacity, np.int32)
-    scratch = np.empty(capacity, np.int32)
     stack_position = np.empty(capacity, np.int64)
     stack_count = np.empty(capacity, np.int64)
     stack_kind = np.empty(capacity, np.int64)
@@ -510,7 +509,6 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
             return -1 if check else s
         if n0 > order.shape[0]:
             order = np.empty(n0, np.int32)
-            scratch = np.empty(n0, np.int32)
         for k in range(n0):
             order[k] = k
         traversal = kernel[s] == _KERNEL_BOX
@@ -566,26 +564,20 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
                 if value < -2147483648 or value > 2147483647:
                     return s
                 object_id[s] = value
-            # the ids (compared or written), and the stable partition of the range by the
-            # mask, branch-free: every id is written to both sides, the counts say which holds
-            survivors = 0
-            parked = 0
-            differ = False
-            for k in range(count):
-                r = order[position + k]
-                if check:
-                    differ |= ids[id_pos + k] != r
-                else:
-                    ids[id_pos + k] = r
-                flag = int(active[id_pos + k])
-                order[position + survivors] = r
-                scratch[parked] = r
-                survivors += flag
-                parked += 1 - flag
-            if differ:
+            # the ids (compared or written), then the stable partition of the range by the
+            # mask, from the ids (so no store can clobber an id still to be read)
+            if not _take_range(order, position, ids, id_pos, count, check):
                 return -1
-            for k in range(parked):
-                order[position + survivors + k] = scratch[k]
+            survivors = 0
+            for k in range(count):
+                survivors += active[id_pos + k]
+            front = position
+            back = position + survivors
+            for k in range(count):
+                flag = np.int64(active[id_pos + k])
+                order[back + flag * (front - back)] = ids[id_pos + k]
+                front += flag
+                back += 1 - flag
             id_pos += count
             s += 1
             if not traversal:
@@ -600,10 +592,7 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
                     if check:
                         if offsets[s] != id_pos or offsets[s + 1] - id_pos != survivors:
                             return -1
-                        differ = False
-                        for k in range(survivors):
-                            differ |= ids[id_pos + k] != order[position + k]
-                        if differ:
+                        if not _take_range(order, position, ids, id_pos, survivors, True):
                             return -1
                         difference = np.int64(object_id[s]) - predicted
                         object_codes[s] = (difference << 1) ^ (difference >> 63)
@@ -611,8 +600,7 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
                         if id_pos + survivors > total:
                             return s
                         offsets[s] = id_pos
-                        for k in range(survivors):
-                            ids[id_pos + k] = order[position + k]
+                        _take_range(order, position, ids, id_pos, survivors, False)
                         code = object_codes[s]
                         value = predicted + ((code >> 1) ^ -(code & 1))
                         if value < -2147483648 or value > 2147483647:
@@ -643,6 +631,21 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
         return segment
     offsets[steps] = id_pos
     return -1 if segment == segment_counts.shape[0] else steps
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _take_range(order: np.ndarray, position: int, ids: np.ndarray, id_pos: int, count: int,
+                check: bool) -> bool:  # fmt: skip
+    """``check``: whether ``ids[id_pos:][:count]`` equals ``order[position:][:count]``;
+    else copy the order range there (and return True)."""
+    if check:
+        differ = 0
+        for k in range(count):
+            differ |= ids[id_pos + k] ^ order[position + k]
+        return differ == 0
+    for k in range(count):
+        ids[id_pos + k] = order[position + k]
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -887,22 +890,37 @@ def code_version() -> dict[str, str]:
     return version
 
 
+@njit(cache=True, nogil=True)
+def _stage_table(generation: np.ndarray, stage: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(stages, 4) int64: steps, rays in, secondary steps, secondary rays in, per stage code
+    (codes outside the stages are not counted), in one pass."""
+    table = np.zeros((len(STAGE_NAMES), 4), np.int64)
+    for s in range(generation.shape[0]):
+        code = stage[s]
+        if 0 <= code < table.shape[0]:
+            n = offsets[s + 1] - offsets[s]
+            table[code, 0] += 1
+            table[code, 1] += n
+            if generation[s] >= FIRST_SECONDARY_GENERATION:
+                table[code, 2] += 1
+                table[code, 3] += n
+    return table
+
+
 def stage_totals(steps: StreamSteps) -> dict[str, int]:
     """Per-stream totals for the summary table: steps and rays in per stage, all and secondary
     (generation >= 1), the ids recorded and the generations reached."""
-    n_in = steps.n_in
-    secondary = steps.generation >= FIRST_SECONDARY_GENERATION
+    table = _stage_table(steps.generation, steps.stage, steps.ray_offsets).tolist()
     totals: dict[str, int] = {
         "steps": steps.step_count,
         "ray_ids": steps.ray_id_count,
         "generations": int(steps.generation.max()) + 1 if steps.step_count else 0,
     }
     for code, name in enumerate(STAGE_NAMES):
-        in_stage = steps.stage == code
-        totals[f"{name}_steps"] = int(in_stage.sum())
-        totals[f"{name}_rays_in"] = int(n_in[in_stage].sum())
-        totals[f"{name}_secondary_steps"] = int((in_stage & secondary).sum())
-        totals[f"{name}_secondary_rays_in"] = int(n_in[in_stage & secondary].sum())
+        totals[f"{name}_steps"] = table[code][0]
+        totals[f"{name}_rays_in"] = table[code][1]
+        totals[f"{name}_secondary_steps"] = table[code][2]
+        totals[f"{name}_secondary_rays_in"] = table[code][3]
     return totals
 
 
