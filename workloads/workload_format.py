@@ -574,7 +574,7 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
             front = position
             back = position + survivors
             for k in range(count):
-                flag = np.int64(active[id_pos + k])
+                flag = int(active[id_pos + k])
                 order[back + flag * (front - back)] = ids[id_pos + k]
                 front += flag
                 back += 1 - flag
