@@ -22,6 +22,14 @@ def paper_table(name: str) -> pd.DataFrame:
     return pd.read_csv(PAPER_DIR / f"{name}.csv")
 
 
+def paper_lookup(table: pd.DataFrame, *keys: str) -> dict[tuple[Any, ...], dict[str, Any]]:
+    """Rows of a paper table as dicts, keyed by the given columns' values."""
+    return {
+        tuple(row[k] for k in keys): {str(k): v for k, v in row.items()}
+        for row in table.to_dict("records")
+    }
+
+
 @dataclass
 class ExperimentResult:
     """One experiment's output: titled tables, figure files and notes (Markdown lines)."""
@@ -32,6 +40,8 @@ class ExperimentResult:
     figures: list[Path] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    #: the figures the report's headline table shows: (figure, model, paper)
+    headline: list[tuple[str, str, str]] = field(default_factory=list)
 
     def write(self, out: Path) -> list[Path]:
         """Each table as ``out/NAME[_TABLE].csv``; returns the paths."""

@@ -66,12 +66,12 @@ class Settings:
     workers: int = 2  # measuring processes (1: in this process)
 
     def describe(self) -> str:
-        target = f"until every headline 95% half-width is <= {100 * self.target_ci:.0f}%"
-        sample = (
-            f"{self.streams} streams per scene and stream size"
-            + (f", more in batches of {self.batch} {target} (at most {self.max_streams})"
-               if self.target_ci else "")
-        )  # fmt: skip
+        sample = f"{self.streams} streams per scene and stream size"
+        if self.target_ci is not None:
+            sample += (
+                f", more in batches of {self.batch} until every headline 95% half-width is "
+                f"<= {100 * self.target_ci:.0f}% (at most {self.max_streams})"
+            )
         w = self.windows
         return (
             f"{'quick' if self.quick else 'full'} run: frames of {self.width}x{self.height} px "
@@ -95,21 +95,22 @@ FULL = Settings()
 
 @dataclass(frozen=True)
 class Point:
-    """One configuration of one scene: `--set` overrides on the paper preset."""
+    """One configuration of one scene: `--set` overrides on a preset (`config.PRESETS`)."""
 
     scene: str
     overrides: tuple[str, ...] = ()
+    preset: str = "paper"
 
     def arch(self) -> ArchConfig:
-        return _arch(self.overrides)
+        return _arch(self.preset, self.overrides)
 
     def label(self) -> str:
-        return f"{self.scene} " + " ".join(self.overrides)
+        return f"{self.scene} [{self.preset}] " + " ".join(self.overrides)
 
 
 @functools.lru_cache(maxsize=256)
-def _arch(overrides: tuple[str, ...]) -> ArchConfig:
-    return load_config(overrides=list(overrides))
+def _arch(preset: str, overrides: tuple[str, ...]) -> ArchConfig:
+    return load_config(preset_name=preset, overrides=list(overrides))
 
 
 @dataclass
@@ -123,9 +124,9 @@ class _Population:
     steps: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
-def _measure_task(task: tuple[Any, tuple[str, ...]]) -> StreamMeasure:
-    pieces, overrides = task
-    return measure_windows(pieces, _arch(overrides), "fast")
+def _measure_task(task: tuple[Any, str, tuple[str, ...]]) -> StreamMeasure:
+    pieces, preset, overrides = task
+    return measure_windows(pieces, _arch(preset, overrides), "fast")
 
 
 class Runner:
@@ -178,7 +179,10 @@ class Runner:
         todo = [t for t in dict.fromkeys(tasks) if t not in self._measures]
         if not todo:
             return
-        payload = [(self._population(point).pieces[unit], point.overrides) for point, unit in todo]
+        payload = [
+            (self._population(point).pieces[unit], point.preset, point.overrides)
+            for point, unit in todo
+        ]
         from tqdm import tqdm
 
         bar = tqdm(
@@ -259,8 +263,8 @@ class Runner:
         """Σ get over the frame at `top` / at `bottom`, paired on the same streams."""
         if self._key(top) != self._key(bottom):
             raise ValueError(f"{top} and {bottom} do not share a population")
-        a, b = self.run([top, bottom]).values()
-        return paired_ratio(a, b, get)
+        estimates = self.run([top, bottom])
+        return paired_ratio(estimates[top], estimates[bottom], get)
 
     def _say(self, text: str) -> None:
         if self.progress:
@@ -282,7 +286,9 @@ def finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def point(scene: str, simd: int = 12, stream: str = "64x64", *extra: str) -> Point:
+def point(
+    scene: str, simd: int = 12, stream: str = "64x64", *extra: str, preset: str = "paper"
+) -> Point:
     """The point of `scene` at SIMD width `simd`, stream size `stream` and further `--set`
     overrides (written in one canonical order, so experiments share measurements)."""
-    return Point(scene, (f"simd_width={simd}", f"stream_size={stream}", *extra))
+    return Point(scene, (f"simd_width={simd}", f"stream_size={stream}", *extra), preset)

@@ -3,14 +3,25 @@ beside the paper's figures and the no-stall oracle of the same streams."""
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from experiments.grid import SIMD_WIDTHS, STAGE_LETTERS, STREAM_SIZES, paper_lookup, run_grid
-from experiments.output import ExperimentResult, experiment_main, paper_table, save_figure
+from experiments.grid import (
+    SIMD_WIDTHS,
+    STAGE_LETTERS,
+    run_grid,
+    sort_grid,
+    trend_counts,
+)
+from experiments.output import (
+    ExperimentResult,
+    experiment_main,
+    paper_lookup,
+    paper_table,
+    save_figure,
+)
 from experiments.runner import Runner
 
 
@@ -32,9 +43,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
                 100 * u.value - float(ref[f"{stage}_pct"]) if ref else None
             )
         rows.append(row)
-    table = (
-        pd.DataFrame(rows).sort_values(["scene", "stream", "N"], key=_order).reset_index(drop=True)
-    )
+    table = sort_grid(pd.DataFrame(rows))
     result = ExperimentResult("table4_utilization", "Table 4: SIMD utilisation, secondary rays")
     result.tables[result.name] = table
     result.figures.append(_plot(table, out))
@@ -48,28 +57,14 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     return result
 
 
-def _order(column: pd.Series) -> pd.Series:
-    orders = {"scene": ["rtrt", "conf", "kala"], "stream": list(STREAM_SIZES)}
-    if column.name in orders:
-        known = orders[str(column.name)]
-        return column.map(lambda v: known.index(v) if v in known else len(known))
-    return column
-
-
 def _trends(table: pd.DataFrame) -> list[str]:
     """Which of the paper's trends the model reproduces (computed, not asserted)."""
     notes = []
     for letter in STAGE_LETTERS.values():
-        column = f"{letter} model %"
-        rows = [g.sort_values("N")[column].tolist() for _, g in table.groupby(["scene", "stream"])]
-        falls = sum(all(a >= b for a, b in itertools.pairwise(v)) for v in rows)
-        cells = [dict(zip(g["stream"], g[column], strict=True))
-                 for _, g in table.groupby(["scene", "N"])]  # fmt: skip
-        rises = sum(c.get("64x64", 0) >= c.get("32x32", 0) for c in cells)
+        falls, rows, bigger, cells = trend_counts(table, f"{letter} model %", falling=True)
         notes.append(
-            f"{letter}: utilisation falls with N in {falls} of {len(rows)} (scene, stream) rows "
-            f"(paper: all); 64x64 >= 32x32 in {rises} of {len(cells)} (scene, N) cells "
-            "(paper: all)"
+            f"{letter}: utilisation falls with N in {falls} of {rows} (scene, stream) rows "
+            f"(paper: all); 64x64 >= 32x32 in {bigger} of {cells} (scene, N) cells (paper: all)"
         )
     return notes
 

@@ -1,0 +1,66 @@
+"""SIMD-width sweep: secondary-ray utilisation (T / I / S) and fps against N at 64×64
+streams, per scene: the figure a reader wants first (the paper's optimum is N = 12)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from experiments.grid import STAGE_LETTERS
+from experiments.output import ExperimentResult, experiment_main, save_figure
+from experiments.runner import Runner, point
+
+SIMD_WIDTHS: tuple[int, ...] = (4, 8, 12, 16, 24, 32)
+
+
+def run(runner: Runner, out: Path) -> ExperimentResult:
+    scenes = runner.settings.scenes
+    points = {(s, n): point(s, n) for s in scenes for n in SIMD_WIDTHS}
+    estimates = runner.run(list(points.values()))
+    rows = []
+    for (scene, n), p in points.items():
+        est = estimates[p]
+        row: dict[str, object] = {"scene": scene, "N": n, "fps": est.fps.value}
+        oracle = runner.oracle(p)
+        for stage, letter in STAGE_LETTERS.items():
+            row[f"{letter} %"] = 100 * est.utilization[stage].value
+            row[f"{letter} oracle %"] = 100 * oracle[stage]
+        row["fps × N⁻¹ (per lane)"] = est.fps.value / n
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    result = ExperimentResult("simd_sweep", "SIMD-width sweep (64x64 streams)")
+    result.tables[result.name] = table
+    result.figures.append(_plot(table, out))
+    for scene in scenes:
+        rows_s = table[table["scene"] == scene]
+        best = int(rows_s.sort_values("fps")["N"].iloc[-1])
+        per_lane = int(rows_s.sort_values("fps × N⁻¹ (per lane)")["N"].iloc[-1])
+        result.notes.append(
+            f"{scene}: fps peaks at N = {best} of {SIMD_WIDTHS}; fps per lane (area "
+            f"efficiency) peaks at N = {per_lane}. Paper: optimum N = 12."
+        )
+    return result
+
+
+def _plot(table: pd.DataFrame, out: Path) -> Path:
+    fig, (util, fps) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for i, scene in enumerate(dict.fromkeys(table["scene"])):
+        rows = table[table["scene"] == scene].sort_values("N")
+        for letter, style in zip(STAGE_LETTERS.values(), ("o-", "s-", "^-"), strict=True):
+            util.plot(rows["N"], rows[f"{letter} %"], style, color=f"C{i}",
+                      label=f"{scene} {letter}")  # fmt: skip
+        fps.plot(rows["N"], rows["fps"], "o-", color=f"C{i}", label=scene)
+    util.set(xlabel="SIMD width N", ylabel="secondary-ray utilisation (%)", ylim=(0, 100))
+    fps.set(xlabel="SIMD width N", ylabel="frames per second")
+    fps.set_ylim(bottom=0)
+    util.legend(fontsize=6, ncol=3)
+    fps.legend(fontsize=7)
+    for ax in (util, fps):
+        ax.set_xticks(list(SIMD_WIDTHS))
+    return save_figure(fig, out, "simd_sweep")
+
+
+if __name__ == "__main__":
+    raise SystemExit(experiment_main(run))

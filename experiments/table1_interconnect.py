@@ -1,0 +1,66 @@
+"""Table 1: relative performance and area of the interconnect variants (fully connected,
+neighbours, simple 1:1) at N = 12 and 64×64 streams, beside the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from components.energy import mux_inputs
+from experiments.output import (
+    ExperimentResult,
+    ci_text,
+    experiment_main,
+    paper_lookup,
+    paper_table,
+)
+from experiments.runner import Runner, point, steady_cycles
+
+VARIANTS: tuple[str, ...] = ("full", "neighbours", "simple")
+SIMD = 12
+BASE = "neighbours"
+
+
+def run(runner: Runner, out: Path) -> ExperimentResult:
+    scenes = runner.settings.scenes
+    points = {
+        (s, v): point(s, SIMD, "64x64", f"interconnect={v}") for s in scenes for v in VARIANTS
+    }
+    runner.run(list(points.values()))
+    paper = paper_lookup(paper_table("table1_interconnect"), "interconnect")
+    rows = []
+    for variant in VARIANTS:
+        row: dict[str, object] = {"interconnect": variant}
+        values = []
+        for scene in scenes:
+            # relative performance = fps(variant) / fps(neighbours) = cycles(base) / cycles(v)
+            rel = runner.ratio(points[(scene, BASE)], points[(scene, variant)], steady_cycles)
+            row[f"{scene} perf"] = rel.value
+            row[f"{scene} 95% CI"] = ci_text(rel.low, rel.high)
+            values.append(rel.value)
+        row["mean perf model"] = sum(values) / len(values)
+        row["perf paper"] = float(paper[(variant,)]["relative_performance"])
+        row["area model"] = mux_inputs(variant, SIMD) / mux_inputs(BASE, SIMD)
+        row["area paper"] = str(paper[(variant,)]["relative_area"])
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    result = ExperimentResult("table1_interconnect", "Table 1: interconnect variants")
+    result.tables[result.name] = table
+    result.notes += [
+        f"Relative performance = cycles with {BASE} / cycles with the variant, paired on the "
+        "same sampled streams and windows (N = 12, 64x64).",
+        "Area model = multiplexer inputs per lane relative to neighbours (4): full has N, "
+        "simple 2 (own bank + scratchpad); wiring is not modelled beyond that count.",
+    ]
+    for row in rows:
+        result.headline.append((
+            f"{row['interconnect']} interconnect, relative performance (Table 1)",
+            f"{row['mean perf model']:.3f}",
+            f"{row['perf paper']:.2f}",
+        ))  # fmt: skip
+    return result
+
+
+if __name__ == "__main__":
+    raise SystemExit(experiment_main(run))

@@ -1,0 +1,42 @@
+"""Table 5: frames per second at 500 MHz over the grid (1024×1024, 64 spp), beside the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from experiments.grid import fps_rows, plot_fps, trend_counts
+from experiments.output import ExperimentResult, experiment_main
+from experiments.runner import Runner
+
+
+def run(runner: Runner, out: Path) -> ExperimentResult:
+    table, grid = fps_rows(runner, "table5_fps_500mhz")
+    result = ExperimentResult("table5_fps", "Table 5: frames per second at 500 MHz")
+    result.tables[result.name] = table
+    result.figures.append(plot_fps(table, out, "table5_fps", "500 MHz"))
+    arch = next(iter(grid.values()))[0].arch()
+    rises, rows, bigger, cells = trend_counts(table, "fps model")
+    ratio = table["model / paper"].dropna()
+    result.notes += [
+        f"fps rises with N in {rises} of {rows} (scene, stream) rows (paper: all); 64x64 >= "
+        f"32x32 in {bigger} of {cells} (scene, N) cells (paper: all).",
+        f"Absolute fps rests on unstated parameters: {arch.core.cores} cores (assumed), "
+        f"{arch.core.clock_mhz:.0f} MHz, DDR3-1600 DRAM shared by the cores; model / paper "
+        f"ranges {ratio.min():.2f}–{ratio.max():.2f} (median {ratio.median():.2f}).",
+        "Frame cycles = mean first fill + Σ streams' steady cycles / cores: the cores are "
+        "assumed balanced and not to slow each other through DRAM (frame_estimate.py).",
+    ]
+    for scene in dict.fromkeys(table["scene"]):
+        row = table[(table["scene"] == scene) & (table["N"] == 16) & (table["stream"] == "64x64")]
+        if len(row):
+            paper = row["fps paper"].iloc[0]
+            result.headline.append((
+                f"fps {scene}, N=16, 64x64 (Table 5)",
+                f"{row['fps model'].iloc[0]:.2f} {row['fps 95% CI'].iloc[0]}",
+                "–" if paper is None or paper != paper else f"{paper:.2f}",
+            ))  # fmt: skip
+    return result
+
+
+if __name__ == "__main__":
+    raise SystemExit(experiment_main(run))

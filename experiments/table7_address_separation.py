@@ -1,0 +1,75 @@
+"""Table 7: address/data separation. Speedup and per-core power saving of the StreamRay
+placement (integer units in the AGUs: `ray_engine`) over the traditional one (`filter_engine`)
+at N = 12 and 16, 64×64 streams, beside the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from experiments.output import (
+    ExperimentResult,
+    ci_text,
+    experiment_main,
+    paper_lookup,
+    paper_table,
+)
+from experiments.runner import Runner, point, steady_cycles
+
+SIMD_WIDTHS: tuple[int, ...] = (12, 16)
+
+
+def run(runner: Runner, out: Path) -> ExperimentResult:
+    scenes = runner.settings.scenes
+    points = {
+        (s, n, units): point(s, n, "64x64", f"integer_units={units}")
+        for s in scenes
+        for n in SIMD_WIDTHS
+        for units in ("ray_engine", "filter_engine")
+    }
+    estimates = runner.run(list(points.values()))
+    paper = paper_lookup(paper_table("table7_address_separation"), "simd", "scene")
+    rows = []
+    for scene in scenes:
+        for n in SIMD_WIDTHS:
+            ray, filt = points[(scene, n, "ray_engine")], points[(scene, n, "filter_engine")]
+            speed = runner.ratio(filt, ray, steady_cycles)
+            p_ray = estimates[ray].power_mw_per_core
+            p_filt = estimates[filt].power_mw_per_core
+            ref = paper.get((n, scene))
+            rows.append({
+                "scene": scene,
+                "N": n,
+                "speedup model": speed.value,
+                "speedup 95% CI": ci_text(speed.low, speed.high),
+                "speedup paper": None if ref is None else float(ref["speedup"]),
+                "power saving model %": 100 * (1 - p_ray / p_filt) if p_filt else None,
+                "power saving paper %": None if ref is None
+                else float(ref["power_saving_pct_per_core"]),
+                "mW/core model": p_ray,
+                "mW/core paper": None if ref is None
+                else float(ref["average_power_mw_per_core"]),
+            })  # fmt: skip
+    table = pd.DataFrame(rows)
+    result = ExperimentResult("table7_address_separation", "Table 7: address/data separation")
+    result.tables[result.name] = table
+    mean_speed = table["speedup model"].mean()
+    saving = table["power saving model %"].mean()
+    result.notes += [
+        "Speedup = cycles(filter_engine) / cycles(ray_engine) on the same streams and windows.",
+        "Power saving = 1 − P(ray_engine) / P(filter_engine), P = energy / time per core. "
+        "The model's saving is negative: moving the address arithmetic to the AGUs shortens "
+        "the run more than it removes energy, so the same work in less time draws more power; "
+        "the paper's per-core power (318–387 mW) also sits below the model's compute-side "
+        "estimate (energy table: components/energy.py, 45 nm figures scaled to 90 nm).",
+    ]
+    result.headline += [
+        ("address/data separation speedup, mean (Table 7)", f"{mean_speed:.3f}", "1.48–1.67"),
+        ("address/data separation power saving, mean (Table 7)", f"{saving:.1f}%", "8.4–13.3%"),
+    ]
+    return result
+
+
+if __name__ == "__main__":
+    raise SystemExit(experiment_main(run))

@@ -1,0 +1,56 @@
+"""Table 8: frames per second at 750 MHz with the interconnect delay doubled (preset
+`paper_750mhz`), and its speedup over 500 MHz, beside the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from experiments.grid import fps_rows, plot_fps, sort_grid
+from experiments.output import ExperimentResult, ci_text, experiment_main
+from experiments.runner import Runner, steady_cycles
+
+
+def run(runner: Runner, out: Path) -> ExperimentResult:
+    slow, slow_grid = fps_rows(runner, "table5_fps_500mhz")
+    fast, fast_grid = fps_rows(runner, "table8_fps_750mhz", preset="paper_750mhz")
+    paper_500 = slow.set_index(["scene", "N", "stream"])["fps paper"].to_dict()
+    paper_750 = fast.set_index(["scene", "N", "stream"])["fps paper"].to_dict()
+    rows = []
+    for key, (p750, e750) in fast_grid.items():
+        p500, _ = slow_grid[key]
+        clock = p750.arch().core.clock_mhz / p500.arch().core.clock_mhz
+        cycles = runner.ratio(p500, p750, steady_cycles)  # cycles at 500 / cycles at 750
+        paper_fast, paper_slow = paper_750.get(key), paper_500.get(key)
+        rows.append({
+            "scene": key[0],
+            "N": key[1],
+            "stream": key[2],
+            "fps 750 model": e750.fps.value,
+            "fps 750 paper": paper_fast,
+            "speedup model": clock * cycles.value,
+            "speedup 95% CI": ci_text(clock * cycles.low, clock * cycles.high, 3),
+            "speedup paper": paper_fast / paper_slow if paper_fast and paper_slow else None,
+            "cycles 750 / 500": 1 / cycles.value,
+        })  # fmt: skip
+    table = sort_grid(pd.DataFrame(rows))
+    result = ExperimentResult("table8_frequency", "Table 8: 750 MHz, interconnect delay doubled")
+    result.tables[result.name] = table
+    result.figures.append(plot_fps(fast, out, "table8_fps_750mhz", "750 MHz, delay doubled"))
+    model, paper = table["speedup model"].mean(), table["speedup paper"].dropna().mean()
+    result.notes += [
+        f"Mean speedup over the grid: model {model:.3f}, paper {paper:.3f} (text: about 27%).",
+        "Speedup = (750 / 500) × steady cycles at 500 MHz / steady cycles at 750 MHz, paired "
+        "on the same sampled streams and windows (the interval is the ratio's, far tighter "
+        "than either fps interval; the per-core first fill, negligible in a full frame, is "
+        "left out).",
+        "The speedup falls short of the clock ratio (1.5) by the cycles the doubled delay adds "
+        "and by DRAM, whose latency in ns does not scale with the core clock.",
+    ]
+    result.headline.append(("750 MHz speedup, grid mean (Table 8)", f"{model:.3f}", f"{paper:.3f}"))
+    return result
+
+
+if __name__ == "__main__":
+    raise SystemExit(experiment_main(run))
