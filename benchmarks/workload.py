@@ -5,7 +5,8 @@ Usage: .venv/bin/python -m benchmarks.workload [--frame-tiles K] [--threads T] [
 1. conf at 256×256, 16 spp, 64×64 streams, SIMD 12 (the whole frame, 256 stream passes):
    rays/s tracing only, tracing + recording in memory (records converted to `StreamSteps`),
    and tracing + recording + writing the workload directory (`record_workload`, same BVH);
-   wall and CPU seconds (all threads), the median of R runs each, after a warm-up pass; and
+   wall and CPU seconds (all threads), the median of R runs each (interleaved: trace, record,
+   write, trace, ...), after a warm-up pass, with the machine's load average; and
    the time to read back and validate the written workload, per stream.
 2. One conf frame at 1024×1024, 64 spp, 64×64 streams, SIMD 12, sampled by K tiles (default 8
    of 256, so 8 × 64 = 512 stream passes), written by the real command line
@@ -16,6 +17,7 @@ Usage: .venv/bin/python -m benchmarks.workload [--frame-tiles K] [--threads T] [
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import statistics
 import subprocess
@@ -82,9 +84,15 @@ def main() -> None:
     print(f"{SCENE} {SMALL.width}x{SMALL.height}, {SMALL.spp} spp, stream "
           f"{STREAM[0]}x{STREAM[1]}, SIMD {SIMD}, threads {args.threads or 'all'}; "
           f"median of {args.runs}")  # fmt: skip
-    plain = [time_tracing(tracer, False, args.threads) for _ in range(args.runs)]
-    recorded = [time_tracing(tracer, True, args.threads) for _ in range(args.runs)]
-    written = [time_writing(scene, tracer.bvh, args.threads) for _ in range(args.runs)]
+    plain: list[tuple[float, float, int]] = []
+    recorded: list[tuple[float, float, int]] = []
+    written: list[tuple[float, float, int, int]] = []
+    load_before = os.getloadavg()[0]
+    for _ in range(args.runs):  # interleaved, so that a change in the machine's load hits all
+        plain.append(time_tracing(tracer, False, args.threads))
+        recorded.append(time_tracing(tracer, True, args.threads))
+        written.append(time_writing(scene, tracer.bvh, args.threads))
+    load_after = os.getloadavg()[0]
     base_wall = statistics.median(w for w, _, _ in plain)
     base_cpu = statistics.median(c for _, c, _ in plain)
     rays = plain[0][2]
@@ -100,6 +108,10 @@ def main() -> None:
     print(
         f"  rays {rays}; workload written {size / 2**20:.1f} MiB ({size / rays:.1f} B/ray); "
         f"read back + validated at {1e3 * statistics.median(READ_SECONDS):.1f} ms/stream"
+    )
+    print(
+        f"  runs interleaved (trace, record, write) x {args.runs}; load average "
+        f"{load_before:.1f} before, {load_after:.1f} after, on {os.cpu_count()} CPUs"
     )
 
     k = args.frame_tiles
