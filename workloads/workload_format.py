@@ -819,9 +819,16 @@ def _encode(
     return entry, payload
 
 
-def _compress(parts: list[Any], level: int) -> bytes:
+#: zlib strategy per column of a replayed stream: run-length matching only (``Z_RLE``) is
+#: about twice as fast on the mask bits, kernel codes and object-id codes and costs little or
+#: no size (the reader
+#: decompresses any zlib stream, whatever strategy made it).
+_ZLIB_STRATEGY = {"active": zlib.Z_RLE, "kernel": zlib.Z_RLE, "object_id": zlib.Z_RLE}
+
+
+def _compress(parts: list[Any], level: int, strategy: int = zlib.Z_DEFAULT_STRATEGY) -> bytes:
     """One zlib stream of the concatenated buffers (no intermediate copy)."""
-    compressor = zlib.compressobj(level)
+    compressor = zlib.compressobj(level, zlib.DEFLATED, zlib.MAX_WBITS, 8, strategy)
     blobs = [compressor.compress(_bytes_view(part)) for part in parts]
     blobs.append(compressor.flush())
     return b"".join(blobs)
@@ -842,7 +849,8 @@ def encode_stream(
     blobs: list[bytes] = []
     for name, values in steps.columns().items():
         entry, payload = _encode(name, values, steps, plan)
-        blob = _compress(payload, level)
+        strategy = _ZLIB_STRATEGY.get(name, zlib.Z_DEFAULT_STRATEGY) if plan else None
+        blob = _compress(payload, level, zlib.Z_DEFAULT_STRATEGY if strategy is None else strategy)
         entry["stored_bytes"] = len(blob)
         entries.append(entry)
         blobs.append(blob)
