@@ -51,8 +51,8 @@ results sent.
 
 from __future__ import annotations
 
-import itertools
 import math
+import operator
 from collections.abc import Generator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -160,7 +160,7 @@ def mask_runs(mask: Sequence[bool]) -> int:
     """
     if not mask:
         return 0
-    return 1 + sum(1 for a, b in itertools.pairwise(mask) if a != b)
+    return 1 + sum(map(operator.ne, mask[:-1], mask[1:]))
 
 
 def partition_dag(
@@ -286,13 +286,9 @@ def partition_timing(
 
 def lane_counts(mask: Sequence[bool], simd_width: int) -> tuple[list[int], list[int]]:
     """(active, inactive) elements per lane when element ``e`` lives on lane ``e mod N``."""
-    active = [0] * simd_width
-    inactive = [0] * simd_width
-    for e, verdict in enumerate(mask):
-        if verdict:
-            active[e % simd_width] += 1
-        else:
-            inactive[e % simd_width] += 1
+    verdicts = tuple(map(bool, mask))
+    active = [verdicts[lane::simd_width].count(True) for lane in range(simd_width)]
+    inactive = [len(verdicts[lane::simd_width]) - a for lane, a in enumerate(active)]
     return active, inactive
 
 

@@ -200,6 +200,7 @@ class KernelMicroCode:
     _fused: dict[tuple[int, ExecutionUnitsConfig, int], PhaseMicroCode] = field(
         default_factory=dict, compare=False, repr=False
     )
+    _last_partition: list[Any] = field(default_factory=list, compare=False, repr=False)
 
     def phase(self, name: str) -> PhaseMicroCode:
         for p in self.phases:
@@ -211,11 +212,20 @@ class KernelMicroCode:
         self, runs: int, units: ExecutionUnitsConfig, forwarding_slack_cycles: int = 1
     ) -> PartitionTiming:
         """The partition of a group whose mask has `runs` runs (memoised per kernel)."""
+        last = self._last_partition
+        if last and last[0] is units and last[1] == forwarding_slack_cycles:
+            timing = last[2].get(runs)
+            if timing is not None:
+                return timing  # type: ignore[no-any-return]
         key = (runs, units, forwarding_slack_cycles)
         timing = self._partition.get(key)
         if timing is None:
             timing = partition_timing(runs, units, self.partition_nodes, forwarding_slack_cycles)
             self._partition[key] = timing
+        # the units of the last call (usually every call's): found by identity, not hashed
+        if not (last and last[0] is units and last[1] == forwarding_slack_cycles):
+            last[:] = [units, forwarding_slack_cycles, {}]
+        last[2][runs] = timing
         return timing
 
     def fused(
@@ -515,11 +525,12 @@ def request_mask(request: KernelRequest) -> tuple[bool, ...]:
             raise KernelRequestError(
                 f"step {request.step}: active_mask has {len(mask)} verdicts for {n} elements"
             )
-        if sum(1 for v in mask if v) != active:
+        verdicts = tuple(map(bool, mask))
+        if verdicts.count(True) != active:
             raise KernelRequestError(
                 f"step {request.step}: active_mask holds {sum(mask)} actives, n_active={active}"
             )
-        return tuple(bool(v) for v in mask)
+        return verdicts
     return (True,) * active + (False,) * (n - active)
 
 

@@ -569,6 +569,7 @@ class FastCompute:
         self.operand_bytes: dict[int, int] = {}
         self.pricer: Any = None  # the memory side's `GroupPricer` (set when it is built)
         self.masks: list[tuple[bool, ...]] = []  # every partitioned group's verdicts
+        self._ops_split: dict[int, tuple[Any, list[Any], list[Any]]] = {}
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
         self.request_start = 0
@@ -694,16 +695,20 @@ class FastCompute:
                     return
                 self._start_request(now)
             if self.t > now:
-                self._tick(self.t)
-                return
+                # nothing reaches kernel control while it runs a request (stream control
+                # waits for its KernelDone; operands are told when booked): move on to t
+                now = self.t
             if self.phase >= len(self.plans):
                 self._finish(now)
                 continue
             plan = self.plans[self.phase]
             if self.group < len(plan.groups):
                 issue = plan.groups[self.group]
-                if issue.needs_operands and not self._operands_ready(issue, now):
-                    return
+                if issue.needs_operands:
+                    ready = self._operands_ready(issue)
+                    if ready < 0:
+                        return
+                    now = max(now, ready)
                 self._start_group(issue, now)
                 self.group += 1
                 continue
@@ -726,16 +731,14 @@ class FastCompute:
             self.phase += 1
             self.group = 0
 
-    def _operands_ready(self, issue: Any, now: int) -> bool:
-        """Whether every operand of `issue` has arrived by `now` (else: arrange a wake-up)."""
+    def _operands_ready(self, issue: Any) -> int:
+        """The cycle the last operand of `issue` arrives, or -1 while some are still unbooked
+        (kernel control then waits: the last booking wakes it at that operand's arrival)."""
         record = self.operands.get((issue.step, issue.group))
         if record is None or record[0] < issue.elements:
             self.waiting = (issue.step, issue.group, issue.elements)
-            return False
-        if record[1] > now:
-            self._tick(record[1])
-            return False
-        return True
+            return -1
+        return record[1]  # type: ignore[no-any-return]
 
     def _start_group(self, issue: Any, begin: int) -> None:
         if issue.needs_operands:
@@ -754,21 +757,20 @@ class FastCompute:
         self._account(issue.work, work)
         self._account(Cause.PARTITION.value, issue.partition_slots)
         elements = issue.elements
-        ops = self.ops_by_size
-        for kind, count in issue.ops:
-            if kind not in ADDRESS_KINDS:
-                ops[kind][elements] += count
-        self.rf_by_size["rf_reads"][elements] += issue.rf_reads
-        self.rf_by_size["rf_writes"][elements] += issue.rf_writes
+        lane_ops, address_ops = self._split_ops(issue.ops)
+        for by_size, count in lane_ops:
+            by_size[elements] += count
+        reads, writes = self.rf_by_size["rf_reads"], self.rf_by_size["rf_writes"]
+        reads[elements] += issue.rf_reads
+        writes[elements] += issue.rf_writes
         if issue.mask:
-            self.rf_by_size["rf_reads"][elements] += self.record_words
-            self.rf_by_size["rf_writes"][elements] += self.record_words
+            reads[elements] += self.record_words
+            writes[elements] += self.record_words
             self.masks.append(issue.mask)
         if issue.address_group >= 0 and issue.address_elements:
             n = issue.address_elements
-            for kind, count in issue.ops:
-                if kind in ADDRESS_KINDS:
-                    ops[kind][n] += count
+            for by_size, count in address_ops:
+                by_size[n] += count
             self._address_issue = issue
             record = self.pricer.addresses(
                 issue.step, issue.address_group, n, issue.address_offsets, begin
@@ -780,6 +782,19 @@ class FastCompute:
             self._result_issue = issue
             self.pricer.results(issue.step, issue.group, self._group_ray_ids(issue), end)
         self.t = begin + issue.initiation_interval
+
+    def _split_ops(
+        self, ops: Any
+    ) -> tuple[list[tuple[list[int], int]], list[tuple[list[int], int]]]:
+        """A group's (kind, count) ops as (per-size tally, count) pairs: lane ops, address ops
+        (memoised per ops tuple, found by identity: the micro-code's tuples are shared)."""
+        entry = self._ops_split.get(id(ops))
+        if entry is None or entry[0] is not ops:
+            tallies = self.ops_by_size
+            lane = [(tallies[k], c) for k, c in ops if k not in ADDRESS_KINDS]
+            address = [(tallies[k], c) for k, c in ops if k in ADDRESS_KINDS]
+            entry = self._ops_split[id(ops)] = (ops, lane, address)
+        return entry[1], entry[2]
 
     def send_addresses(
         self, step: int, group: int, elements: int, offsets: tuple[int, ...], begin: int
