@@ -107,6 +107,16 @@ def book_route(
 
 
 @njit(cache=True)
+def book_broadcast(booked: Any, counts: Any, ready: int) -> None:
+    """A scene broadcast entering the interconnect at `ready`: one slot of every lane's mux."""
+    waited = 0
+    for lane in range(booked.shape[0]):
+        waited += take_slot(booked, counts, lane, ready) - ready
+    counts[I_MUX] += booked.shape[0]
+    counts[I_CONFLICT] += waited
+
+
+@njit(cache=True)
 def reserve_bank(
     bank_free: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
 ) -> tuple[int, int]:
@@ -518,6 +528,7 @@ class GroupPricer:
         )
         afu.pricer = self
         compute.pricer = self
+        interconnect.pricer = self
         self.agu_free = afu.agus.free_at
         self.bank_free = ray_buffer.schedule.free_at
         self.booked = interconnect.calendar.booked
@@ -619,6 +630,11 @@ class GroupPricer:
             afu._tag, step, group, lane, buffer, slot, kind, data_bytes, via, -1, 1, size
         )
         afu.emit("to_buffer", ready, request)
+
+    # -- scene broadcasts (interconnect)
+    def broadcast(self, now: int) -> None:
+        """A scene record from the scratchpad enters the interconnect at `now`."""
+        book_broadcast(self.booked, self.counts, now)
 
     # -- lanes (kernel control)
     def _order(self, offsets: tuple[int, ...], elements: int) -> tuple[Any, Any, Any]:
@@ -736,6 +752,7 @@ __all__ = [
     "ArrayMuxCalendar",
     "GroupPricer",
     "StepGathers",
+    "book_broadcast",
     "book_route",
     "price_addresses",
     "price_gathers",

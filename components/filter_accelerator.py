@@ -297,6 +297,8 @@ def spill_records_per_lane(
 ) -> list[int]:
     """Records each lane spills: what exceeds its active and inactive register files."""
     capacity = config.records_per_register_file
+    if -(-len(mask) // simd_width) <= capacity:  # no lane holds more records than that
+        return [0] * simd_width
     active, inactive = lane_counts(mask, simd_width)
     return [
         max(0, a - capacity) + max(0, i - capacity) for a, i in zip(active, inactive, strict=True)

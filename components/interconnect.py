@@ -363,10 +363,35 @@ class Interconnect(InterconnectLogic, ArbitratedBlock):
 
 
 class FastInterconnect(InterconnectLogic):
-    """The interconnect's logic for the fast path (hooks from a `FastEngine`)."""
+    """The interconnect's logic for the fast path (hooks from a `FastEngine`).
+
+    With a `components.fast_pricing.GroupPricer` attached (`pricer`, the system's fast path), a
+    scene broadcast books its N slots in one call and is not delivered (the lanes' setup
+    phase does not wait for it, as `Interconnect` leaves its `scene{q}` ports unconnected).
+    """
+
+    pricer: Any = None
 
     def __init__(self, config: InterconnectConfig) -> None:
         self._init_logic(config)
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        if self.pricer is None:
+            super().handle(batch)
+            return
+        now = self.now_cycle()
+        run: list[tuple[Any, Any]] = []
+        for pair in batch:
+            if type(pair[1]) is SceneBroadcast:
+                if run:
+                    super().handle(run)
+                    run = []
+                self.counts["broadcasts"] += 1
+                self.pricer.broadcast(now)
+            else:
+                run.append(pair)
+        if run:
+            super().handle(run)
 
 
 def group_transfer_cycles(

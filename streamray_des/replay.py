@@ -63,6 +63,8 @@ from workloads.ray_layout import KERNEL_RAY_ACCESS, AddressMap, field_bytes
 from workloads.recorder import KERNEL_NAMES as KERNELS
 
 NEVER = 1 << 62
+#: Plans kernel control keeps (by kernel and verdicts) before it starts afresh.
+PLAN_CACHE_SIZE = 4096
 #: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
 LANE_RESULT_BYTES = 16
 
@@ -570,6 +572,8 @@ class FastCompute:
         self.pricer: Any = None  # the memory side's `GroupPricer` (set when it is built)
         self.masks: list[tuple[bool, ...]] = []  # every partitioned group's verdicts
         self._ops_split: dict[int, tuple[Any, list[Any], list[Any]]] = {}
+        self._plans: dict[Any, list[Any]] = {}
+        self.step = -1  # the request's step (a memoised plan's issues carry another's)
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
         self.request_start = 0
@@ -680,13 +684,33 @@ class FastCompute:
         for old in [step for step in self.step_slots if step < request.step - 1]:
             del self.step_slots[old]
             self.operand_bytes.pop(old, None)
-        self.plans = plan_request(request, self.microcode[request.kernel], self.params)
+        self.step = request.step
+        self.plans = self._plan(request)
         self.phase = self.group = 0
         self.ends = []
         decode = self.params.control.request_decode_cycles
         self._account(Cause.BUSY.value, decode)
         self.t = now + decode
         self.idle_from = None
+
+    def _plan(self, request: MaskedKernelRequest) -> list[Any]:
+        """`plan_request`'s phases for `request`, memoised by (kernel, verdicts): a plan does
+        not depend on the step but for the step id it stamps, and kernel control takes the
+        step from the request."""
+        key = (
+            request.kernel,
+            request.n_elements,
+            request.n_active,
+            getattr(request, "active_mask", ()),
+        )
+        plans = self._plans.get(key)
+        if plans is None:
+            if len(self._plans) >= PLAN_CACHE_SIZE:
+                self._plans.clear()
+            plans = self._plans[key] = plan_request(
+                request, self.microcode[request.kernel], self.params
+            )
+        return plans
 
     def _advance(self, now: int) -> None:
         while True:
@@ -734,15 +758,15 @@ class FastCompute:
     def _operands_ready(self, issue: Any) -> int:
         """The cycle the last operand of `issue` arrives, or -1 while some are still unbooked
         (kernel control then waits: the last booking wakes it at that operand's arrival)."""
-        record = self.operands.get((issue.step, issue.group))
+        record = self.operands.get((self.step, issue.group))
         if record is None or record[0] < issue.elements:
-            self.waiting = (issue.step, issue.group, issue.elements)
+            self.waiting = (self.step, issue.group, issue.elements)
             return -1
         return record[1]  # type: ignore[no-any-return]
 
     def _start_group(self, issue: Any, begin: int) -> None:
         if issue.needs_operands:
-            key = (issue.step, issue.group)
+            key = (self.step, issue.group)
             # the last arrival names the cause (same-cycle arrivals: the lowest lane's)
             record = self.operands.pop(key)
             cause = record[3] or self.params.accelerator.operand_wait_cause
@@ -773,14 +797,14 @@ class FastCompute:
                 by_size[n] += count
             self._address_issue = issue
             record = self.pricer.addresses(
-                issue.step, issue.address_group, n, issue.address_offsets, begin
+                self.step, issue.address_group, n, issue.address_offsets, begin
             )
-            self._merge_record((issue.step, issue.address_group), record)
+            self._merge_record((self.step, issue.address_group), record)
         end = begin + max(issue.latency_cycles, issue.initiation_interval)
         self.ends.append(end)
         if issue.mask:
             self._result_issue = issue
-            self.pricer.results(issue.step, issue.group, self._group_ray_ids(issue), end)
+            self.pricer.results(self.step, issue.group, self._group_ray_ids(issue), end)
         self.t = begin + issue.initiation_interval
 
     def _split_ops(
@@ -825,8 +849,8 @@ class FastCompute:
         """The ray ids of `issue`'s lanes: those its operands brought (the gather's slots),
         else ``group * N + lane`` (as the lanes, which hold no operand then)."""
         elements, group = issue.elements, issue.group
-        known = self.recorded.pop((issue.step, group), 0)
-        slots = self.step_slots.get(issue.step)
+        known = self.recorded.pop((self.step, group), 0)
+        slots = self.step_slots.get(self.step)
         start = group * self.lanes
         if known >= elements and slots is not None and start + elements <= len(slots):
             return slots[start : start + elements]
