@@ -286,11 +286,12 @@ class StepRecords:
 
 
 @njit(cache=True, nogil=True)
-def _compact(
-    steps: np.ndarray, step_total: int, ids: np.ndarray, active: np.ndarray, id_total: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Exact-size copies of the filled part, as narrow columns (see `PassRecords`); the
-    offsets column is empty (length 0) when the steps do not tile the ids in order."""
+def _compact_steps(
+    steps: np.ndarray, step_total: int, id_total: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The filled step table as exact-size narrow columns and CSR offsets (see
+    `PassRecords`); the offsets are empty (length 0) when the steps do not tile the ids in
+    order."""
     generation = np.empty(step_total, np.int16)
     stage = np.empty(step_total, np.int8)
     kernel = np.empty(step_total, np.int8)
@@ -303,21 +304,13 @@ def _compact(
         kernel[s] = steps[s, COL_KERNEL]
         object_id[s] = steps[s, COL_OBJECT]
         if steps[s, COL_OFFSET] != position:
-            return generation, stage, kernel, object_id, offsets[:0], ids[:0], active[:0]
+            return generation, stage, kernel, object_id, offsets[:0]
         offsets[s] = position
         position += steps[s, COL_COUNT]
     offsets[step_total] = position
     if position != id_total:
-        return generation, stage, kernel, object_id, offsets[:0], ids[:0], active[:0]
-    return (
-        generation,
-        stage,
-        kernel,
-        object_id,
-        offsets,
-        ids[:id_total].copy(),
-        active[:id_total].copy(),
-    )
+        return generation, stage, kernel, object_id, offsets[:0]
+    return generation, stage, kernel, object_id, offsets
 
 
 @dataclass(frozen=True, eq=False)
@@ -393,11 +386,23 @@ class RecordBuffer:
         self.id_total = 0
 
     def compact(self) -> PassRecords:
-        """Exact-size narrow copies of the filled part (`PassRecords`)."""
-        columns = _compact(self.steps, self.step_total, self.ids, self.active, self.id_total)
+        """The filled part as `PassRecords`, and an empty buffer of the same capacity.
+
+        The step table is copied into narrow columns; the id and mask arrays are handed over
+        (the records view their filled part; the buffer takes new arrays, so no id is
+        copied), unless less than a quarter of them is filled, when the filled part is copied.
+        """
+        columns = _compact_steps(self.steps, self.step_total, self.id_total)
         if columns[4].shape[0] != self.step_total + 1:
             raise ValueError("recorded steps do not tile the ray-id array in order")
-        return PassRecords(*columns)
+        ids, active = self.ids[: self.id_total], self.active[: self.id_total]
+        if 4 * self.id_total < self.ids.shape[0]:
+            ids, active = ids.copy(), active.copy()
+        else:
+            self.ids = np.empty_like(self.ids)
+            self.active = np.empty_like(self.active)
+        self.reset()
+        return PassRecords(*columns, ids, active)
 
     def records(self) -> StepRecords:
         """A copy of the filled part."""

@@ -272,7 +272,6 @@ class StreamTracer:
         if recorder is not None:
             recorder.update(steps, step_total, ids, active, id_total)
             records = recorder.compact()
-            recorder.reset()
         return PassResult(tile, int(sample), radiance, generation_rays, lanes, records, generations)
 
     def render(
