@@ -486,12 +486,23 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
     """
     steps = generation.shape[0]
     total = active.shape[0]
-    capacity = 64
-    order = np.empty(capacity, np.int32)
-    stack_position = np.empty(capacity, np.int64)
-    stack_count = np.empty(capacity, np.int64)
-    stack_kind = np.empty(capacity, np.int64)
-    stack_step = np.empty(capacity, np.int64)  # near / root: parent step; far: sibling step
+    # Sized once, never regrown in the loop (a reassigned array costs numba reference-count
+    # updates on every iteration): the order array for the largest segment, and a stack as
+    # deep as it can get (a step pushes at most two entries after popping one); only the
+    # part in use is ever touched.
+    largest = 0
+    if check:
+        for s in range(steps):
+            largest = max(largest, offsets[s + 1] - offsets[s])
+    else:
+        for s in range(segment_counts.shape[0]):
+            largest = max(largest, segment_counts[s])
+    order = np.empty(min(max(largest, 0), total), np.int32)
+    depth = steps + 2
+    stack_position = np.empty(depth, np.int64)
+    stack_count = np.empty(depth, np.int64)
+    stack_kind = np.empty(depth, np.int64)
+    stack_step = np.empty(depth, np.int64)  # near / root: parent step; far: sibling step
     s = 0
     id_pos = 0
     segment = 0
@@ -507,8 +518,6 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
         segment += 1
         if n0 < 1 or n0 > total:
             return -1 if check else s
-        if n0 > order.shape[0]:
-            order = np.empty(n0, np.int32)
         for k in range(n0):
             order[k] = k
         traversal = kernel[s] == _KERNEL_BOX
@@ -566,11 +575,18 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
                 object_id[s] = value
             # the ids (compared or written), then the stable partition of the range by the
             # mask, from the ids (so no store can clobber an id still to be read)
-            if not _take_range(order, position, ids, id_pos, count, check):
-                return -1
             survivors = 0
-            for k in range(count):
-                survivors += active[id_pos + k]
+            if check:
+                differ = 0
+                for k in range(count):
+                    differ |= ids[id_pos + k] ^ order[position + k]
+                    survivors += active[id_pos + k]
+                if differ != 0:
+                    return -1
+            else:
+                for k in range(count):
+                    ids[id_pos + k] = order[position + k]
+                    survivors += active[id_pos + k]
             front = position
             back = position + survivors
             for k in range(count):
@@ -609,12 +625,6 @@ def replay_steps(generation: np.ndarray, kernel: np.ndarray, active: np.ndarray,
                     id_pos += survivors
                     s += 1
                 continue
-            if sp + 2 > stack_position.shape[0]:
-                bigger = 2 * stack_position.shape[0]
-                stack_position = _grown(stack_position, bigger)
-                stack_count = _grown(stack_count, bigger)
-                stack_kind = _grown(stack_kind, bigger)
-                stack_step = _grown(stack_step, bigger)
             parent = s - 1
             stack_position[sp] = position
             stack_count[sp] = survivors
@@ -646,13 +656,6 @@ def _take_range(order: np.ndarray, position: int, ids: np.ndarray, id_pos: int, 
     for k in range(count):
         ids[id_pos + k] = order[position + k]
     return True
-
-
-@njit(cache=True, nogil=True)
-def _grown(values: np.ndarray, size: int) -> np.ndarray:
-    bigger = np.empty(size, values.dtype)
-    bigger[: values.shape[0]] = values
-    return bigger
 
 
 @njit(cache=True, nogil=True)
@@ -735,10 +738,12 @@ KERNEL_STAGE_CODES = np.asarray([int(stage) for stage in KERNEL_STAGES], np.int8
 @dataclass(frozen=True)
 class _ReplayPlan:
     """What the ``replayed`` encodings store of a stream that follows the tracer's
-    discipline (`replay_steps`): each segment's first count and the object-id codes."""
+    discipline (`replay_steps`): each segment's first count and the object-id codes, and
+    whether every stage is its kernel's."""
 
     segment_counts: np.ndarray
     object_codes: np.ndarray
+    stage_from_kernel: bool
 
 
 def _replay_plan(steps: StreamSteps) -> _ReplayPlan | None:
@@ -751,7 +756,7 @@ def _replay_plan(steps: StreamSteps) -> _ReplayPlan | None:
     )  # fmt: skip
     if segments < 0:
         return None
-    return _ReplayPlan(segment_counts[:segments], object_codes)
+    return _ReplayPlan(segment_counts[:segments], object_codes, _stage_follows_kernel(steps))
 
 
 def _stage_follows_kernel(steps: StreamSteps) -> bool:
@@ -763,16 +768,12 @@ def _stage_follows_kernel(steps: StreamSteps) -> bool:
 
 
 def _encode(
-    name: str, values: np.ndarray, steps: StreamSteps, plan: _ReplayPlan | None
+    name: str, values: np.ndarray, steps: StreamSteps, plan: _ReplayPlan | None, version: int
 ) -> tuple[dict[str, Any], list[Any]]:
     """(column table entry, uncompressed payload as buffers) of one column; ``plan`` None
-    gives the version-1 encodings. A column the replay or the kernels determine (``replayed``
-    offsets and ids, ``kernel`` stages) has no checksum (``crc32`` null): it is a function of
-    checksummed columns, and the writer checked that replaying reproduces it."""
-    derived = plan is not None and (
-        name in ("ray_offsets", "ray_ids") or (name == "stage" and _stage_follows_kernel(steps))
-    )
-    crc = None if derived else _checksum(values)
+    gives the version-1 encodings. The entry's ``crc32`` is that of the decoded column
+    (version 1) or, in version 2 (`encode_stream` sets it), of the payload."""
+    crc = _checksum(values) if version < 2 else None
     extra: dict[str, Any] = {}
     payload: list[Any]
     if name == "active":
@@ -802,7 +803,7 @@ def _encode(
         payload = [sources, literal_deltas]
         encoding = "derived"
         extra = {"steps": steps.step_count, "literal_length": int(literal.shape[0])}
-    elif name == "stage" and plan is not None and _stage_follows_kernel(steps):
+    elif name == "stage" and plan is not None and plan.stage_from_kernel:
         payload, encoding, stored = [], "kernel", ""
     else:
         little = _little(values)
@@ -824,6 +825,14 @@ def _encode(
 #: no size (the reader
 #: decompresses any zlib stream, whatever strategy made it).
 _ZLIB_STRATEGY = {"active": zlib.Z_RLE, "kernel": zlib.Z_RLE, "object_id": zlib.Z_RLE}
+
+
+def _parts_checksum(parts: list[Any]) -> int:
+    """CRC-32 of the concatenated buffers."""
+    crc = 0
+    for part in parts:
+        crc = zlib.crc32(_bytes_view(part), crc)
+    return crc
 
 
 def _compress(parts: list[Any], level: int, strategy: int = zlib.Z_DEFAULT_STRATEGY) -> bytes:
@@ -848,7 +857,9 @@ def encode_stream(
     entries: list[dict[str, Any]] = []
     blobs: list[bytes] = []
     for name, values in steps.columns().items():
-        entry, payload = _encode(name, values, steps, plan)
+        entry, payload = _encode(name, values, steps, plan, version)
+        if version >= 2:  # the payload's checksum (0 for an empty one)
+            entry["crc32"] = _parts_checksum(payload)
         strategy = _ZLIB_STRATEGY.get(name, zlib.Z_DEFAULT_STRATEGY) if plan else None
         blob = _compress(payload, level, zlib.Z_DEFAULT_STRATEGY if strategy is None else strategy)
         entry["stored_bytes"] = len(blob)

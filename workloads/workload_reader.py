@@ -66,6 +66,8 @@ def _decode_column(source: Path, entry: dict[str, Any], blob: bytes, version: in
         payload = zlib.decompress(blob)
     except zlib.error as error:
         raise BadInputError(source, where, f"corrupt compressed data ({error})") from None
+    if version >= 2 and zlib.crc32(payload) != entry["crc32"]:
+        raise BadInputError(source, where, "checksum mismatch (corrupt file)")
     length = entry["length"]
     encoding = entry["encoding"]
     target = _DTYPES[name]
@@ -170,10 +172,8 @@ def _literal_part(source: Path, where: str, entry: dict[str, Any], payload: byte
     return sources, literal
 
 
-def _check_crc(source: Path, entry: dict[str, Any], values: np.ndarray, version: int) -> None:
-    """Compare a column with its checksum (version 2: none for derived columns)."""
-    if entry["crc32"] is None and version >= 2 and entry["encoding"] in ("replayed", "kernel"):
-        return
+def _check_crc(source: Path, entry: dict[str, Any], values: np.ndarray) -> None:
+    """Compare a decoded column with its version-1 checksum."""
     if _checksum(values) != entry["crc32"]:
         raise BadInputError(source, f"column {entry['name']}", "checksum mismatch (corrupt file)")
 
@@ -243,7 +243,8 @@ def decode_stream(data: bytes, source: str | Path = "<bytes>") -> StreamSteps:
     if columns["ray_ids"]["encoding"] == "derived":
         values["ray_ids"] = _rebuild(source, columns, values)
     for name in COLUMN_NAMES:
-        _check_crc(source, columns[name], values[name], version)
+        if version < 2:  # version 2 checks each payload as it is decompressed
+            _check_crc(source, columns[name], values[name])
     try:
         steps = StreamSteps(stream_id, meta=meta, **values)
     except ValueError as error:

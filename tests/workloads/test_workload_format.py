@@ -320,7 +320,7 @@ def test_corrupt_replayed_stream_is_named() -> None:
     column = header["columns"][names.index("active")]
     blobs[names.index("active")] = zlib.compress(np.packbits(mask, bitorder="little").tobytes())
     column["stored_bytes"] = len(blobs[names.index("active")])
-    column["crc32"] = zlib.crc32(mask.tobytes())
+    column["crc32"] = zlib.crc32(np.packbits(mask, bitorder="little").tobytes())
     with pytest.raises(BadInputError, match="column ray_ids: step"):
         decode_stream(_join(data, header, blobs))
     codes = header["columns"][names.index("object_id")]
@@ -328,6 +328,7 @@ def test_corrupt_replayed_stream_is_named() -> None:
     header["columns"][names.index("active")] = _split(data)[0]["columns"][names.index("active")]
     blobs[names.index("object_id")] = zlib.compress(b"\x80")  # a code cut short
     codes["stored_bytes"] = len(blobs[names.index("object_id")])
+    codes["crc32"] = zlib.crc32(b"\x80")
     with pytest.raises(BadInputError, match="column object_id: 1 bytes are not 8 codes"):
         decode_stream(_join(data, header, blobs))
 
