@@ -35,9 +35,13 @@ duplicated; `StepRecords.conservation_errors` checks it.
 Cost with recording off: the compiled kernels take a runtime flag and test it once per filter
 step (never per ray), so the overhead is one predictable branch per step.
 
-The record buffer is a pair of growable arrays (`RecordBuffer`): compiled code appends with
+The record buffer is a set of growable arrays (`RecordBuffer`): compiled code appends with
 `record_step` (numba), which grows the arrays by doubling and returns them; the caller keeps
-the returned arrays. `RecordBuffer.records()` returns the filled part as `StepRecords`.
+the returned arrays. Hot loops check room (`has_room`, or once per node) and write with
+`write_step`, growing (`reserve_records`) outside the loop, because reassigning an array
+variable costs numba reference-count updates every time round. `RecordBuffer.records()` returns
+the filled part as `StepRecords`; `RecordBuffer.compact()` ends a pass: `PassRecords`, the
+narrow columns of `workloads.workload_format.StreamSteps`, without copying the ids.
 """
 
 from __future__ import annotations

@@ -27,12 +27,16 @@ On disk, one file per stream (``streams/stream_NNNNNN.srw``)::
     bytes 16..   header: H bytes of UTF-8 JSON (stream id, counts, meta, column table)
     then         each column's payload, zlib-compressed, in the header's column order
 
-Column encodings (``workloads/README.md`` has the table): ``raw`` (little-endian bytes),
-``delta`` (wrapping first differences in an unsigned dtype: object ids), ``counts`` (the CSR
-offsets as per-step counts), ``derived`` (ray ids: a per-step source code, and only the ids that
-no neighbouring step determines; see `SOURCE_LITERAL`), ``bits`` (the active mask,
-`numpy.packbits` little bit order). Each column carries the CRC-32 of its decoded canonical
-bytes, so corruption is detected and named. A workload directory holds these files, a summary
+Column encodings (``workloads/README.md`` has the table). Version 2 stores a stream that
+follows the tracer's discipline by *replay* (`replay_steps`): ``replayed`` offsets and ids
+(only each segment's ray count is stored), ``replayed_delta`` object ids (LEB128 zigzag
+differences from a predicted object) and ``kernel`` stages (none stored); any other stream,
+and every version-1 file, uses ``raw`` (little-endian bytes), ``delta`` (wrapping first
+differences in an unsigned dtype: object ids), ``counts`` (the CSR offsets as per-step
+counts), ``derived`` (ray ids: a per-step source code, and only the ids that no neighbouring
+step determines; see `SOURCE_LITERAL`); the active mask is ``bits`` (`numpy.packbits` little
+bit order) in both. Each column carries a CRC-32 (version 2: of its payload; version 1: of its
+decoded canonical bytes), so corruption is detected and named. A workload directory holds these files, a summary
 table ``summary.csv`` (per-stream totals) and ``manifest.json`` (scene, settings, seed, format
 and code version); `WorkloadWriter` writes one stream at a time, so a frame never sits in RAM.
 """
