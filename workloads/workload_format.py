@@ -36,9 +36,10 @@ differences in an unsigned dtype: object ids), ``counts`` (the CSR offsets as pe
 counts), ``derived`` (ray ids: a per-step source code, and only the ids that no neighbouring
 step determines; see `SOURCE_LITERAL`); the active mask is ``bits`` (`numpy.packbits` little
 bit order) in both. Each column carries a CRC-32 (version 2: of its payload; version 1: of its
-decoded canonical bytes), so corruption is detected and named. A workload directory holds these files, a summary
-table ``summary.csv`` (per-stream totals) and ``manifest.json`` (scene, settings, seed, format
-and code version); `WorkloadWriter` writes one stream at a time, so a frame never sits in RAM.
+decoded canonical bytes), so corruption is detected and named. A workload directory holds
+these files, a summary table ``summary.csv`` (per-stream totals) and ``manifest.json`` (scene,
+settings, seed, format and code version); `WorkloadWriter` writes one stream at a time, so a
+frame never sits in RAM.
 """
 
 from __future__ import annotations
