@@ -348,7 +348,8 @@ class PassRecords:
         return self.step_total
 
     def records(self) -> StepRecords:
-        """The steps as the tracer's step table (`StepRecords`, a new (S, 7) int64 table)."""
+        """The steps as the tracer's step table (`StepRecords`: a new (S, 7) int64 table; the
+        ids and mask are these records' arrays, not copies)."""
         count = np.diff(self.ray_offsets)
         cumulative = np.concatenate(([0], np.cumsum(self.active, dtype=np.int64)))
         table = np.empty((self.step_total, STEP_COLUMNS), np.int64)
@@ -359,7 +360,7 @@ class PassRecords:
         table[:, COL_OFFSET] = self.ray_offsets[:-1]
         table[:, COL_COUNT] = count
         table[:, COL_ACTIVE] = cumulative[self.ray_offsets[1:]] - cumulative[self.ray_offsets[:-1]]
-        return StepRecords(table, self.ray_ids.copy(), self.active.copy())
+        return StepRecords(table, self.ray_ids, self.active)
 
 
 class RecordBuffer:
