@@ -216,7 +216,7 @@ class KernelMicroCode:
         if last and last[0] is units and last[1] == forwarding_slack_cycles:
             timing = last[2].get(runs)
             if timing is not None:
-                return timing  # type: ignore[no-any-return]
+                return timing
         key = (runs, units, forwarding_slack_cycles)
         timing = self._partition.get(key)
         if timing is None:

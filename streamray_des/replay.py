@@ -543,6 +543,109 @@ class FastDram:
         return self.engine.result(target if target > self.engine.cycle else None)
 
 
+BUSY = Cause.BUSY.value
+PARTITION_WORK = Cause.PARTITION.value
+KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value
+
+
+class _CompiledPlan:
+    """A request's `PhasePlan`s as `FastCompute` runs them: per phase the groups as tuples
+    (group, elements, needs operands, initiation interval, cycles to its end, address group
+    (-1: none), address elements, address offsets, the issue) and the spill pass's cycles;
+    and the counts one run of it adds, whatever the timing (applied ``uses`` times)."""
+
+    __slots__ = ("by_cause", "counts", "lanes", "phases", "rf", "tallies", "uses")
+
+    def __init__(self, plans: list[Any], compute: FastCompute) -> None:
+        self.uses = 0
+        self.phases: list[tuple[list[tuple[Any, ...]], int]] = []
+        by_cause: dict[str, int] = {}
+        counts = {"groups_issued": 0, "microcode_reads": 0}
+        tallies: dict[tuple[int, int], list[Any]] = {}  # (id(tally), size) -> [tally, size, n]
+        rf = [[0] * (compute.lanes + 1), [0] * (compute.lanes + 1)]
+        lanes = {k: [0] * compute.lanes for k in ("spill_records", "spill_bank_accesses")}
+        moves = [[0] * compute.lanes, [0] * compute.lanes]
+
+        def add(cause: str, length: int) -> None:
+            if length:
+                by_cause[cause] = by_cause.get(cause, 0) + length
+
+        def tally(pairs: list[tuple[list[int], int]], size: int) -> None:
+            for by_size, count in pairs:
+                entry = tallies.setdefault((id(by_size), size), [by_size, size, 0])
+                entry[2] += count
+
+        for plan in plans:
+            groups = []
+            for issue in plan.groups:
+                counts["groups_issued"] += 1
+                counts["microcode_reads"] += issue.initiation_interval
+                add(issue.work, issue.initiation_interval - issue.partition_slots)
+                add(PARTITION_WORK, issue.partition_slots)
+                lane_ops, address_ops = compute._split_ops(issue.ops)
+                tally(lane_ops, issue.elements)
+                rf[0][issue.elements] += issue.rf_reads
+                rf[1][issue.elements] += issue.rf_writes
+                if issue.mask:
+                    rf[0][issue.elements] += compute.record_words
+                    rf[1][issue.elements] += compute.record_words
+                    for lane, verdict in enumerate(issue.mask):
+                        moves[0 if verdict else 1][lane] += 1
+                address_group = -1
+                if issue.address_group >= 0 and issue.address_elements:
+                    address_group = issue.address_group
+                    tally(address_ops, issue.address_elements)
+                groups.append(
+                    (
+                        issue.group,
+                        issue.elements,
+                        issue.needs_operands,
+                        issue.initiation_interval,
+                        max(issue.latency_cycles, issue.initiation_interval),
+                        address_group,
+                        issue.address_elements,
+                        issue.address_offsets,
+                        issue,
+                    )
+                )
+            spill_cycles = 0
+            if plan.spill is not None:
+                spill = plan.spill
+                add(spill.work, spill.initiation_interval)
+                for lane, records in enumerate(spill.spill):
+                    lanes["spill_records"][lane] += records
+                    lanes["spill_bank_accesses"][lane] += records * compute.spill_accesses
+                counts["groups_issued"] += 1
+                counts["microcode_reads"] += spill.initiation_interval
+                spill_cycles = spill.initiation_interval
+            self.phases.append((groups, spill_cycles))
+        lanes["moves_active"], lanes["moves_inactive"] = moves
+        self.by_cause = list(by_cause.items())
+        self.counts = list(counts.items())
+        self.tallies = [tuple(entry) for entry in tallies.values()]
+        self.rf = rf
+        self.lanes = [(k, v) for k, v in lanes.items() if any(v)]
+
+    def apply(self, compute: FastCompute, uses: int) -> None:
+        """Add `uses` runs' counts to `compute`'s."""
+        for cause, length in self.by_cause:
+            compute.by_cause[cause] = compute.by_cause.get(cause, 0) + length * uses
+        for name, value in self.counts:
+            compute.counts[name] += value * uses
+        for by_size, size, count in self.tallies:
+            by_size[size] += count * uses
+        for target, extra in zip(
+            (compute.rf_by_size["rf_reads"], compute.rf_by_size["rf_writes"]), self.rf, strict=True
+        ):
+            for size, value in enumerate(extra):
+                if value:
+                    target[size] += value * uses
+        for name, per_lane in self.lanes:
+            target = compute.lane_counts[name]
+            for lane, value in enumerate(per_lane):
+                target[lane] += value * uses
+
+
 class FastCompute:
     """Kernel control and the filter engine at one event per SIMD group (a `FastEngine`
     logic). Timing rules are those of `components.kernel_control.request_timing`, with the
@@ -555,11 +658,9 @@ class FastCompute:
         lanes = self.lanes = params.simd_width
         self.queue: deque[MaskedKernelRequest] = deque()
         self.request: MaskedKernelRequest | None = None
-        self.plans: list[Any] = []
         self.phase = 0
         self.group = 0
         self.t = 0
-        self.ends: list[int] = []
         #: (step, group) -> [operands arrived, latest arrival, lowest lane arriving then, its
         #: cause], recorded when the memory side books the routes (ahead of the arrivals)
         self.operands: dict[tuple[int, int], list[Any]] = {}
@@ -570,9 +671,12 @@ class FastCompute:
         self.step_slots: dict[int, Any] = {}
         self.operand_bytes: dict[int, int] = {}
         self.pricer: Any = None  # the memory side's `GroupPricer` (set when it is built)
-        self.masks: list[tuple[bool, ...]] = []  # every partitioned group's verdicts
         self._ops_split: dict[int, tuple[Any, list[Any], list[Any]]] = {}
-        self._plans: dict[Any, list[Any]] = {}
+        self._plans: dict[Any, _CompiledPlan] = {}
+        self.plans: Any = None
+        self.phase_end = -1
+        self.sync_cycles = params.control.barrier_sync_cycles
+        self.operand_wait_cause = params.accelerator.operand_wait_cause
         self.step = -1  # the request's step (a memoised plan's issues carry another's)
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
@@ -687,125 +791,102 @@ class FastCompute:
         self.step = request.step
         self.plans = self._plan(request)
         self.phase = self.group = 0
-        self.ends = []
+        self.phase_end = -1
         decode = self.params.control.request_decode_cycles
-        self._account(Cause.BUSY.value, decode)
+        self._account(BUSY, decode)
         self.t = now + decode
-        self.idle_from = None
 
-    def _plan(self, request: MaskedKernelRequest) -> list[Any]:
-        """`plan_request`'s phases for `request`, memoised by (kernel, verdicts): a plan does
-        not depend on the step but for the step id it stamps, and kernel control takes the
-        step from the request."""
+    def _plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
+        """`plan_request`'s phases for `request`, compiled, memoised by (kernel, verdicts): a
+        plan does not depend on the step but for the step id it stamps, and kernel control
+        takes the step from the request."""
         key = (
             request.kernel,
             request.n_elements,
             request.n_active,
             getattr(request, "active_mask", ()),
         )
-        plans = self._plans.get(key)
-        if plans is None:
+        plan = self._plans.get(key)
+        if plan is None:
             if len(self._plans) >= PLAN_CACHE_SIZE:
+                self.settle()
                 self._plans.clear()
-            plans = self._plans[key] = plan_request(
-                request, self.microcode[request.kernel], self.params
-            )
-        return plans
+            plans = plan_request(request, self.microcode[request.kernel], self.params)
+            plan = self._plans[key] = _CompiledPlan(plans, self)
+        plan.uses += 1
+        return plan
+
+    def settle(self) -> None:
+        """Add the counts of every request run so far (kept per plan: its totals times its
+        uses) to `counts`, `by_cause` and the per-lane tallies."""
+        for plan in self._plans.values():
+            if plan.uses:
+                plan.apply(self, plan.uses)
+                plan.uses = 0
 
     def _advance(self, now: int) -> None:
+        operands = self.operands
         while True:
             if self.request is None:
                 if not self.queue:
                     return
                 self._start_request(now)
-            if self.t > now:
+            t = self.t
+            if t > now:
                 # nothing reaches kernel control while it runs a request (stream control
                 # waits for its KernelDone; operands are told when booked): move on to t
-                now = self.t
-            if self.phase >= len(self.plans):
+                now = t
+            phases = self.plans.phases
+            if self.phase >= len(phases):
                 self._finish(now)
                 continue
-            plan = self.plans[self.phase]
-            if self.group < len(plan.groups):
-                issue = plan.groups[self.group]
-                if issue.needs_operands:
-                    ready = self._operands_ready(issue)
-                    if ready < 0:
+            groups, spill = phases[self.phase]
+            step = self.step
+            g, count = self.group, len(groups)
+            phase_end = self.phase_end
+            while g < count:
+                entry = groups[g]
+                group, elements, needs, ii, span, address_group, address_n, offsets, issue = entry
+                if t > now:
+                    now = t
+                if needs:
+                    key = (step, group)
+                    record = operands.get(key)
+                    if record is None or record[0] < elements:
+                        self.waiting = (step, group, elements)
+                        self.group, self.t, self.phase_end = g, t, phase_end
                         return
-                    now = max(now, ready)
-                self._start_group(issue, now)
-                self.group += 1
-                continue
+                    if record[1] > now:
+                        now = record[1]
+                    # the last arrival names the cause (same-cycle arrivals: the lowest lane's)
+                    del operands[key]
+                    stall = now - t
+                    if stall:
+                        cause = record[3] or self.operand_wait_cause
+                        self.by_cause[cause] = self.by_cause.get(cause, 0) + stall
+                        self.counts["operand_stall_cycles"] += stall
+                    self.recorded[key] = elements
+                if address_group >= 0:
+                    self._address_issue = issue
+                    record = self.pricer.addresses(step, address_group, address_n, offsets, now)
+                    self._merge_record((step, address_group), record)
+                end = now + span
+                if end > phase_end:
+                    phase_end = end
+                if issue.mask:
+                    self._result_issue = issue
+                    self.pricer.results(step, group, self._group_ray_ids(issue), end)
+                t = now + ii
+                g += 1
             # the phase's barrier: drain, spill pass, sync
-            end = max(self.ends)
-            self._account(Cause.KERNEL_DEPENDENCY.value, end - self.t)
-            if plan.spill is not None:
-                spill = plan.spill
-                self._account(spill.work, spill.initiation_interval)
-                for lane, records in enumerate(spill.spill):
-                    self.lane_counts["spill_records"][lane] += records
-                    self.lane_counts["spill_bank_accesses"][lane] += records * self.spill_accesses
-                self.counts["groups_issued"] += 1
-                self.counts["microcode_reads"] += spill.initiation_interval
-                end += spill.initiation_interval
-            sync = self.params.control.barrier_sync_cycles
-            self._account(Cause.KERNEL_DEPENDENCY.value, sync)
-            self.t = end + sync
-            self.ends = []
+            by_cause = self.by_cause
+            wait = phase_end - t + self.sync_cycles
+            if wait:
+                by_cause[KERNEL_DEPENDENCY] = by_cause.get(KERNEL_DEPENDENCY, 0) + wait
+            self.t = phase_end + spill + self.sync_cycles
+            self.phase_end = -1
             self.phase += 1
             self.group = 0
-
-    def _operands_ready(self, issue: Any) -> int:
-        """The cycle the last operand of `issue` arrives, or -1 while some are still unbooked
-        (kernel control then waits: the last booking wakes it at that operand's arrival)."""
-        record = self.operands.get((self.step, issue.group))
-        if record is None or record[0] < issue.elements:
-            self.waiting = (self.step, issue.group, issue.elements)
-            return -1
-        return record[1]  # type: ignore[no-any-return]
-
-    def _start_group(self, issue: Any, begin: int) -> None:
-        if issue.needs_operands:
-            key = (self.step, issue.group)
-            # the last arrival names the cause (same-cycle arrivals: the lowest lane's)
-            record = self.operands.pop(key)
-            cause = record[3] or self.params.accelerator.operand_wait_cause
-            stall = begin - self.t
-            if stall:
-                self._account(cause, stall)
-                self.counts["operand_stall_cycles"] += stall
-            self.recorded[key] = issue.elements
-        self.counts["groups_issued"] += 1
-        self.counts["microcode_reads"] += issue.initiation_interval
-        work = issue.initiation_interval - issue.partition_slots
-        self._account(issue.work, work)
-        self._account(Cause.PARTITION.value, issue.partition_slots)
-        elements = issue.elements
-        lane_ops, address_ops = self._split_ops(issue.ops)
-        for by_size, count in lane_ops:
-            by_size[elements] += count
-        reads, writes = self.rf_by_size["rf_reads"], self.rf_by_size["rf_writes"]
-        reads[elements] += issue.rf_reads
-        writes[elements] += issue.rf_writes
-        if issue.mask:
-            reads[elements] += self.record_words
-            writes[elements] += self.record_words
-            self.masks.append(issue.mask)
-        if issue.address_group >= 0 and issue.address_elements:
-            n = issue.address_elements
-            for by_size, count in address_ops:
-                by_size[n] += count
-            self._address_issue = issue
-            record = self.pricer.addresses(
-                self.step, issue.address_group, n, issue.address_offsets, begin
-            )
-            self._merge_record((self.step, issue.address_group), record)
-        end = begin + max(issue.latency_cycles, issue.initiation_interval)
-        self.ends.append(end)
-        if issue.mask:
-            self._result_issue = issue
-            self.pricer.results(self.step, issue.group, self._group_ray_ids(issue), end)
-        self.t = begin + issue.initiation_interval
 
     def _split_ops(
         self, ops: Any
@@ -868,6 +949,7 @@ class FastCompute:
 
     def lane_totals(self) -> dict[str, list[int]]:
         """Per-lane counters: {counter: [lane0, lane1, ...]} (names as the SimPy lanes')."""
+        self.settle()
         out: dict[str, list[int]] = {}
         lanes = self.lanes
         for name, by_size in [
@@ -877,15 +959,8 @@ class FastCompute:
             suffix = np.cumsum(np.asarray(by_size[::-1]))[::-1]  # suffix[e] = sum sizes >= e
             out[name] = [int(suffix[lane + 1]) for lane in range(lanes)]
         out.update(self.lane_counts)
-        moves = np.zeros((2, lanes), dtype=np.int64)
-        for mask in self.masks:
-            verdicts = np.asarray(mask, dtype=bool)
-            moves[0, : len(verdicts)] += verdicts
-            moves[1, : len(verdicts)] += ~verdicts
         pricer = self.pricer
         for name, extra in (
-            ("moves_active", moves[0]),
-            ("moves_inactive", moves[1]),
             ("operands_received", pricer.lane_operands if pricer is not None else None),
             ("results_sent", pricer.lane_results if pricer is not None else None),
             ("addresses_sent", pricer.lane_addresses if pricer is not None else None),

@@ -293,6 +293,7 @@ def run_fast(
         prefix = _prefix(configs.cores, core)
         control: FastStreamControl = parts["stream_control"]
         compute: FastCompute = parts["kernel_control"]
+        compute.settle()
         cores.append(CoreRun(core, prefix, control.log, dict(compute.by_cause)))
         for block in ("afu", "ray_buffer", "interconnect", "scratchpad", "stream_control"):
             for key, value in parts[block].counts.items():
