@@ -561,7 +561,8 @@ class _CompiledPlan:
         self.phases: list[tuple[list[tuple[Any, ...]], int]] = []
         by_cause: dict[str, int] = {}
         counts = {"groups_issued": 0, "microcode_reads": 0}
-        tallies: dict[tuple[int, int], list[Any]] = {}  # (id(tally), size) -> [tally, size, n]
+        tallies: dict[tuple[int, int], int] = {}  # (id(tally), size) -> ops
+        tally_of: dict[int, list[int]] = {}
         rf = [[0] * (compute.lanes + 1), [0] * (compute.lanes + 1)]
         lanes = {k: [0] * compute.lanes for k in ("spill_records", "spill_bank_accesses")}
         moves = [[0] * compute.lanes, [0] * compute.lanes]
@@ -572,8 +573,9 @@ class _CompiledPlan:
 
         def tally(pairs: list[tuple[list[int], int]], size: int) -> None:
             for by_size, count in pairs:
-                entry = tallies.setdefault((id(by_size), size), [by_size, size, 0])
-                entry[2] += count
+                key = (id(by_size), size)
+                tallies[key] = tallies.get(key, 0) + count
+                tally_of[key[0]] = by_size
 
         for plan in plans:
             groups = []
@@ -622,7 +624,7 @@ class _CompiledPlan:
         lanes["moves_active"], lanes["moves_inactive"] = moves
         self.by_cause = list(by_cause.items())
         self.counts = list(counts.items())
-        self.tallies = [tuple(entry) for entry in tallies.values()]
+        self.tallies = [(tally_of[key[0]], key[1], n) for key, n in tallies.items()]
         self.rf = rf
         self.lanes = [(k, v) for k, v in lanes.items() if any(v)]
 

@@ -23,6 +23,7 @@ blocks' shared logics on a `FastEngine` (one event per SIMD group on the compute
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -282,7 +283,13 @@ def run_fast(
     built = []
     for core in range(configs.cores):
         built.append(_fast_core(engine, dram, core, configs, queue, microcode))
-    engine.run(max_cycles)
+    collecting = gc.isenabled()
+    gc.disable()  # the run allocates many short-lived objects and frees them by count
+    try:
+        engine.run(max_cycles)
+    finally:
+        if collecting:
+            gc.enable()
     controls = [parts["stream_control"] for parts in built]
     require_finished(controls)
     cycles = max((c.log.finish for c in controls), default=0)
