@@ -276,3 +276,27 @@ def test_replay_with_shadow_rays_reproduces_the_tracer() -> None:
     assert np.array_equal(prim[shadow] >= 0, tracer_prim[shadow] >= 0)
     assert np.array_equal(prim[shadow] >= 0, any_hit(tracer.bvh, before[shadow]))
     assert np.array_equal(prim[~shadow], closest_hit(tracer.bvh, before[~shadow]).prim)
+
+
+def test_a_version_1_workload_still_reads(traced: tuple[Path, StreamTracer],
+                                           tmp_path: Path) -> None:  # fmt: skip
+    """The traced workload rewritten as version 1 (manifest and every stream file) reads
+    back to the same streams, which version 2 stores in far fewer bytes."""
+    out, _ = traced
+    reader = WorkloadReader(out)
+    old = tmp_path / "v1"
+    with WorkloadWriter(old, reader.manifest["scene"], reader.manifest["settings"],
+                        seed=9) as writer:  # fmt: skip
+        writer.manifest["format_version"] = 1
+        for steps in reader:
+            writer.write(steps, encode_stream(steps, version=1))
+    again = WorkloadReader(old)
+    assert again.manifest["format_version"] == 1 and again.validate() == len(reader)
+    for steps in again:
+        assert steps.equals(reader.stream(steps.stream_id))
+        assert read_stream_file(again.stream_path(steps.stream_id)).equals(steps)
+    new_bytes = sum(p.stat().st_size for p in (out / "streams").iterdir())
+    old_bytes = sum(p.stat().st_size for p in (old / "streams").iterdir())
+    assert new_bytes < old_bytes
+    data = reader.stream_path(reader.stream_ids[0]).read_bytes()
+    assert int.from_bytes(data[8:12], "little") == 2
