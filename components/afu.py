@@ -412,6 +412,10 @@ class FastAfu(AfuLogic):
             if msg is TAKE_RESULTS:
                 self.pricer.take_results(now)
                 continue
+            if type(msg) is AfuRequest and msg.fill:
+                self.pricer.take_results(now)
+                self.pricer.fill(msg, now)
+                continue
             # results on their way arrive before a fill (and after a swap) in this cycle
             self.pricer.take_results(now - 1 if type(msg) is ActiveBuffer else now)
             super().handle([pair])

@@ -212,13 +212,20 @@ def price_gathers(
     agu_cycles: int,
     records: Any,
     miss_ready: Any,
-) -> None:
+) -> int:
     """A step's gathers accepted by the AFU at `now` (ray-engine placement), element by element
     in (group, lane) order: AGU of the slot's bank, bank port, route to the lane.
 
-    records[g] = [arrived, latest arrival at the lane, its lowest lane, cause code] per group;
-    miss_ready[i] = the cycle a missing element's address is ready (-1: resident).
+    records[g] = [arrived, latest arrival at the lane, its lowest lane, cause code] per group
+    (rows set here); miss_ready[i] = the cycle a missing element's address is ready (-1:
+    resident). Returns the number of missing elements.
     """
+    for g in range((slots.shape[0] + lanes - 1) // lanes):
+        records[g, 0] = 0
+        records[g, 1] = -1
+        records[g, 2] = 0
+        records[g, 3] = 0
+    missing = 0
     for i in range(slots.shape[0]):
         slot = slots[i]
         lane = i % lanes
@@ -227,6 +234,7 @@ def price_gathers(
         counts[A_BANK_REQUESTS] += 1
         if slot >= resident:
             miss_ready[i] = ready
+            missing += 1
             continue
         miss_ready[i] = -1
         arrival, cause = _read_chain(
@@ -235,6 +243,7 @@ def price_gathers(
         )  # fmt: skip
         lane_operands[lane] += 1
         _note(records[i // lanes], arrival, lane, cause)
+    return missing
 
 
 @njit(cache=True)
@@ -312,10 +321,12 @@ def route_results(
     delay: int,
     pending: Any,
     count: int,
-) -> int:
+    resident: int,
+) -> tuple[int, int]:
     """A group's results sent by lanes 0.. at `sent`: each books its route to the bank's side
     now and waits in `pending` (rows [cycle it reaches the AFU, slot, lane, step, group]) from
-    row `count` for its AGU. Returns the new row count."""
+    row `count` for its AGU. Returns the new row count and how many of them are misses."""
+    missing = 0
     for lane in range(ray_ids.shape[0]):
         slot = ray_ids[lane]
         lane_results[lane] += 1
@@ -329,7 +340,9 @@ def route_results(
         pending[count, 3] = step
         pending[count, 4] = group
         count += 1
-    return count
+        if slot >= resident:
+            missing += 1
+    return count, missing
 
 
 @njit(cache=True)
@@ -498,6 +511,48 @@ def _route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any,
     return table, lengths
 
 
+class FillCompletions:
+    """A `FastEngine` logic: the DRAM's answers to fill reads priced by `GroupPricer.fill`.
+
+    Each writes its record into its bank of the idle buffer (the ray buffer's port rule,
+    `ArrayBankSchedule.reserve`) and, the last of its group, acknowledges the group to
+    stream control (`GroupAck`), as `RayBufferLogic._dram_done` and `_finish` do."""
+
+    at: Any
+    emit: Any
+    fast_engine: Any
+
+    def __init__(self, pricer: GroupPricer) -> None:
+        self.pricer = pricer
+        self.left: dict[int, int] = {}  # fill group tag -> elements not yet written
+        self.control: Any = None  # stream control (its acks)
+
+    def key_of(self, msg: Any) -> Any:
+        _tag, group, lane, _buffer, _slot = msg.tag
+        return (-1, group, lane, 2, msg.tag[0])
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        from components.ray_buffer import GroupAck
+        from streamray_des.replay import LINKS
+
+        now = self.fast_engine.now
+        pricer = self.pricer
+        schedule = pricer.ray_buffer.schedule
+        counts = pricer.ray_buffer.counts
+        banks = pricer.banks
+        for _key, response in batch:
+            tag, _group, _lane, buffer, slot = response.tag
+            start, end = schedule.reserve(buffer, slot % banks, now, pricer.record_bytes)
+            counts["bank_accesses"] += 1
+            counts["conflict_wait_cycles"] += start - now
+            left = self.left[tag] - 1
+            if left:
+                self.left[tag] = left
+            else:
+                del self.left[tag]
+                self.fast_engine.push(end + LINKS.acks_to_control, self.control, GroupAck(tag))
+
+
 class GroupPricer:
     """The fast path's memory side for gathers, scatters and lane addresses, one call per SIMD
     group (or step), on the AFU's, ray buffer's and interconnect's shared arrays.
@@ -548,9 +603,15 @@ class GroupPricer:
         self._orders: dict[tuple[tuple[int, ...], int], tuple[Any, Any, Any]] = {}
         self._no_slots = np.zeros(0, dtype=np.int64)
         self.result_bytes = result_bytes
+        self.record_bytes = ray_buffer.config.record_bytes
+        self.completions = FillCompletions(self)
+        self.dram: Any = None  # the DRAM (`FastDram`), for fills (set by the system builder)
+        self.fast_engine: Any = None
         self.pending = np.empty((1024, 5), dtype=np.int64)  # results on their way to the AFU
         self.pending_count = 0
         self.misses = np.empty((1024, 5), dtype=np.int64)
+        self._miss_ready = np.empty(4096, dtype=np.int64)  # per-step scratch of `gathers`
+        self._records = np.empty((4096, 4), dtype=np.int64)
 
     # -- gathers (AFU)
     def gathers(self, request: StepGathers, now: int) -> None:
@@ -566,24 +627,25 @@ class GroupPricer:
         if not self.ray_engine:
             return
         slots = request.slots
-        records = np.zeros((request.groups, 4), dtype=np.int64)
-        records[:, 1] = -1
-        miss_ready = np.empty(len(slots), dtype=np.int64)
+        if len(slots) > len(self._miss_ready):
+            self._miss_ready = np.empty(2 * len(slots), dtype=np.int64)
+            self._records = np.empty((2 * request.groups, 4), dtype=np.int64)
+        records, miss_ready = self._records, self._miss_ready
         routes, lengths = self.operand_routes
-        price_gathers(
+        missing = price_gathers(
             self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
             routes, lengths, slots, now, request.buffer,
             self.ray_buffer.schedule.occupancy(request.data_bytes), self.resident, self.banks,
             self.lanes, self.simple, self.delay, self.agu_cycles, records, miss_ready,
         )  # fmt: skip
-        if len(slots) and int(slots.max()) >= self.resident:
+        if missing:
             lanes = self.lanes
-            for i in np.flatnonzero(miss_ready >= 0).tolist():
+            for i in np.flatnonzero(miss_ready[: len(slots)] >= 0).tolist():
                 self._send_miss(
                     request.step, i // lanes, i % lanes, request.buffer, int(slots[i]),
                     "read", request.data_bytes, int(miss_ready[i]),
                 )  # fmt: skip
-        self.compute.eager_operands(request.step, records.tolist())
+        self.compute.eager_operands(request.step, records[: request.groups].tolist())
 
     def _gathers_as_messages(self, request: StepGathers, now: int) -> None:
         """The message path: one `AfuRequest` per SIMD group, as stream control's."""
@@ -630,6 +692,47 @@ class GroupPricer:
             afu._tag, step, group, lane, buffer, slot, kind, data_bytes, via, -1, 1, size
         )
         afu.emit("to_buffer", ready, request)
+
+    # -- fills (AFU)
+    def fill(self, request: Any, now: int) -> None:
+        """The AFU accepts a fill group at `now`: each record's address from its bank's AGU,
+        its DRAM read issued when the buffer has the request (a record beyond the buffer's
+        capacity stays in DRAM), its write when the DRAM answers (`FillCompletions`)."""
+        from components.dram import DramRequest
+        from streamray_des.replay import LINKS
+
+        afu, counts = self.afu, self.ray_buffer.counts
+        afu.counts["groups"] += 1
+        slots = request.elements()
+        agus, lanes, banks = afu.agus, self.lanes, self.banks
+        config = self.ray_buffer.config
+        dram, completions = self.dram, self.completions
+        completions.left[request.tag] = len(slots)
+        self.record_bytes = request.data_bytes
+        done = -1  # when the group's last out-of-buffer record is done (all of them: acked)
+        for k, slot in enumerate(slots):
+            _start, ready = agus.reserve((slot % banks) % lanes, now)
+            at_buffer = ready + 1
+            if slot < self.resident:
+                counts["hits"] += 1
+                counts["dram_reads"] += 1
+                address = config.record_address(request.buffer, slot)
+                tag = (request.tag, request.group, k % lanes, request.buffer, slot)
+                read = DramRequest(address, False, request.data_bytes, tag, "rb")
+                dram.submit(at_buffer + LINKS.to_dram, read, completions)
+            else:
+                counts["misses"] += 1
+                completions.left[request.tag] -= 1
+                done = max(done, at_buffer + 1)
+        n = len(slots)
+        self.counts[A_COMPUTED] += n
+        self.counts[A_BANK_REQUESTS] += n
+        if not completions.left[request.tag]:
+            from components.ray_buffer import GroupAck
+
+            del completions.left[request.tag]
+            ack = GroupAck(request.tag)
+            self.fast_engine.push(done + LINKS.acks_to_control, completions.control, ack)
 
     # -- scene broadcasts (interconnect)
     def broadcast(self, now: int) -> None:
@@ -703,11 +806,11 @@ class GroupPricer:
             self.pending = grown
         routes, lengths = self.result_routes
         first = self.pending_count
-        self.pending_count = route_results(
+        self.pending_count, missing = route_results(
             self.booked, self.counts, self.lane_results, routes, lengths, ray_ids, step,
-            group, sent, self.banks, self.delay, self.pending, self.pending_count,
+            group, sent, self.banks, self.delay, self.pending, self.pending_count, self.resident,
         )  # fmt: skip
-        if int(ray_ids.max()) >= self.resident:  # a write miss goes to DRAM when it arrives
+        if missing:  # a write miss goes to DRAM when it arrives
             rows = self.pending[first : self.pending_count]
             for cycle in np.unique(rows[rows[:, 1] >= self.resident, 0]).tolist():
                 self.afu.at(cycle, (step, group, -1, 2, 0), TAKE_RESULTS)
@@ -750,6 +853,7 @@ __all__ = [
     "ArrayAguSchedule",
     "ArrayBankSchedule",
     "ArrayMuxCalendar",
+    "FillCompletions",
     "GroupPricer",
     "StepGathers",
     "book_broadcast",

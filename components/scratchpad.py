@@ -116,7 +116,11 @@ class ScratchpadLogic:
 
     def reserve(self, ready: int, data_bytes: int) -> tuple[int, int]:
         """Book the first-free port for an access ready at `ready`: (start, end)."""
-        port = min(range(len(self.free_at)), key=lambda p: (self.free_at[p], p))
+        free_at = self.free_at
+        port = 0
+        for other in range(1, len(free_at)):  # the first free port, the lowest on a tie
+            if free_at[other] < free_at[port]:
+                port = other
         start = max(ready, self.free_at[port])
         width = self.config.port_width_bytes
         end = start + self.config.scratchpad_access_cycles * max(1, -(-data_bytes // width))

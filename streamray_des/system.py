@@ -363,7 +363,9 @@ def _fast_core(
         FastStreamControl(core, queue, lanes, configs.ray_buffer.record_bytes), "stream_control"
     )
     compute = add(FastCompute(configs.compute, microcode), "kernel_control")
-    GroupPricer(afu, ray_buffer, interconnect, compute, LANE_RESULT_BYTES)
+    pricer = GroupPricer(afu, ray_buffer, interconnect, compute, LANE_RESULT_BYTES)
+    pricer.dram, pricer.fast_engine = dram, engine
+    add(pricer.completions, "fills")
 
     def route(src: str, port: str, dst: Any, latency: int) -> None:
         engine.route(names[src], port, dst, latency)
@@ -387,6 +389,7 @@ def _fast_core(
     route("stream_control", "scratchpad", scratchpad, LINKS.control_to_scratchpad)
     route("kernel_control", "lane_out", interconnect, LINKS.lane_to_interconnect)
     route("kernel_control", "done", control, LINKS.kernel_to_control)
+    pricer.completions.control = control
     control.start()
     return {
         "afu": afu,

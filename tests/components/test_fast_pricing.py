@@ -63,10 +63,10 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     agu_free, bank_free, booked, counts = _state(2, 2)
     (routes, lengths), _ = _routes(2, 2)
     lane_operands = np.zeros(2, dtype=np.int64)
-    records = np.array([[0, -1, 0, 0]], dtype=np.int64)
+    records = np.full((1, 4), 99, dtype=np.int64)  # rows are set by the call
     miss = np.zeros(2, dtype=np.int64)
     slots = np.array([0, 2], dtype=np.int64)
-    fp.price_gathers(
+    assert 0 == fp.price_gathers(
         agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots,
         0, 0, 2, 1000, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
@@ -84,7 +84,7 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     (routes, lengths), _ = _routes(2, 2)
     records = np.array([[0, -1, 0, 0]], dtype=np.int64)
     miss = np.zeros(2, dtype=np.int64)
-    fp.price_gathers(
+    assert 1 == fp.price_gathers(
         agu_free, bank_free, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
         np.array([0, 5], dtype=np.int64), 0, 0, 2, 4, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
@@ -100,11 +100,11 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     agu_free, bank_free, booked, counts = _state(2, 2)
     _, (routes, lengths) = _routes(2, 2)
     pending = np.zeros((4, 5), dtype=np.int64)
-    count = fp.route_results(
+    count, missing = fp.route_results(
         booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
-        np.array([1, 0], dtype=np.int64), 7, 3, 10, 2, 1, pending, 0,
+        np.array([1, 0], dtype=np.int64), 7, 3, 10, 2, 1, pending, 0, 1000,
     )  # fmt: skip
-    assert count == 2
+    assert (count, missing) == (2, 0)
     assert pending[:2].tolist() == [[13, 1, 0, 7, 3], [13, 0, 1, 7, 3]]
     misses = np.zeros((4, 5), dtype=np.int64)
     args = (0, 2, 1000, 2, 2, False, 1, True, misses)
@@ -113,3 +113,60 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     assert agu_free.tolist() == [14, 14]
     assert bank_free[0].tolist() == [17, 17]
     assert counts[fp.I_RESULTS] == 2 and counts[fp.R_BANK_ACCESSES] == 2
+
+
+class _Dram:
+    """A DRAM stub: every request answered 10 cycles after it arrives."""
+
+    def __init__(self, engine) -> None:
+        self.engine = engine
+        self.requests: list[tuple[int, int]] = []
+
+    def submit(self, cycle, request, reply) -> None:
+        from components.dram import DramResponse
+
+        self.requests.append((cycle, request.address))
+        response = DramResponse(request.tag, request.address, False, cycle + 10, 10, 96)
+        self.engine.push(cycle + 10, reply, response)
+
+
+class _Control:
+    def __init__(self) -> None:
+        self.acks: list[tuple[int, int]] = []
+
+    def key_of(self, msg):
+        return (0, msg.tag)
+
+    def handle(self, batch) -> None:
+        self.acks.extend((self.fast_engine.now, msg.tag) for _key, msg in batch)
+
+
+def test_fill_reads_dram_then_writes_each_record_and_acks_the_group() -> None:
+    """N = B = 2, a 2-record fill of buffer 1 accepted at 0: AGUs 0 and 1 [0,1), the buffer has
+    both at 2, the DRAM at 3 (answers at 13); 96-byte records hold a port 2 x 3 = 6 cycles:
+    written [13,19) in banks 0 and 1; the group's ack reaches stream control at 20."""
+    from types import SimpleNamespace
+
+    from components.afu import AfuConfig, AfuRequest, FastAfu
+    from components.ray_buffer import FastEngine, FastRayBuffer, RayBufferConfig
+
+    engine = FastEngine()
+    afu = engine.add(FastAfu(AfuConfig(simd_width=2, banks=2)), "afu")
+    buffer = FastRayBuffer(RayBufferConfig(simd_width=2, banks=2, record_bytes=96))
+    logic = InterconnectLogic()
+    logic._init_logic(InterconnectConfig(simd_width=2, banks=2))
+    pricer = fp.GroupPricer(afu, buffer, logic, SimpleNamespace(), 16)
+    pricer.dram, pricer.fast_engine = _Dram(engine), engine
+    engine.add(pricer.completions, "fills")
+    control = engine.add(_Control(), "control")
+    control.fast_engine = engine
+    pricer.completions.fast_engine = engine
+    pricer.completions.control = control
+    engine.push(0, afu, AfuRequest(7, -1, 0, 1, "sequential", (), 0, 1, 2, True, 96))
+    engine.run()
+    base = buffer.config.record_address(1, 0)
+    assert pricer.dram.requests == [(3, base), (3, base + 96)]
+    assert control.acks == [(20, 7)]
+    assert buffer.schedule.free_at[1].tolist() == [19, 19]
+    assert buffer.counts["hits"] == 2 and buffer.counts["bank_accesses"] == 2
+    assert afu.counts["groups"] == 1
