@@ -66,10 +66,11 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     records = np.full((1, 4), 99, dtype=np.int64)  # rows are set by the call
     miss = np.zeros(2, dtype=np.int64)
     slots = np.array([0, 2], dtype=np.int64)
-    assert 0 == fp.price_gathers(
+    missing = fp.price_gathers(
         agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots,
         0, 0, 2, 1000, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
+    assert missing == 0
     assert records.tolist() == [[2, 9, 1, fp.CAUSE_BANK]]
     assert miss.tolist() == [-1, -1]
     assert agu_free.tolist() == [2, 0]
@@ -84,10 +85,11 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     (routes, lengths), _ = _routes(2, 2)
     records = np.array([[0, -1, 0, 0]], dtype=np.int64)
     miss = np.zeros(2, dtype=np.int64)
-    assert 1 == fp.price_gathers(
+    missing = fp.price_gathers(
         agu_free, bank_free, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
         np.array([0, 5], dtype=np.int64), 0, 0, 2, 4, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
+    assert missing == 1
     # slot 5 >= 4 resident slots: its address is ready at 1 (AGU 1), nothing else booked
     assert miss.tolist() == [-1, 1]
     assert records.tolist() == [[1, 7, 0, fp.CAUSE_NONE]]
