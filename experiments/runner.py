@@ -88,7 +88,7 @@ QUICK = Settings(
     spp=4,
     streams=4,
     target_ci=None,
-    windows=WindowPlan(work=1500, per_stream=2),
+    windows=WindowPlan(per_stream=12),
 )
 FULL = Settings()
 

@@ -38,6 +38,7 @@ interval through that decreasing function. Energy = Ê_steady + C · (mean fill 
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -50,7 +51,14 @@ from components.energy import energy_by_block, energy_inputs
 from components.kernel_control import plan_request
 from streamray_des.errors import BadInputError
 from streamray_des.params import apply_overrides
-from streamray_des.replay import LINKS, StreamJob, kernel_request, recording_tracer, stream_job
+from streamray_des.replay import (
+    LINKS,
+    StepJob,
+    StreamJob,
+    kernel_request,
+    recording_tracer,
+    stream_job,
+)
 from streamray_des.system import MachineRun, compute_params, microcode_for, run_machine
 from streamray_des.trace import Cause
 
@@ -267,6 +275,8 @@ class StreamMeasure:
     primary_rays: float
     generation_rays: tuple[float, ...] = ()
     windowed: bool = False  # True: the steady figures are estimates from sampled windows
+    dram_standby_pj: float = 0.0  # the DRAM's standby energy within steady_energy_pj
+    dram_refresh_pj: float = 0.0  # the DRAM's refresh energy within steady_energy_pj
 
 
 def _counters_of(counters: Any, keep_dram: bool) -> Any:
@@ -335,6 +345,8 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     ops["partition"] = _counter(run, ".ops_partition")
     hits = _counter(run, "ray_buffer.hits")
     misses = _counter(run, "ray_buffer.misses")
+    refresh = _counter(run, "dram.refreshes") * _refresh_pj(one)
+    standby = _counter(run, "dram.energy_pj") - _dram_command_pj(run, one) - refresh
     return StreamMeasure(
         stream_id=job.stream_id,
         steady_cycles=float(steady),
@@ -350,7 +362,30 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         buffer_accesses=hits + misses,
         rays=float(job.traced_rays),
         primary_rays=float(job.primary_rays),
+        dram_standby_pj=standby,
+        dram_refresh_pj=refresh,
     )
+
+
+def _refresh_pj(arch: Any) -> float:
+    return float(arch.dram.energy_per_command_pj()["refresh"]) if arch.dram.refresh else 0.0
+
+
+def _dram_command_pj(run: MachineRun, arch: Any) -> float:
+    """The DRAM's activate, read and write energy in the run (pJ). A write request is one
+    burst; the other bursts are reads."""
+    energy = arch.dram.energy_per_command_pj()
+    writes = _counter(run, "dram.writes")
+    reads = _counter(run, "dram.bursts") - writes
+    activates = _counter(run, "dram.activates")
+    return activates * energy["activate"] + reads * energy["read"] + writes * energy["write"]
+
+
+def dram_refresh_pj_per_cycle(arch: Any) -> float:
+    """The long-run refresh energy per core cycle (pJ): one REF per rank every tREFI."""
+    dram = arch.dram
+    period_ns = dram.tREFI * dram.tck_ns
+    return _refresh_pj(arch) * dram.channels * dram.ranks / period_ns / arch.core.clock_mhz * 1e3
 
 
 # =============================================================================== windows
@@ -358,25 +393,26 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
 class WindowPlan:
     """Second-stage sampling inside a stream (SMARTS's measurement units).
 
-    The stream's steps are cut into windows of consecutive steps of about equal *work*, where
-    a step's work is ⌈ids / lanes⌉ + step_overhead (SIMD groups plus the fixed cost of its
-    phases and barriers, in group issues): equal work makes the windows' cycles nearly equal,
-    so few of them estimate the stream well (equal step counts or equal ids do not: a primary
-    traversal step holds thousands of ids, a late one a handful). `lanes` and `step_overhead`
-    only shape the windows; any values leave the estimate unbiased. Shading steps are always
-    measured (`window_bounds`); the other windows are cut into `per_stream` contiguous groups
-    and one window is drawn at random from each (seeded by `seed` and the stream id). A window
-    is measured as a marginal cost: simulate the `warmup` steps before it, then the warm-up
-    plus the window, and take the difference of every additive figure (both runs start with
-    an empty pipeline and no fill; ray-buffer residency is a static rule of the slot, so
-    skipping the fill changes no hit). A stream of at most work × per_stream is simulated
-    whole."""
+    The stream's steps are cut into windows of consecutive steps of about equal *work*: a
+    step's work is the issue cycles its kernel's micro-code needs for its SIMD groups on the
+    paper machine at `lanes` lanes (`kernel_issue_costs`) plus `step_overhead` cycles (phase
+    drains, barriers and stream-control sequencing). Equal work makes the windows' cycles
+    nearly equal, so few of them estimate a stream well. `lanes` and `step_overhead` only
+    shape the windows: any values leave the estimate unbiased. Shading steps are always
+    measured; the other windows are cut into `per_stream` contiguous groups and one is drawn
+    from each, with probability proportional to its work (`window_bounds`; seeded by `seed`
+    and the stream id). A window is measured as a marginal cost: simulate the `warmup` steps
+    before it, then the warm-up plus the window, and take the difference of every additive
+    figure (both runs start with an empty pipeline and no fill; ray-buffer residency is a
+    static rule of the slot, so skipping the fill changes no hit; the DRAM's time-driven
+    energy is priced as a rate, `_window_marginal`). A stream with no more windows than
+    `per_stream` is simulated whole."""
 
-    work: int = 2000
-    per_stream: int = 4
-    warmup: int = 16
-    lanes: int = 16
-    step_overhead: int = 4
+    work: int = 6000  # cycles of work per window (about)
+    per_stream: int = 32  # windows drawn per stream (besides every shading run)
+    warmup: int = 16  # steps simulated before a window and subtracted
+    lanes: int = 16  # the SIMD width the work estimate assumes
+    step_overhead: int = 40  # cycles per step beyond its issue cycles (window shaping only)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -390,9 +426,38 @@ class WindowPlan:
                 raise BadInputError(None, f"windows.{name}", f"must be >= 0, got {value}")
 
     def step_work(self, job: StreamJob) -> list[int]:
-        """Each step's work: ⌈ids / lanes⌉ + step_overhead."""
-        lanes, extra = self.lanes, self.step_overhead
-        return [-(-len(step.ray_ids) // lanes) + extra for step in job.steps]
+        """Each step's work (cycles): its kernel's issue cycles + step_overhead."""
+        costs = kernel_issue_costs(self.lanes)
+        out = []
+        for step in job.steps:
+            fixed, per_group = costs[step.kernel]
+            groups = -(-len(step.ray_ids) // self.lanes)
+            out.append(fixed + per_group * groups + self.step_overhead)
+        return out
+
+
+@functools.cache
+def kernel_issue_costs(lanes: int) -> dict[str, tuple[int, int]]:
+    """{kernel: (fixed, per group)} issue cycles of the paper machine's micro-code at `lanes`
+    lanes (kernel control's own plan of a one- and a two-group step)."""
+    from components.kernel_control import plan_request
+    from streamray_des.config import load_config
+    from workloads.kernel_catalogue import KERNELS
+
+    arch = load_config(overrides=[f"simd_width={lanes}"])
+    params = compute_params(arch)
+    microcode = microcode_for(params)
+
+    def issue(kernel: str, n: int) -> int:
+        step = StepJob(0, kernel, 0, 1, tuple(range(n)), (True,) * n, 16)
+        phases = plan_request(kernel_request(step), microcode[kernel], params)
+        return sum(g.initiation_interval for phase in phases for g in phase.groups)
+
+    costs = {}
+    for kernel in KERNELS:
+        one, two = issue(kernel, lanes), issue(kernel, 2 * lanes)
+        costs[kernel] = (one - (two - one), two - one)
+    return costs
 
 
 @dataclass(frozen=True)
@@ -426,18 +491,20 @@ def window_edges(step_work: Sequence[int], work: int) -> list[int]:
 
 def window_bounds(
     step_work: Sequence[int], stages: Sequence[int], plan: WindowPlan, stream_id: int
-) -> list[tuple[int, int, int]]:
+) -> list[tuple[int, int, float]]:
     """(start, end, weight) of the step windows measured for one stream.
 
     Every run of consecutive shading steps (a generation's filter stack: few steps, many
     rays, and the only shading work) is measured whole, weight 1. The steps between them
     (traversal and intersection) are cut into equal-work windows (`window_edges`, never
-    across a shading run); those windows are split into `plan.per_stream` contiguous groups
-    and one is drawn at random from each, weight = its group's window count. Σ weight ×
-    window is then an unbiased estimate of the stream's total."""
+    across a shading run, so a short run between two shading runs is one small window);
+    those windows are split into `plan.per_stream` contiguous groups, and one window is drawn
+    from each with probability proportional to its work w, weight W_group / w (Hansen–Hurwitz).
+    Σ weight × window is then an unbiased estimate of the stream's total, and nearly exact
+    when a window's cost is proportional to its work."""
     shading = np.asarray(stages, np.int64) == STAGES.index("shading")
     count = int(shading.size)
-    certain: list[tuple[int, int, int]] = []
+    certain: list[tuple[int, int, float]] = []
     sampled: list[tuple[int, int]] = []
     start = 0
     while start < count:
@@ -445,7 +512,7 @@ def window_bounds(
         while end < count and shading[end] == shading[start]:
             end += 1
         if shading[start]:
-            certain.append((start, end, 1))
+            certain.append((start, end, 1.0))
         else:
             edges = window_edges(step_work[start:end], plan.work)
             sampled += [(start + lo, start + hi) for lo, hi in itertools.pairwise(edges)]
@@ -453,23 +520,35 @@ def window_bounds(
     groups = min(plan.per_stream, len(sampled))
     seeds = np.random.SeedSequence([int(plan.seed), int(stream_id), 0x57494E])
     rng = np.random.default_rng(seeds)
+    running = np.concatenate([[0], np.cumsum(np.asarray(step_work, np.int64))])
+    work = np.array([running[b] - running[a] for a, b in sampled], np.float64)
     drawn = []
     for g in range(groups):
         lo, hi = g * len(sampled) // groups, (g + 1) * len(sampled) // groups
-        pick = int(rng.integers(lo, hi))
-        drawn.append((*sampled[pick], hi - lo))
+        share = work[lo:hi]
+        pick = lo + int(rng.choice(hi - lo, p=share / share.sum()))
+        drawn.append((*sampled[pick], float(share.sum() / work[pick])))
     return sorted(certain + drawn)
 
 
 def stream_windows(job: StreamJob, plan: WindowPlan) -> StreamJob | StreamWindows:
-    """`job` cut into what `measure_windows` simulates (`job` itself when it is short)."""
+    """`job` cut into what `measure_windows` simulates: `job` itself when sampling would
+    draw every window anyway (no more traversal/intersection windows than `per_stream`)."""
     work = plan.step_work(job)
-    if sum(work) <= plan.work * plan.per_stream:
-        return job
     stages = [step.stage for step in job.steps]
+    bounds = window_bounds(work, stages, plan, job.stream_id)
+    if all(weight == 1 for _, _, weight in bounds):
+        return job
+    return cut_windows(job, bounds, plan.warmup)
+
+
+def cut_windows(
+    job: StreamJob, bounds: Sequence[tuple[int, int, float]], warmup: int
+) -> StreamWindows:
+    """The runs that measure `job`'s windows (start, end, weight) after `warmup` steps each."""
     pieces = []
-    for start, end, weight in window_bounds(work, stages, plan, job.stream_id):
-        lo = max(0, start - plan.warmup)
+    for start, end, weight in bounds:
+        lo = max(0, start - warmup)
         warm = replace(job, rays=0, steps=job.steps[lo:start])
         both = replace(job, rays=0, steps=job.steps[lo:end])
         pieces.append((float(weight), warm, both))
@@ -503,6 +582,8 @@ def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) 
         rays=total(lambda m: m.rays),
         primary_rays=total(lambda m: m.primary_rays),
         windowed=windowed,
+        dram_standby_pj=total(lambda m: m.dram_standby_pj),
+        dram_refresh_pj=total(lambda m: m.dram_refresh_pj),
     )
 
 
@@ -515,9 +596,35 @@ def measure_windows(
         return measure_stream(item, arch, mode)
     terms = [(1.0, measure_stream(item.fill, arch, mode))]
     for weight, warm, both in item.windows:
-        terms.append((weight, measure_stream(both, arch, mode)))
-        terms.append((-weight, measure_stream(warm, arch, mode)))
-    return _weighted_sum(terms, windowed=True)
+        terms.append(
+            (
+                weight,
+                _window_marginal(
+                    measure_stream(both, arch, mode), measure_stream(warm, arch, mode), arch
+                ),
+            )
+        )
+    return _weighted_sum(terms, windowed=True)  # fmt: skip
+
+
+def _window_marginal(both: StreamMeasure, warm: StreamMeasure, arch: Any) -> StreamMeasure:
+    """both − warm, with the DRAM's time-driven energy priced as a rate: its standby state and
+    refresh schedule carry over far longer than any warm-up (refresh runs on absolute time
+    from cycle 0 of each run, and open rows stay open until a conflict or a refresh), so
+    their difference between two short runs is noise, not the window's cost. The window pays
+    its marginal cycles × (the warm-up + window run's standby energy per cycle + the long-run
+    refresh rate, `dram_refresh_pj_per_cycle`)."""
+    marginal = _weighted_sum([(1.0, both), (-1.0, warm)], windowed=True)
+    standby_rate = both.dram_standby_pj / both.steady_cycles if both.steady_cycles > 0 else 0.0
+    standby = marginal.steady_cycles * standby_rate
+    refresh = marginal.steady_cycles * dram_refresh_pj_per_cycle(arch)
+    timed = marginal.dram_standby_pj + marginal.dram_refresh_pj
+    return replace(
+        marginal,
+        steady_energy_pj=marginal.steady_energy_pj - timed + standby + refresh,
+        dram_standby_pj=standby,
+        dram_refresh_pj=refresh,
+    )
 
 
 def windowed_population(population: FramePopulation, plan: WindowPlan) -> FramePopulation:
@@ -934,6 +1041,7 @@ __all__ = [
     "StreamMeasure",
     "StreamWindows",
     "WindowPlan",
+    "cut_windows",
     "describe",
     "estimate",
     "estimate_frame",
