@@ -1,0 +1,131 @@
+"""The experiments' runner, report and command line, on tiny cornell frames."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+import experiments.runner as runner_module
+from experiments.output import ExperimentResult, markdown_table, paper_lookup, paper_table
+from experiments.report import EXPERIMENTS, parse_tables, reproduce
+from experiments.runner import Runner, Settings, point
+from streamray_des.cli import main
+from streamray_des.errors import BadInputError
+from streamray_des.frame_estimate import WindowPlan
+
+TINY = Settings(
+    quick=True,
+    scenes=("cornell",),
+    width=32,
+    height=32,
+    spp=2,
+    streams=2,
+    target_ci=None,
+    windows=WindowPlan(work=400, per_stream=3),
+    workers=1,
+)
+
+
+def test_points_of_one_population_share_streams_and_measurements(monkeypatch: Any) -> None:
+    calls: list[tuple[str, ...]] = []
+    real = runner_module._measure_task
+
+    def counting(task: Any) -> Any:
+        calls.append(task[2])
+        return real(task)
+
+    monkeypatch.setattr(runner_module, "_measure_task", counting)
+    runner = Runner(TINY, progress=False)
+    a, b = point("cornell", 8, "32x32"), point("cornell", 16, "32x32")
+    first = runner.run([a, b])
+    assert len(calls) == 2 * TINY.streams  # every stream once per point
+    ids = [[m.stream_id for m in g] for g in first[a].measures]
+    assert ids == [[m.stream_id for m in g] for g in first[b].measures]
+    again = runner.run([b])
+    assert len(calls) == 2 * TINY.streams  # cached: nothing measured again
+    assert again[b].frame_cycles == first[b].frame_cycles
+    same = runner.ratio(a, a, runner_module.steady_cycles)
+    assert same.value == pytest.approx(1.0) and same.low == pytest.approx(same.high)
+    oracle = runner.oracle(a)
+    assert set(oracle) == {"traversal", "intersection", "shading"}
+    assert all(0 < v <= 1 for v in oracle.values())
+
+
+def test_ratio_needs_a_shared_population() -> None:
+    runner = Runner(TINY, progress=False)
+    with pytest.raises(ValueError, match="population"):
+        runner.ratio(point("cornell", 8, "32x32"), point("cornell", 8, "64x64"), len)  # type: ignore[arg-type]
+
+
+def test_target_ci_draws_more_streams_until_narrow_enough() -> None:
+    settings = replace(TINY, width=64, height=64, target_ci=1e-9, batch=2, max_streams=6)
+    runner = Runner(settings, progress=False)
+    estimate = runner.run([point("cornell", 8, "32x32")])[point("cornell", 8, "32x32")]
+    assert estimate.streams_simulated == 6  # never narrow enough: stops at max_streams
+
+
+def test_parse_tables() -> None:
+    assert parse_tables(None) == list(EXPERIMENTS)
+    assert parse_tables("buffer,1") == ["1", "buffer"]  # report order
+    with pytest.raises(BadInputError, match="--tables"):
+        parse_tables("1,9")
+
+
+def test_markdown_table_formats_cells() -> None:
+    table = pd.DataFrame({"a": ["x", "y"], "b": [0.12345, 1234.5], "c": [None, float("nan")]})
+    assert markdown_table(table).splitlines() == [
+        "| a | b | c |",
+        "|---|---|---|",
+        "| x | 0.123 | – |",
+        "| y | 1,234.5 | – |",
+    ]
+
+
+def test_paper_tables_are_the_papers() -> None:
+    table4 = paper_lookup(paper_table("table4_utilization_secondary"), "scene", "simd", "stream")
+    assert table4[("rtrt", 8, "64x64")]["traversal_pct"] == 77
+    assert len(paper_table("table5_fps_500mhz")) == 18
+
+
+def test_reproduce_writes_the_report(tmp_path: Path) -> None:
+    results = reproduce(TINY, tmp_path, ["6", "7"], progress=False)
+    assert [r.name for r in results] == ["table6_op_mix", "table7_address_separation"]
+    report = (tmp_path / "report.md").read_text()
+    assert "## Headline" in report and "Quick run" in report
+    assert "## Table 6: operation mix" in report and "## Table 7" in report
+    mix = pd.read_csv(tmp_path / "table6_op_mix.csv")
+    shares = [c for c in mix.columns if c.endswith("model %")]
+    assert mix[shares].sum(axis=1).iloc[0] == pytest.approx(100.0)
+    seven = pd.read_csv(tmp_path / "table7_address_separation.csv")
+    assert list(seven["N"]) == [12, 16] and (seven["speedup model"] > 1).all()
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["core"]["simd_width"] == 12
+
+
+def test_reproduce_cli_rejects_bad_input(tmp_path: Path, capsys: Any) -> None:
+    assert main(["reproduce", "--tables", "2", "--out", str(tmp_path)]) == 2
+    assert "--tables" in capsys.readouterr().err
+    target = tmp_path / "file"
+    target.write_text("")
+    assert main(["reproduce", "--tables", "6", "--out", str(target)]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
+    results = reproduce(replace(TINY, workers=2), tmp_path, progress=False)
+    assert [r.name for r in results] == list(EXPERIMENTS.values())
+    for result in results:
+        assert isinstance(result, ExperimentResult) and result.tables
+        for path in result.figures:
+            assert path.exists() and path.stat().st_size > 0
+    one = pd.read_csv(tmp_path / "table1_interconnect.csv").set_index("interconnect")
+    assert one.loc["neighbours", "mean perf model"] == pytest.approx(1.0)
+    assert one.loc["full", "area model"] == pytest.approx(3.0)
+    sweep = pd.read_csv(tmp_path / "simd_sweep.csv")
+    assert sorted(sweep["N"]) == [4, 8, 12, 16, 24, 32]
