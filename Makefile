@@ -15,9 +15,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[test,dev]"
 	touch $(STAMP)
 
-## The main job on the built-in scenes: the scene table, then a Cornell-box render.
+## The main job: the paper's tables regenerated from the model (quick: a small frame and few
+## samples, report/report.md), then a Cornell-box render (out/cornell.png).
 demo: $(STAMP)
 	$(BIN)/streamray scenes
+	$(BIN)/streamray reproduce --quick --out report
 	$(BIN)/streamray render cornell --out out/cornell.png --radiance out/cornell.npy
 
 ## The whole suite, slow end-to-end tests included (what CI runs), then ruff and mypy.

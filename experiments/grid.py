@@ -52,6 +52,8 @@ def fps_rows(runner: Runner, paper_name: str, preset: str = "paper") -> tuple[pd
             "fps 95% CI": ci_text(fps.low, fps.high, 2),
             "fps paper": float(ref["fps"]) if ref else None,
             "model / paper": fps.value / float(ref["fps"]) if ref else None,
+            # the model's cores scale fps linearly (balanced queue, no DRAM contention)
+            "cores for paper fps": est.cores * float(ref["fps"]) / fps.value if ref else None,
             "streams": est.streams_simulated,
         })  # fmt: skip
     return sort_grid(pd.DataFrame(rows)), grid

@@ -24,7 +24,12 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         f"{arch.core.clock_mhz:.0f} MHz, DDR3-1600 DRAM shared by the cores; model / paper "
         f"ranges {ratio.min():.2f}–{ratio.max():.2f} (median {ratio.median():.2f}).",
         "Frame cycles = mean first fill + Σ streams' steady cycles / cores: the cores are "
-        "assumed balanced and not to slow each other through DRAM (frame_estimate.py).",
+        "assumed balanced and not to slow each other through DRAM (frame_estimate.py), so "
+        "fps scales with the core count; 'cores for paper fps' is the count that would match "
+        "the paper under that rule.",
+        "Why the model is slower per core: a filter step costs its kernel's issue cycles plus "
+        "a pipeline drain at every phase barrier and the stream-control round trip, and most "
+        "secondary steps hold one or two SIMD groups (see Table 4's stalls).",
     ]
     for scene in dict.fromkeys(table["scene"]):
         row = table[(table["scene"] == scene) & (table["N"] == 16) & (table["stream"] == "64x64")]
