@@ -192,6 +192,22 @@ def write_step(
         flag = mask[begin + k]
         active[id_total + k] = flag
         active_count += flag
+    write_row(steps, step_total, id_total, generation, stage, kernel, obj, count, active_count)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def write_row(
+    steps: np.ndarray,
+    step_total: int,
+    id_total: int,
+    generation: int,
+    stage: int,
+    kernel: int,
+    obj: int,
+    count: int,
+    active_count: int,
+) -> None:
+    """Write one step's row (its ids and mask already written at ``id_total`` onwards)."""
     steps[step_total, COL_GENERATION] = generation
     steps[step_total, COL_STAGE] = stage
     steps[step_total, COL_KERNEL] = kernel
@@ -432,5 +448,6 @@ __all__ = [
     "has_room",
     "record_step",
     "reserve_records",
+    "write_row",
     "write_step",
 ]

@@ -41,7 +41,7 @@ from workloads.ray_queries import (
     watertight_hit,
     watertight_setup,
 )
-from workloads.recorder import Kernel, RecordBuffer, Stage, reserve_records, write_step
+from workloads.recorder import Kernel, RecordBuffer, Stage, reserve_records, write_row
 from workloads.stream import (
     F_DIRECTION,
     F_ORIGIN,
@@ -173,7 +173,8 @@ def _traverse_core(
             if step_total + more_steps > steps.shape[0] or id_total + more_ids > ids.shape[0]:
                 return sp + 1, step_total, id_total, more_steps, more_ids
 
-        # filter<box_test>(sub-stream)
+        # filter<box_test>(sub-stream); recording writes each ray's id and outcome as it goes
+        base = id_total - begin
         for k in range(begin, end):
             r = order[k]
             hit = False
@@ -184,16 +185,17 @@ def _traverse_core(
                 )  # fmt: skip
                 hit = entry != math.inf
             mask[k] = hit
+            if record:
+                ids[base + k] = r
+                active[base + k] = hit
         lanes[_STAGE_TRAVERSAL, 0] += end - begin
         lanes[_STAGE_TRAVERSAL, 1] += lanes_offered(end - begin, simd_width)
+        survivors = stable_partition(order, mask, begin, end, scratch)
         if record:
-            write_step(
-                steps, step_total, ids, active, id_total, generation,
-                _STAGE_TRAVERSAL, _KERNEL_BOX, node, order, mask, begin, end,
-            )  # fmt: skip
+            write_row(steps, step_total, id_total, generation, _STAGE_TRAVERSAL, _KERNEL_BOX,
+                      node, end - begin, survivors)  # fmt: skip
             step_total += 1
             id_total += end - begin
-        survivors = stable_partition(order, mask, begin, end, scratch)
         if survivors == 0:
             continue
         last = begin + survivors
@@ -202,6 +204,8 @@ def _traverse_core(
             first = node_words[node, NODE_OFFSET_WORD]
             for slot in range(first, first + leaf_count):
                 scene_prim = prim_order[slot]
+                base = id_total - begin
+                hits = 0
                 for k in range(begin, last):
                     r = order[k]
                     written = False
@@ -219,13 +223,15 @@ def _traverse_core(
                             prim[r] = scene_prim
                             written = True
                     mask[k] = written
+                    if record:
+                        ids[base + k] = r
+                        active[base + k] = written
+                        hits += written
                 lanes[_STAGE_INTERSECTION, 0] += survivors
                 lanes[_STAGE_INTERSECTION, 1] += lanes_offered(survivors, simd_width)
                 if record:
-                    write_step(
-                        steps, step_total, ids, active, id_total, generation,
-                        _STAGE_INTERSECTION, _KERNEL_TRIANGLE, slot, order, mask, begin, last,
-                    )  # fmt: skip
+                    write_row(steps, step_total, id_total, generation, _STAGE_INTERSECTION,
+                              _KERNEL_TRIANGLE, slot, survivors, hits)  # fmt: skip
                     step_total += 1
                     id_total += survivors
             continue
