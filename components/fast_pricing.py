@@ -45,7 +45,8 @@ A_COMPUTED, A_RECEIVED, A_BANK_REQUESTS = 0, 1, 2
 R_HITS, R_BANK_ACCESSES, R_COPIES, R_CONFLICT = 3, 4, 5, 6
 I_MUX, I_CONFLICT, I_OPERANDS, I_RESULTS, I_ADDRESSES, I_MULTI_HOP = 7, 8, 9, 10, 11, 12
 OVERFLOW = 13
-COUNT_SLOTS = 14
+LAST_SLOT = 14  # the latest mux slot booked so far (to clear a ring for reuse)
+COUNT_SLOTS = 15
 #: (block, counter, index) of every count the functions keep.
 COUNT_NAMES: tuple[tuple[str, str, int], ...] = (
     ("afu", "address_computations", A_COMPUTED),
@@ -72,19 +73,22 @@ CAUSE_NAMES = ("", "dram_wait", "bank_conflict", "interconnect_conflict")
 def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
     """`MuxCalendar.take` on a ring: book the first free slot of `lane` at or after `ready`.
 
-    ``booked[lane, c % W]`` holds ``c`` when slot ``c`` is booked; an entry holding a later
-    cycle means the ring is too short for the bookings' span (counted in ``OVERFLOW``).
+    ``booked[lane, c % W]`` holds ``c + 1`` when slot ``c`` is booked (0: never booked, so a
+    fresh ring is all zeros); an entry holding a later cycle means the ring is too short for
+    the bookings' span (counted in ``OVERFLOW``).
     """
     mask = booked.shape[1] - 1
     cycle = ready
     while True:
         held = booked[lane, cycle & mask]
-        if held == cycle:
+        if held == cycle + 1:
             cycle += 1
             continue
-        if held > cycle:
+        if held > cycle + 1:
             counts[OVERFLOW] += 1
-        booked[lane, cycle & mask] = cycle
+        booked[lane, cycle & mask] = cycle + 1
+        if cycle > counts[LAST_SLOT]:
+            counts[LAST_SLOT] = cycle
         return cycle
 
 
@@ -471,15 +475,34 @@ class ArrayBankSchedule:
         return slot < self._resident
 
 
+#: Cleared rings of finished runs, by lanes (`ArrayMuxCalendar.release`).
+_FREE_RINGS: dict[int, list[Any]] = {}
+
+
 class ArrayMuxCalendar:
     """`MuxCalendar` on a ring of slots per lane (shared with the numba pricing)."""
 
     __slots__ = ("booked", "counts", "delay")
 
     def __init__(self, lanes: int, delay_cycles: int, counts: Any) -> None:
-        self.booked = np.full((lanes, RING_SLOTS), -1, dtype=np.int64)
+        free = _FREE_RINGS.get(lanes)
+        # a ring of an earlier run (cleared), else zeros (pages touched only where booked)
+        self.booked = free.pop() if free else np.zeros((lanes, RING_SLOTS), dtype=np.int64)
         self.counts = counts
         self.delay = delay_cycles
+
+    def release(self) -> None:
+        """Clear the slots booked so far and keep the ring for the next run's calendar."""
+        last = int(self.counts[LAST_SLOT])
+        if last >= RING_SLOTS - 1:
+            self.booked[:] = 0
+        else:
+            self.booked[:, : last + 1] = 0
+        self.counts[LAST_SLOT] = 0
+        rings = _FREE_RINGS.setdefault(self.booked.shape[0], [])
+        if len(rings) < 4:
+            rings.append(self.booked)
+        self.booked = np.zeros((self.booked.shape[0], 0), dtype=np.int64)
 
     def take(self, lane: int, ready: int) -> int:
         """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle."""
@@ -844,6 +867,7 @@ class GroupPricer:
         blocks = {"afu": self.afu, "ray_buffer": self.ray_buffer, "interconnect": self.interconnect}
         for block, name, index in COUNT_NAMES:
             blocks[block].counts[name] += counts[index]
+        self.interconnect.calendar.release()
         self.counts[:] = 0
 
 
