@@ -88,7 +88,7 @@ QUICK = Settings(
     spp=4,
     streams=4,
     target_ci=None,
-    windows=WindowPlan(per_stream=12),
+    windows=WindowPlan(per_stream=12, shading_per_stream=6),
 )
 FULL = Settings()
 

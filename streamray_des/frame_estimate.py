@@ -398,10 +398,10 @@ class WindowPlan:
     paper machine at `lanes` lanes (`kernel_issue_costs`) plus `step_overhead` cycles (phase
     drains, barriers and stream-control sequencing). Equal work makes the windows' cycles
     nearly equal, so few of them estimate a stream well. `lanes` and `step_overhead` only
-    shape the windows: any values leave the estimate unbiased. Shading steps are always
-    measured; the other windows are cut into `per_stream` contiguous groups and one is drawn
-    from each, with probability proportional to its work (`window_bounds`; seeded by `seed`
-    and the stream id). A window is measured as a marginal cost: simulate the `warmup` steps
+    shape the windows: any values leave the estimate unbiased. Shading windows and the others
+    are sampled apart: `shading_per_stream` and `per_stream` contiguous groups, one window
+    drawn from each with probability proportional to its work (`window_bounds`; seeded by
+    `seed` and the stream id). A window is measured as a marginal cost: simulate the `warmup` steps
     before it, then the warm-up plus the window, and take the difference of every additive
     figure (both runs start with an empty pipeline and no fill; ray-buffer residency is a
     static rule of the slot, so skipping the fill changes no hit; the DRAM's time-driven
@@ -409,14 +409,15 @@ class WindowPlan:
     `per_stream` is simulated whole."""
 
     work: int = 6000  # cycles of work per window (about)
-    per_stream: int = 32  # windows drawn per stream (besides every shading run)
+    per_stream: int = 32  # traversal/intersection windows drawn per stream
+    shading_per_stream: int = 16  # shading windows drawn per stream
     warmup: int = 16  # steps simulated before a window and subtracted
     lanes: int = 16  # the SIMD width the work estimate assumes
     step_overhead: int = 40  # cycles per step beyond its issue cycles (window shaping only)
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("work", "per_stream", "lanes"):
+        for name in ("work", "per_stream", "shading_per_stream", "lanes"):
             if getattr(self, name) < 1:
                 value = getattr(self, name)
                 raise BadInputError(None, f"windows.{name}", f"must be >= 1, got {value}")
@@ -494,46 +495,47 @@ def window_bounds(
 ) -> list[tuple[int, int, float]]:
     """(start, end, weight) of the step windows measured for one stream.
 
-    Every run of consecutive shading steps (a generation's filter stack: few steps, many
-    rays, and the only shading work) is measured whole, weight 1. The steps between them
-    (traversal and intersection) are cut into equal-work windows (`window_edges`, never
-    across a shading run, so a short run between two shading runs is one small window);
-    those windows are split into `plan.per_stream` contiguous groups, and one window is drawn
-    from each with probability proportional to its work w, weight W_group / w (Hansen–Hurwitz).
-    Σ weight × window is then an unbiased estimate of the stream's total, and nearly exact
-    when a window's cost is proportional to its work."""
+    The stream's steps fall in runs of shading steps (a generation's filter stack: few
+    steps, many rays) and runs of traversal and intersection steps between them. Each run
+    is cut into equal-work windows (`window_edges`; never across runs, so a short run is one
+    small window). The two kinds are sampled apart (strata): the traversal/intersection
+    windows are split into `plan.per_stream` contiguous groups, the shading windows into
+    `plan.shading_per_stream`, and one window is drawn from each group with probability
+    proportional to its work w, weight W_group / w (Hansen–Hurwitz). Σ weight × window is
+    then an unbiased estimate of the stream's total, and nearly exact when a window's cost
+    is proportional to its work. A group of one window has weight 1."""
     shading = np.asarray(stages, np.int64) == STAGES.index("shading")
     count = int(shading.size)
-    certain: list[tuple[int, int, float]] = []
-    sampled: list[tuple[int, int]] = []
+    kinds: dict[bool, list[tuple[int, int]]] = {False: [], True: []}
     start = 0
     while start < count:
         end = start + 1
         while end < count and shading[end] == shading[start]:
             end += 1
-        if shading[start]:
-            certain.append((start, end, 1.0))
-        else:
-            edges = window_edges(step_work[start:end], plan.work)
-            sampled += [(start + lo, start + hi) for lo, hi in itertools.pairwise(edges)]
+        edges = window_edges(step_work[start:end], plan.work)
+        kinds[bool(shading[start])] += [
+            (start + lo, start + hi) for lo, hi in itertools.pairwise(edges)
+        ]
         start = end
-    groups = min(plan.per_stream, len(sampled))
     seeds = np.random.SeedSequence([int(plan.seed), int(stream_id), 0x57494E])
     rng = np.random.default_rng(seeds)
     running = np.concatenate([[0], np.cumsum(np.asarray(step_work, np.int64))])
-    work = np.array([running[b] - running[a] for a, b in sampled], np.float64)
     drawn = []
-    for g in range(groups):
-        lo, hi = g * len(sampled) // groups, (g + 1) * len(sampled) // groups
-        share = work[lo:hi]
-        pick = lo + int(rng.choice(hi - lo, p=share / share.sum()))
-        drawn.append((*sampled[pick], float(share.sum() / work[pick])))
-    return sorted(certain + drawn)
+    for kind, draws in ((False, plan.per_stream), (True, plan.shading_per_stream)):
+        windows = kinds[kind]
+        work = np.array([running[b] - running[a] for a, b in windows], np.float64)
+        groups = min(draws, len(windows))
+        for g in range(groups):
+            lo, hi = g * len(windows) // groups, (g + 1) * len(windows) // groups
+            share = work[lo:hi]
+            pick = lo + int(rng.choice(hi - lo, p=share / share.sum()))
+            drawn.append((*windows[pick], float(share.sum() / work[pick])))
+    return sorted(drawn)
 
 
 def stream_windows(job: StreamJob, plan: WindowPlan) -> StreamJob | StreamWindows:
     """`job` cut into what `measure_windows` simulates: `job` itself when sampling would
-    draw every window anyway (no more traversal/intersection windows than `per_stream`)."""
+    draw every window anyway (every weight 1)."""
     work = plan.step_work(job)
     stages = [step.stage for step in job.steps]
     bounds = window_bounds(work, stages, plan, job.stream_id)

@@ -36,14 +36,15 @@ def _stages(pattern: str) -> list[int]:
     return [SHADING if c == "s" else 0 for c in pattern]
 
 
-def test_shading_runs_are_always_measured_and_weights_cover_the_rest() -> None:
+def test_shading_and_other_windows_are_sampled_apart() -> None:
     stages = _stages("ttttttttsssttttttttttttsstttt")
     work = [1] * len(stages)
-    plan = WindowPlan(work=2, per_stream=3)
+    plan = WindowPlan(work=2, per_stream=3, shading_per_stream=2)
     bounds = window_bounds(work, stages, plan, stream_id=7)
-    shading = [(a, b) for a, b, w in bounds if stages[a] == SHADING]
-    assert shading == [(8, 11), (23, 25)]
-    assert all(w == 1 for a, _, w in bounds if stages[a] == SHADING)
+    # shading runs 8..10 and 23..24 -> windows (8,10) (10,11) (23,25): 2 groups, PPS weights
+    shading = [(a, b, w) for a, b, w in bounds if stages[a] == SHADING]
+    assert len(shading) == 2 and all(b <= 11 or a >= 23 for a, b, _ in shading)
+    assert sum(w * (b - a) for a, b, w in shading) in (3 + 2, 1.5 * 2 + 2, 3 + 2 * 1)
     sampled = [(a, b, w) for a, b, w in bounds if stages[a] != SHADING]
     # 24 traversal steps in windows of 2 -> 12 equal windows in 3 groups of 4: weight 4
     assert [w for *_, w in sampled] == [4.0, 4.0, 4.0]
@@ -80,7 +81,7 @@ def test_every_window_measured_adds_up_to_the_whole_stream() -> None:
     counts and buffer accesses exactly, cycles and energy to within the warm-up's error."""
     job = max(tiny_jobs("cornell", 16), key=lambda j: len(j.steps))
     arch = load_config(overrides=["cores=1", "stream_size=16x16", "simd_width=8"])
-    plan = WindowPlan(work=60, per_stream=10_000, warmup=16)
+    plan = WindowPlan(work=60, per_stream=10_000, shading_per_stream=10_000, warmup=16)
     work, stages = plan.step_work(job), [step.stage for step in job.steps]
     bounds = window_bounds(work, stages, plan, job.stream_id)
     assert [b for a, b, _ in bounds[:-1]] == [a for a, _, _ in bounds[1:]]  # every step
@@ -102,7 +103,7 @@ def test_every_window_measured_adds_up_to_the_whole_stream() -> None:
 
 def test_a_long_stream_is_cut_and_a_short_one_is_not() -> None:
     job = max(tiny_jobs("cornell", 16), key=lambda j: len(j.steps))
-    assert stream_windows(job, WindowPlan(per_stream=10**6)) is job
+    assert stream_windows(job, WindowPlan(per_stream=10**6, shading_per_stream=10**6)) is job
     pieces = stream_windows(job, WindowPlan(work=20, per_stream=2))
     assert isinstance(pieces, StreamWindows)
     assert pieces.fill.rays == job.rays and pieces.fill.steps == ()
@@ -127,7 +128,7 @@ def test_windowed_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> N
     population = traced_population("cornell", (32, 32), simd_width=16, seed=0, **frame)
     whole = estimate_frame(population, arch, streams=16, seed=0)  # every stream: exact
     assert whole.streams_simulated == 16 and whole.frame_cycles.low == whole.frame_cycles.high
-    plan = WindowPlan(work=1500, per_stream=32)
+    plan = WindowPlan(work=1500, per_stream=32, shading_per_stream=16)
     windowed = windowed_population(population, plan)
     pieces = [windowed.job_of(u) for u in range(4)]
     assert all(isinstance(p, StreamWindows) for p in pieces)  # the windows really sample
