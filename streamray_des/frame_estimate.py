@@ -18,6 +18,13 @@ the fill of a stream overlaps the previous stream's steps: double buffering); it
 energy is the energy over those y cycles (dynamic + leakage/background over y); the fill's
 cycles and energy are kept apart.
 
+**Second stage (optional).** A drawn stream may itself be sampled: `WindowPlan` cuts it into
+windows of equal work, draws some with probability proportional to work and measures each as
+the marginal cost of simulating it after a short warm-up (`measure_windows`, used through
+`windowed_population` and by `experiments/`). The stream's figures are then Hansen–Hurwitz
+estimates, and the frame's intervals drop the finite-population correction (the
+with-replacement formula over estimated stream totals carries the second stage's variance).
+
 **Estimators.** A frame total (steady core-cycles, energy, busy and stall cycles, op counts,
 ...) is the stratified estimator Ŷ = Σ_h N_h ȳ_h with variance
 V = Σ_h N_h² (1 − n_h/N_h) s_h² / n_h (finite-population correction), and its 95% interval is
