@@ -49,7 +49,7 @@ import functools
 import itertools
 import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -565,35 +565,19 @@ def cut_windows(
 
 
 def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) -> StreamMeasure:
-    """Σ weight × measure over every additive figure (stream id and rays of the first)."""
-
-    def total(get: Callable[[StreamMeasure], float]) -> float:
-        return float(sum(w * get(m) for w, m in terms))
-
-    def by_key(get: Callable[[StreamMeasure], dict[str, float]]) -> dict[str, float]:
-        keys = sorted({k for _, m in terms for k in get(m)})
-        return {k: float(sum(w * get(m).get(k, 0.0) for w, m in terms)) for k in keys}
-
-    first = terms[0][1]
-    return StreamMeasure(
-        stream_id=first.stream_id,
-        steady_cycles=total(lambda m: m.steady_cycles),
-        fill_cycles=total(lambda m: m.fill_cycles),
-        steady_energy_pj=total(lambda m: m.steady_energy_pj),
-        fill_energy_pj=total(lambda m: m.fill_energy_pj),
-        busy_cycles=total(lambda m: m.busy_cycles),
-        stall_cycles=by_key(lambda m: m.stall_cycles),
-        useful=by_key(lambda m: m.useful),
-        offered=by_key(lambda m: m.offered),
-        op_counts=by_key(lambda m: m.op_counts),
-        buffer_hits=total(lambda m: m.buffer_hits),
-        buffer_accesses=total(lambda m: m.buffer_accesses),
-        rays=total(lambda m: m.rays),
-        primary_rays=total(lambda m: m.primary_rays),
-        windowed=windowed,
-        dram_standby_pj=total(lambda m: m.dram_standby_pj),
-        dram_refresh_pj=total(lambda m: m.dram_refresh_pj),
-    )
+    """Σ weight × measure over every additive figure (numbers, and dicts key by key); the
+    stream id is the first term's."""
+    values: dict[str, Any] = {"stream_id": terms[0][1].stream_id, "windowed": windowed}
+    for f in fields(StreamMeasure):
+        if f.name in values or f.name == "generation_rays":
+            continue
+        parts = [(w, getattr(m, f.name)) for w, m in terms]
+        if isinstance(parts[0][1], dict):
+            keys = sorted({k for _, d in parts for k in d})
+            values[f.name] = {k: float(sum(w * d.get(k, 0.0) for w, d in parts)) for k in keys}
+        else:
+            values[f.name] = float(sum(w * v for w, v in parts))
+    return StreamMeasure(**values)
 
 
 def measure_windows(
