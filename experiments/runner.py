@@ -60,7 +60,7 @@ class Settings:
     streams: int = 12  # streams drawn per population before the first look
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
     batch: int = 8  # streams added per population while too wide
-    max_streams: int = 48  # per population
+    max_streams: int = 24  # per population
     windows: WindowPlan = field(default_factory=WindowPlan)
     seed: int = 0
     workers: int = 2  # measuring processes (1: in this process)
