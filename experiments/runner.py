@@ -76,8 +76,10 @@ class Settings:
         return (
             f"{'quick' if self.quick else 'full'} run: frames of {self.width}x{self.height} px "
             f"at {self.spp} spp (fps scaled to 1024x1024 at 64 spp by camera rays); {sample}; "
-            f"each stream measured on {w.per_stream} random windows of ~{w.work:,} group "
-            f"issues ({w.warmup}-step warm-up); sampling seed {self.seed}"
+            f"each stream measured on {w.per_stream} traversal/intersection and "
+            f"{w.shading_per_stream} shading windows of ~{w.work:,} cycles of work, drawn "
+            f"with probability proportional to work ({w.warmup}-step warm-up); sampling seed "
+            f"{self.seed}"
         )
 
 

@@ -627,7 +627,8 @@ def windowed_population(population: FramePopulation, plan: WindowPlan) -> FrameP
         return stream_windows(population.job_of(unit), plan)
 
     note = (
-        f"; {plan.per_stream} windows of ~{plan.work:,} group issues per stream, "
+        f"; {plan.per_stream} + {plan.shading_per_stream} windows of ~{plan.work:,} cycles "
+        "of work per stream, "
         f"{plan.warmup}-step warm-up"
     )
     return replace(population, job_of=job_of, description=population.description + note)
