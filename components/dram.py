@@ -368,8 +368,11 @@ class DramEngine:
         """Simulate every DRAM cycle before `until`."""
         if until < self.cycle:
             raise ValueError(f"DRAM time runs forward: cycle {until} < {self.cycle}")
-        for channel in self.channels:
-            channel.advance(until)
+        if self._single is not None:
+            self._single.advance(until)
+        else:
+            for channel in self.channels:
+                channel.advance(until)
         self.cycle = until
 
     def can_accept(self, address: int, is_write: bool) -> bool:
@@ -378,8 +381,33 @@ class DramEngine:
     def add(self, address: int, is_write: bool, token: Any) -> None:
         self.channel_of(address).add(address, is_write, token)
 
+    def admit(self, backlog: deque[tuple[int, bool, Any]]) -> None:
+        """Add requests (address, is_write, token) from the front of `backlog`, in order,
+        while the controller accepts them; the accepted ones leave the deque."""
+        single = self._single
+        if single is None:
+            while backlog:
+                address, is_write, token = backlog[0]
+                channel = self.channel_of(address)
+                if not channel.can_accept(is_write):
+                    return
+                backlog.popleft()
+                channel.add(address, is_write, token)
+            return
+        size = single.trans_queue_size
+        reads, writes = single.read_queue, single.write_buffer
+        add = single.add
+        while backlog:
+            address, is_write, token = backlog[0]
+            if len(writes if is_write else reads) >= size:
+                return
+            backlog.popleft()
+            add(address, is_write, token)
+
     def next_activity(self) -> int:
         """Earliest cycle at which a queued request may make progress (NEVER if none can)."""
+        if self._single is not None:
+            return self._single.next_activity_for_requests()
         return min(channel.next_activity_for_requests() for channel in self.channels)
 
     def result(self, end_cycle: int | None = None) -> DramResult:
@@ -430,6 +458,11 @@ class FixedLatencyDram:
             counts.num_read_cmds += 1
             counts.total_read_latency_cycles += latency
         self.on_complete(token, self.cycle + latency)
+
+    def admit(self, backlog: deque[tuple[int, bool, Any]]) -> None:
+        """Add every request (address, is_write, token) of `backlog` (never full)."""
+        while backlog:
+            self.add(*backlog.popleft())
 
     def next_activity(self) -> int:
         return NEVER

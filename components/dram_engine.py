@@ -157,6 +157,7 @@ class ChannelController:
         # Queues.
         self.cmd_queues: list[list[Transaction]] = [[] for _ in range(nb)]
         self.candidates: list[tuple[tuple[int, int], ...] | None] = [None] * nb
+        self.queued = 0  # transactions in the command queues, all banks
         self.may_move = True  # a transaction might move into a command queue
         self.cmd_queue_size = c.cmd_queue_size
         self.queue_index = 0
@@ -236,11 +237,7 @@ class ChannelController:
     @property
     def outstanding(self) -> int:
         """Requests accepted whose DRAM command has not issued yet (reads and writes)."""
-        return (
-            len(self.read_queue)
-            + len(self.write_buffer)
-            + sum(len(queue) for queue in self.cmd_queues)
-        )
+        return len(self.read_queue) + len(self.write_buffer) + self.queued
 
     @property
     def reads_waiting(self) -> int:
@@ -251,13 +248,17 @@ class ChannelController:
     def advance(self, until: int) -> None:
         """Simulate every cycle before `until` (requests for those cycles must be added)."""
         cycle = self.cycle
+        wake = self.wake
+        tick = self._tick
         while cycle < until:
-            if cycle < self.wake:
-                cycle = self.wake if self.wake < until else until
-                continue
+            if cycle < wake:
+                if wake >= until:
+                    break
+                cycle = wake
             self.cycle = cycle
-            self.wake = self._tick(cycle)
+            wake = tick(cycle)
             cycle += 1
+        self.wake = wake
         if until > self.cycle:
             self.cycle = until
 
@@ -268,7 +269,7 @@ class ChannelController:
         called, so an idle controller needs no wake-ups. Writes below the drain threshold
         with no read waiting stay in the write buffer (as in DRAMsim3) and need none either.
         """
-        if not (self.read_queue or any(self.cmd_queues)):
+        if not (self.read_queue or self.queued):
             buffered = len(self.write_buffer)
             if not buffered or (
                 self.write_draining == 0
@@ -321,6 +322,8 @@ class ChannelController:
         index = self.queue_index
         skip_rank = self.refreshing_rank
         bpr = self.banks_per_rank
+        bank_rd, rank_rd = self.bank_rd, self.rank_rd
+        bank_wr, rank_wr = self.bank_wr, self.rank_wr
         earliest = NEVER
         for _ in range(n):
             index += 1
@@ -337,13 +340,13 @@ class ChannelController:
                 choices = candidates[index] = self._candidates(index)
             for kind, position in choices:
                 if kind == RD:
-                    ready = self.bank_rd[index]
-                    if self.rank_rd[rank] > ready:
-                        ready = self.rank_rd[rank]
+                    ready = bank_rd[index]
+                    if rank_rd[rank] > ready:
+                        ready = rank_rd[rank]
                 elif kind == WR:
-                    ready = self.bank_wr[index]
-                    if self.rank_wr[rank] > ready:
-                        ready = self.rank_wr[rank]
+                    ready = bank_wr[index]
+                    if rank_wr[rank] > ready:
+                        ready = rank_wr[rank]
                 elif kind == PRE:
                     ready = self.bank_pre[index]
                 else:
@@ -355,7 +358,7 @@ class ChannelController:
                         ready = window[0]
                 if ready <= now:
                     self.queue_index = index
-                    if kind in (RD, WR):
+                    if kind >= RD:  # RD or WR (candidates are never REF)
                         self._column(now, index, rank, queue, position, queue[position])
                     elif kind == PRE:
                         self._precharge(now, index, rank)
@@ -506,6 +509,7 @@ class ChannelController:
         trans: Transaction,
     ) -> None:
         del queue[position]
+        self.queued -= 1
         self.candidates[bank] = None
         self.may_move = True
         counts = self.counts
@@ -584,6 +588,7 @@ class ChannelController:
                         return draining_before > 0
                     self.write_draining -= 1
                 target.append(trans)
+                self.queued += 1
                 self.candidates[trans.bank] = None
                 del queue[position]
                 return True
@@ -596,6 +601,7 @@ class ChannelController:
             target = self.cmd_queues[trans.bank]
             if len(target) < self.cmd_queue_size:
                 target.append(trans)
+                self.queued += 1
                 self.candidates[trans.bank] = None
                 del queue[position]
                 return True

@@ -498,13 +498,7 @@ class FastDram:
             self._admit()
 
     def _admit(self) -> None:
-        engine, backlog = self.engine, self._backlog
-        while backlog:
-            address, is_write, pending = backlog[0]
-            if not engine.can_accept(address, is_write):
-                return
-            backlog.popleft()
-            engine.add(address, is_write, pending)
+        self.engine.admit(self._backlog)
 
     def _plan(self, now: int) -> None:
         wake = self.engine.next_activity()
