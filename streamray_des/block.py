@@ -104,6 +104,8 @@ class Simulation:
         self.links.append(link)
         if stats:
             link.register_stats(self.stats.scope(f"link.{src.full_name}->{dst.full_name}"))
+        if self.tracing_for(src.full_name) or self.tracing_for(dst.full_name):
+            link.depth_history = [(0, 0)]
         return link
 
     # -- running
@@ -151,6 +153,17 @@ class Simulation:
     def intervals_frame(self) -> pd.DataFrame:
         """Every traced interval: columns block, start, end, state."""
         return self.stats.intervals_frame()
+
+    def levels_frame(self) -> pd.DataFrame:
+        """Queue depths of the traced links: columns signal (``link.<src>-><dst>.depth``),
+        cycle, value (messages held + senders waiting, from that cycle on)."""
+        rows = [
+            (f"link.{link.src.full_name}->{link.dst.full_name}.depth", cycle, depth)
+            for link in self.links
+            if link.depth_history is not None and link.src is not None and link.dst is not None
+            for cycle, depth in link.depth_history
+        ]
+        return pd.DataFrame(rows, columns=["signal", "cycle", "value"])
 
     def seconds(self, cycles: int | None = None) -> float:
         """`cycles` (default: the current cycle) in seconds of the core clock."""

@@ -254,6 +254,7 @@ class Link:
         "blocked_sends",
         "bytes",
         "capacity",
+        "depth_history",
         "dst",
         "env",
         "latency_cycles",
@@ -294,6 +295,9 @@ class Link:
         self.src: OutPort | None = None
         self.dst: InPort | None = None
         self.occupancy = 0  # messages held (see capacity)
+        #: (cycle, messages held + senders waiting) at every change, when recording (the
+        #: queue-depth track of timelines); None: not recorded
+        self.depth_history: list[tuple[int, int]] | None = None
         self._free_at: int | float = 0  # first cycle at which the next message may start entering
         self._blocked: deque[tuple[Event, Any]] = deque()
         self._ready = _processed_event(env, None)
@@ -355,11 +359,24 @@ class Link:
         if self.occupancy < self.capacity:
             self.occupancy += 1
             self._launch(msg)
+            if self.depth_history is not None:
+                self._record_depth()
             return self._ready
         self.blocked_sends += 1
         event = Event(self.env)
         self._blocked.append((event, msg))
+        if self.depth_history is not None:
+            self._record_depth()
         return event
+
+    def _record_depth(self) -> None:
+        history = self.depth_history
+        assert history is not None
+        now, depth = int(self.env._now), self.occupancy + len(self._blocked)
+        if history and history[-1][0] == now:
+            history[-1] = (now, depth)
+        else:
+            history.append((now, depth))
 
     def _launch(self, msg: Any) -> None:
         env = self.env
@@ -390,6 +407,8 @@ class Link:
             watch = self._space_watch
             self._space_watch = None
             watch.succeed()
+        if self.depth_history is not None:
+            self._record_depth()
 
     def __repr__(self) -> str:
         return (

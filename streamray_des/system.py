@@ -139,6 +139,7 @@ class MachineRun:
     dram: Any
     handed: list[tuple[int, int, int]] = field(default_factory=list)
     intervals: pd.DataFrame | None = None
+    levels: pd.DataFrame | None = None  # traced links' queue depths (`Simulation.levels_frame`)
 
 
 class CoreBlock(Block):
@@ -264,7 +265,15 @@ def run_detailed(
         cores.append(CoreRun(control.core, prefix, control.log, causes))
     counters = sim.counters_frame()[["name", "value", "unit", "description"]]
     return MachineRun(
-        "detailed", arch, cycles, cores, counters, dram.result(), queue.handed, intervals
+        "detailed",
+        arch,
+        cycles,
+        cores,
+        counters,
+        dram.result(),
+        queue.handed,
+        intervals,
+        sim.levels_frame(),
     )
 
 

@@ -7,9 +7,9 @@ run alike:
 - counters: DataFrame(name, value, ...) with ``<block>.<cause>_cycles`` rows
   (`Simulation.counters_frame()`);
 - levels (optional): DataFrame(signal, cycle, value), a level's value from ``cycle`` until
-  its next change (queue depths, occupancies). The kernel's `Level` keeps only its
-  time-weighted mean and maximum, so the only levels available today are those derived
-  from the intervals (`busy_count_levels`: how many blocks of a group are busy).
+  its next change: how many blocks of a group are busy (`busy_count_levels`, derived from
+  the intervals) and every traced link's queue depth, messages held plus senders waiting
+  (`Simulation.levels_frame`, recorded by the links of traced blocks).
 
 A window is a half-open cycle range [start, end); intervals are clipped to it. Times stay
 absolute cycles in every output, so the Gantt axis, the VCD and the Perfetto trace agree.

@@ -196,6 +196,10 @@ def run(args: argparse.Namespace) -> int:
         )
         written.append(f"stall chart     {timeline.save_figure(figure, args.stalls)}")
     levels = timeline.busy_count_levels(intervals)
+    if machine.levels is not None and len(machine.levels):
+        import pandas as pd
+
+        levels = pd.concat([levels, machine.levels], ignore_index=True)
     if args.vcd is not None:
         args.vcd.parent.mkdir(parents=True, exist_ok=True)
         timeline.write_vcd(args.vcd, intervals, clock, levels=levels, window=span)

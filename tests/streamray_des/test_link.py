@@ -228,3 +228,29 @@ def test_space_fires_when_the_link_frees():
     assert ready == [0, 1]
     # Word(1) is sent at 1 and arrives at 2, but the sink only looks again at 1 + 5 = 6
     assert cycles(sink.log) == [1, 6]
+
+
+def test_traced_links_record_their_queue_depth():
+    # capacity 2, latency 2: three words sent at 0 (the third waits), the sink takes one on
+    # arrival at 2 (the waiting word then enters: still 2 held), the next after its 3-cycle
+    # gap at 5, the last at 8.
+    sim = Simulation(trace=True)
+    source = Source(sim, "source", [(0, Word(i)) for i in range(3)])
+    sink = Sink(sim, "sink", 3, 3)
+    sim.connect(source.out, sink.inp, latency_cycles=2, capacity=2)
+    sim.run(max_cycles=100)
+    assert cycles(sink.log) == [2, 5, 8]
+    levels = sim.levels_frame()
+    assert set(levels["signal"]) == {"link.source.out->sink.inp.depth"}
+    assert list(zip(levels["cycle"], levels["value"], strict=True)) == [
+        (0, 3),
+        (2, 2),
+        (5, 1),
+        (8, 0),
+    ]
+
+
+def test_untraced_links_record_nothing():
+    _source, _sink, _end, sim = run_pair([(0, Word(0))], latency=1, capacity=2)
+    assert sim.links[0].depth_history is None
+    assert sim.levels_frame().empty

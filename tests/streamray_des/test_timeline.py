@@ -523,7 +523,15 @@ def test_real_machine_timeline_end_to_end(machine_run, tmp_path):
     levels = tl.busy_count_levels(intervals)
     assert "filter_engine.busy_blocks" in set(levels["signal"])
     assert levels["value"].max() <= 8
+    depths = run.levels
+    assert depths is not None and len(depths)
+    assert (depths["value"] >= 0).all()
+    for _, track in depths.groupby("signal"):  # every queue drains by the end of the run
+        assert track["cycle"].is_monotonic_increasing and track["value"].iloc[-1] == 0
+    assert any(s.startswith("link.stream_control.") for s in depths["signal"])
+    levels = pd.concat([levels, depths], ignore_index=True)
     tl.write_vcd(tmp_path / "t.vcd", intervals, arch.clock(), levels=levels, window=window)
+    assert " depth $end" in (tmp_path / "t.vcd").read_text()
     changes = _parse_vcd_pairs((tmp_path / "t.vcd").read_text())
     assert {t for t, _, _ in changes} <= set(range(2000, 6001, 2))
     trace = tl.perfetto_trace(intervals, arch.clock(), levels=levels, window=window)
