@@ -57,11 +57,13 @@ class Settings:
     width: int = 1024  # pixels
     height: int = 1024  # pixels
     spp: int = 64  # samples per pixel
-    streams: int = 12  # streams drawn per population before the first look
+    streams: int = 8  # streams drawn per population before the first look
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
     batch: int = 8  # streams added per population while too wide
-    max_streams: int = 24  # per population
-    windows: WindowPlan = field(default_factory=WindowPlan)
+    max_streams: int = 16  # per population
+    windows: WindowPlan = field(
+        default_factory=lambda: WindowPlan(per_stream=16, shading_per_stream=8)
+    )
     seed: int = 0
     workers: int = 2  # measuring processes (1: in this process)
 
