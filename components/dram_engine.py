@@ -158,9 +158,17 @@ class ChannelController:
         self.cmd_queues: list[list[Transaction]] = [[] for _ in range(nb)]
         self.candidates: list[tuple[tuple[int, int], ...] | None] = [None] * nb
         self.queued = 0  # transactions in the command queues, all banks
+        # Bit masks over banks: command queue full; and, per source (0: read queue, 1: write
+        # buffer), banks with a transaction waiting there (with its count per bank). They let
+        # a scan that cannot move anything fail at once.
+        self.full_mask = 0
+        self.waiting_mask = [0, 0]
+        self.waiting_count = [[0] * nb, [0] * nb]
         self.may_move = True  # a transaction might move into a command queue
         self.cmd_queue_size = c.cmd_queue_size
         self.queue_index = 0
+        # Per last-served bank, every bank in round-robin order, starting with the next one.
+        self.rotation = [tuple((i + k) % nb for k in range(1, nb + 1)) for i in range(nb)]
         self.read_queue: list[Transaction] = []
         self.write_buffer: list[Transaction] = []
         self.trans_queue_size = c.trans_queue_size
@@ -205,6 +213,7 @@ class ChannelController:
                 trans = self._decode(address, True, now, token)
                 self.pending_writes[address] = trans
                 self.write_buffer.append(trans)
+                self._waiting(trans)
             counts.num_writes_done += 1
             self.on_complete(token, now + 1)
         else:
@@ -221,12 +230,19 @@ class ChannelController:
             if waiting is None:
                 self.pending_reads[address] = [trans]
                 self.read_queue.append(trans)
+                self._waiting(trans)
             else:
                 waiting.append(trans)
                 counts.num_read_merges += 1
         self.may_move = True
         if self.wake > now:
             self.wake = now
+
+    def _waiting(self, trans: Transaction) -> None:
+        """Count `trans`, just placed in the read queue or write buffer, in its bank."""
+        source = 1 if trans.is_write else 0
+        self.waiting_count[source][trans.bank] += 1
+        self.waiting_mask[source] |= 1 << trans.bank
 
     def _decode(self, address: int, is_write: bool, now: int, token: Any) -> Transaction:
         _, rank, bank, row, column = self.mapping.decode(address)
@@ -316,19 +332,17 @@ class ChannelController:
         candidates depend on the queue and its bank's state only, so they are cached per bank
         and rebuilt when either changes.
         """
+        if not self.queued:
+            return False, NEVER
         queues = self.cmd_queues
         candidates = self.candidates
-        n = self.num_banks
-        index = self.queue_index
         skip_rank = self.refreshing_rank
         bpr = self.banks_per_rank
         bank_rd, rank_rd = self.bank_rd, self.rank_rd
         bank_wr, rank_wr = self.bank_wr, self.rank_wr
+        bank_pre, bank_act, rank_act = self.bank_pre, self.bank_act, self.rank_act
         earliest = NEVER
-        for _ in range(n):
-            index += 1
-            if index == n:
-                index = 0
+        for index in self.rotation[self.queue_index]:
             queue = queues[index]
             if not queue:
                 continue
@@ -348,11 +362,11 @@ class ChannelController:
                     if rank_wr[rank] > ready:
                         ready = rank_wr[rank]
                 elif kind == PRE:
-                    ready = self.bank_pre[index]
+                    ready = bank_pre[index]
                 else:
-                    ready = self.bank_act[index]
-                    if self.rank_act[rank] > ready:
-                        ready = self.rank_act[rank]
+                    ready = bank_act[index]
+                    if rank_act[rank] > ready:
+                        ready = rank_act[rank]
                     window = self.four_activate_window[rank]
                     if len(window) >= 4 and window[0] > ready:
                         ready = window[0]
@@ -510,6 +524,7 @@ class ChannelController:
     ) -> None:
         del queue[position]
         self.queued -= 1
+        self.full_mask &= ~(1 << bank)
         self.candidates[bank] = None
         self.may_move = True
         counts = self.counts
@@ -571,7 +586,12 @@ class ChannelController:
             or (not self.read_queue and len(write_buffer) >= self.write_buf_size)
         ):
             self.write_draining = len(write_buffer)
-        queue = write_buffer if self.write_draining > 0 else self.read_queue
+        source = 1 if self.write_draining > 0 else 0
+        if not self.waiting_mask[source] & ~self.full_mask:
+            # Every transaction waiting there is for a full command queue.
+            self.may_move = False
+            return False
+        queue = write_buffer if source else self.read_queue
         cmd_queues = self.cmd_queues
         size = self.cmd_queue_size
         for position, trans in enumerate(queue):
@@ -587,10 +607,7 @@ class ChannelController:
                         # Stopping a drain that was under way changes the next cycle's choice.
                         return draining_before > 0
                     self.write_draining -= 1
-                target.append(trans)
-                self.queued += 1
-                self.candidates[trans.bank] = None
-                del queue[position]
+                self._enqueue(queue, position, trans)
                 return True
         self.may_move = False
         return False
@@ -600,12 +617,27 @@ class ChannelController:
         for position, trans in enumerate(queue):
             target = self.cmd_queues[trans.bank]
             if len(target) < self.cmd_queue_size:
-                target.append(trans)
-                self.queued += 1
-                self.candidates[trans.bank] = None
-                del queue[position]
+                self._enqueue(queue, position, trans)
                 return True
         return False
+
+    def _enqueue(self, queue: list[Transaction], position: int, trans: Transaction) -> None:
+        """Move `trans`, at `position` of the read queue or write buffer `queue`, to the end
+        of its bank's command queue (which has room)."""
+        del queue[position]
+        bank = trans.bank
+        bit = 1 << bank
+        source = 1 if trans.is_write else 0
+        counts = self.waiting_count[source]
+        counts[bank] -= 1
+        if not counts[bank]:
+            self.waiting_mask[source] &= ~bit
+        target = self.cmd_queues[bank]
+        target.append(trans)
+        self.queued += 1
+        if len(target) >= self.cmd_queue_size:
+            self.full_mask |= bit
+        self.candidates[bank] = None
 
     # ----------------------------------------------------------------- end
     def standby_cycles(self, end: int) -> tuple[int, int]:
