@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import json
 import random
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -1134,3 +1135,75 @@ def test_engine_agrees_with_reference_on_seeded_random_traffic(seed: int) -> Non
             ref.active,
             ref.idle,
         )
+
+
+# --------------------------------------------------------------------------- admit, masks
+def _backlog_twins(config: Any, seed: int) -> None:
+    """`admit` takes from a backlog exactly what a can_accept / add loop would, in order."""
+    rng = random.Random(seed)
+    answers: list[dict[int, int]] = [{}, {}]
+    twins = [make_engine(config, lambda t, c, d=d: d.__setitem__(t, c)) for d in answers]
+    mapping = config.mapping()
+    pending = [
+        (
+            mapping.encode(
+                rng.randrange(config.channels), rng.randrange(2), rng.randrange(8),
+                rng.randrange(4), rng.randrange(4),
+            ),
+            rng.random() < 0.3,
+        )
+        for _ in range(300)
+    ]  # fmt: skip
+    backlogs: list[Any] = [deque(), deque()]
+    for step in range(0, 2000, 7):
+        for _ in range(rng.randrange(12)):
+            if pending:
+                address, is_write = pending.pop()
+                for backlog in backlogs:
+                    backlog.append((address, is_write, len(pending)))
+        for engine in twins:
+            engine.advance(step)
+        twins[0].admit(backlogs[0])
+        while backlogs[1] and twins[1].can_accept(*backlogs[1][0][:2]):
+            twins[1].add(*backlogs[1].popleft())
+        assert list(backlogs[0]) == list(backlogs[1])
+    assert answers[0] == answers[1]
+    assert len(answers[0]) == 300
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        dram_config(cmd_queue_size=2, trans_queue_size=3, write_buf_size=2),
+        dram_config(channels=2, trans_queue_size=4),
+        dram_config(mode="fixed_latency"),
+    ],
+    ids=["small_queues", "two_channels", "fixed_latency"],
+)
+def test_admit_takes_what_can_accept_allows(config: Any) -> None:
+    _backlog_twins(config, seed=3)
+
+
+def test_bank_masks_match_the_queues() -> None:
+    """The controller's bookkeeping (queued count, full command queues, waiting banks) always
+    equals what its queues hold."""
+    config = dram_config(cmd_queue_size=2, trans_queue_size=4, write_buf_size=3)
+    engine = DramEngine(config, lambda token, cycle: None)
+    channel = engine.channels[0]
+    rng = random.Random(5)
+    for step in range(3000):
+        address = addr(config, rng.randrange(2), rng.randrange(3), rng.randrange(3))
+        is_write = rng.random() < 0.4
+        engine.advance(step)
+        if rng.random() < 0.5 and engine.can_accept(address, is_write):
+            engine.add(address, is_write, step)
+        queues = channel.cmd_queues
+        assert channel.queued == sum(len(queue) for queue in queues)
+        full = sum(1 << b for b, queue in enumerate(queues) if len(queue) >= 2)
+        assert channel.full_mask == full
+        for source, waiting in enumerate((channel.read_queue, channel.write_buffer)):
+            counts = [0] * channel.num_banks
+            for trans in waiting:
+                counts[trans.bank] += 1
+            assert channel.waiting_count[source] == counts
+            assert channel.waiting_mask[source] == sum(1 << b for b, n in enumerate(counts) if n)
