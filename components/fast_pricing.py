@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from components.interconnect import RouteBooking
 from components.ray_buffer import home_lane_of_bank
 
 NEVER = 1 << 62
@@ -479,7 +480,7 @@ class ArrayBankSchedule:
 _FREE_RINGS: dict[int, list[Any]] = {}
 
 
-class ArrayMuxCalendar:
+class ArrayMuxCalendar(RouteBooking):
     """`MuxCalendar` on a ring of slots per lane (shared with the numba pricing)."""
 
     __slots__ = ("booked", "counts", "delay")
@@ -510,15 +511,6 @@ class ArrayMuxCalendar:
 
     def forget_before(self, cycle: int) -> None:
         """Nothing to drop: the ring reuses a slot's entry once its cycle is long past."""
-
-    def transfer(self, positions: list[int], ready: int) -> tuple[int, list[tuple[int, int, int]]]:
-        """Book a route: (arrival cycle, [(mux, ready, slot) per slot taken])."""
-        booked: list[tuple[int, int, int]] = []
-        for mux in positions:
-            slot = self.take(mux, ready)
-            booked.append((mux, ready, slot))
-            ready = slot + self.delay
-        return ready, booked
 
 
 def _route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any, Any]:

@@ -100,7 +100,27 @@ def hops(source: int, destination: int, variant: str) -> int:
     return len(route(source, destination, variant))
 
 
-class MuxCalendar:
+class RouteBooking:
+    """Booking a route hop by hop on a calendar of mux slots (`take`), each hop `delay`
+    cycles after the slot before it: shared by both calendars."""
+
+    __slots__ = ()
+    delay: int
+
+    def take(self, lane: int, ready: int) -> int:
+        raise NotImplementedError
+
+    def transfer(self, positions: list[int], ready: int) -> tuple[int, list[tuple[int, int, int]]]:
+        """Book a route: (arrival cycle, [(mux, ready, slot) per slot taken])."""
+        booked: list[tuple[int, int, int]] = []
+        for mux in positions:
+            slot = self.take(mux, ready)
+            booked.append((mux, ready, slot))
+            ready = slot + self.delay
+        return ready, booked
+
+
+class MuxCalendar(RouteBooking):
     """Reserved slots (cycles) of every lane's mux: the shared timing rule of both paths.
 
     Per lane, one dict maps every booked slot to the next slot that may be free ("next free"
@@ -139,15 +159,6 @@ class MuxCalendar:
             if len(following) > self._limit[lane]:
                 kept = self._next[lane] = {c: n for c, n in following.items() if c >= cycle}
                 self._limit[lane] = max(1024, 2 * len(kept))
-
-    def transfer(self, positions: list[int], ready: int) -> tuple[int, list[tuple[int, int, int]]]:
-        """Book a route: (arrival cycle, [(mux, ready, slot) per slot taken])."""
-        booked: list[tuple[int, int, int]] = []
-        for mux in positions:
-            slot = self.take(mux, ready)
-            booked.append((mux, ready, slot))
-            ready = slot + self.delay
-        return ready, booked
 
 
 def operand_cause(bank_wait: int, mux_wait: int, dram_wait: int) -> str:
