@@ -294,5 +294,8 @@ def point(
     scene: str, simd: int = 12, stream: str = "64x64", *extra: str, preset: str = "paper"
 ) -> Point:
     """The point of `scene` at SIMD width `simd`, stream size `stream` and further `--set`
-    overrides (written in one canonical order, so experiments share measurements)."""
-    return Point(scene, (f"simd_width={simd}", f"stream_size={stream}", *extra), preset)
+    overrides, written in one canonical order and without overrides that change nothing (so
+    ``buffer_kb=512`` is the default point itself, and experiments share measurements)."""
+    base = (f"simd_width={simd}", f"stream_size={stream}")
+    kept = tuple(o for o in extra if _arch(preset, (*base, o)) != _arch(preset, base))
+    return Point(scene, (*base, *kept), preset)

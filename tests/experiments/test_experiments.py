@@ -56,6 +56,12 @@ def test_points_of_one_population_share_streams_and_measurements(monkeypatch: An
     assert all(0 < v <= 1 for v in oracle.values())
 
 
+def test_points_drop_overrides_that_change_nothing() -> None:
+    assert point("cornell", 12, "64x64", "buffer_kb=512") == point("cornell")
+    assert point("cornell", 12, "64x64", "interconnect=neighbours") == point("cornell")
+    assert point("cornell", 12, "64x64", "buffer_kb=256").overrides[-1] == "buffer_kb=256"
+
+
 def test_ratio_needs_a_shared_population() -> None:
     runner = Runner(TINY, progress=False)
     with pytest.raises(ValueError, match="population"):
