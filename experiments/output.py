@@ -111,7 +111,8 @@ def experiment_main(
     import matplotlib
 
     matplotlib.use("Agg")
-    from experiments.runner import FULL, QUICK, Runner
+    from experiments.report import settings_for
+    from experiments.runner import Runner
 
     doc = (sys.modules[run.__module__].__doc__ or "").strip().splitlines()
     parser = argparse.ArgumentParser(description=doc[0] if doc else None)
@@ -119,10 +120,8 @@ def experiment_main(
     parser.add_argument("--out", type=Path, default=Path("report"), help="output directory")
     parser.add_argument("--workers", type=int, default=2, help="measuring processes")
     args = parser.parse_args(argv)
-    settings = QUICK if args.quick else FULL
-    from dataclasses import replace
-
-    runner = Runner(replace(settings, workers=args.workers))
+    settings = settings_for(args.quick, args.workers, seed=0)
+    runner = Runner(settings)
     try:
         start = time.perf_counter()
         result = run(runner, args.out)

@@ -16,7 +16,6 @@ target draws another batch of streams (for all its points), up to `Settings.max_
 from __future__ import annotations
 
 import functools
-import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -108,9 +107,6 @@ class Point:
     def arch(self) -> ArchConfig:
         return _arch(self.preset, self.overrides)
 
-    def label(self) -> str:
-        return f"{self.scene} [{self.preset}] " + " ".join(self.overrides)
-
 
 @functools.lru_cache(maxsize=256)
 def _arch(preset: str, overrides: tuple[str, ...]) -> ArchConfig:
@@ -174,9 +170,6 @@ class Runner:
                 np.array([len(s.ray_ids) for s in job.steps], np.int64),
             )
             pop.drawn.append((h, unit))
-
-    def population_of(self, point: Point) -> FramePopulation:
-        return self._population(point).population
 
     # ------------------------------------------------------------------ measuring
     def _measure(self, tasks: list[tuple[Point, int]]) -> None:
@@ -278,16 +271,6 @@ class Runner:
 def steady_cycles(m: StreamMeasure) -> float:
     """A stream's steady cycles (the frame-time figure ratios are taken of)."""
     return m.steady_cycles
-
-
-def steady_energy(m: StreamMeasure) -> float:
-    """A stream's steady energy (pJ)."""
-    return m.steady_energy_pj
-
-
-def finite(x: float) -> float | None:
-    """x, or None when it is NaN or infinite (for tables and JSON)."""
-    return x if math.isfinite(x) else None
 
 
 def point(

@@ -141,21 +141,25 @@ def workload_source(args: argparse.Namespace, arch: Any) -> Any:
                 f"{arch.core.stream_size} (use --set stream_size={recorded})",
             )
         return source
+    return traced_workload(args.scene, stream, **traced_frame(args, arch))
+
+
+def traced_frame(args: argparse.Namespace, arch: Any) -> dict[str, Any]:
+    """The frame to trace (``--width/--height/--spp/--max-depth/--seed``), checked, as the
+    keyword arguments of `traced_workload` and `traced_population`."""
     for option, value in (("--width", args.width), ("--height", args.height), ("--spp", args.spp)):
         if value < 1:
             raise BadInputError(None, option, f"must be >= 1, got {value}")
     if args.max_depth is not None and args.max_depth < 1:
         raise BadInputError(None, "--max-depth", f"must be >= 1, got {args.max_depth}")
-    return traced_workload(
-        args.scene,
-        stream,
-        width=args.width,
-        height=args.height,
-        spp=args.spp,
-        max_depth=args.max_depth,
-        seed=args.seed,
-        simd_width=arch.core.simd_width,
-    )
+    return {
+        "width": args.width,
+        "height": args.height,
+        "spp": args.spp,
+        "max_depth": args.max_depth,
+        "seed": args.seed,
+        "simd_width": arch.core.simd_width,
+    }
 
 
 def _pct(value: float) -> str:
@@ -230,21 +234,8 @@ def frame_population(args: argparse.Namespace, arch: Any) -> Any:
     if args.workload is not None:
         workload_source(args, arch)  # the same checks as an unsampled run
         return recorded_population(args.workload)
-    for option, value in (("--width", args.width), ("--height", args.height), ("--spp", args.spp)):
-        if value < 1:
-            raise BadInputError(None, option, f"must be >= 1, got {value}")
-    if args.max_depth is not None and args.max_depth < 1:
-        raise BadInputError(None, "--max-depth", f"must be >= 1, got {args.max_depth}")
-    return traced_population(
-        args.scene,
-        (arch.core.stream_width, arch.core.stream_height),
-        width=args.width,
-        height=args.height,
-        spp=args.spp,
-        max_depth=args.max_depth,
-        seed=args.seed,
-        simd_width=arch.core.simd_width,
-    )
+    stream = (arch.core.stream_width, arch.core.stream_height)
+    return traced_population(args.scene, stream, **traced_frame(args, arch))
 
 
 def _estimate(args: argparse.Namespace, machine: Any, placement: str) -> Any:
