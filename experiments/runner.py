@@ -2,15 +2,21 @@
 
 Every experiment asks for frame estimates (`streamray_des.frame_estimate`) at a set of
 `Point`s (a scene and `--set` overrides). The runner groups the points by *population* (scene
-and stream size: the filter sequence does not depend on the machine), draws one stratified
-sample of streams per population, cuts each drawn stream into equal-work windows once
-(`WindowPlan`), and measures every point on those same windows: common random numbers, so that
-ratios between configurations (speedups, relative performance) are far tighter than either
-figure's own interval. Measurements run on `Settings.workers` processes; a measurement is kept
-per (point, stream), so a later experiment asking for a point again costs nothing.
+and stream size: the filter sequence does not depend on the machine) and samples it in two
+phases. The first phase traces `Settings.first_phase` streams (a stratified sample) and keeps
+each one's `StepProfile`, from which every point's auxiliary figures (`streamray_des.
+auxiliary`: work, issue cycles, exact useful lane-cycles) follow without simulation. The
+second phase simulates a subsample of those streams, whole or in equal-work windows
+(`Settings.windows`), at every point: common random numbers, so that ratios between
+configurations (speedups, relative performance) are far tighter than either figure's own
+interval. The frame's figures are two-phase ratio estimates (`frame_estimate.FirstPhase`).
+Tracing and measuring run on `Settings.workers` processes (each traces what it measures); a
+measurement is kept per (point, stream), so a later experiment asking for a point again
+costs nothing.
 
 With `Settings.target_ci`, a population whose points' headline figures are wider than the
-target draws another batch of streams (for all its points), up to `Settings.max_streams`.
+target simulates another batch of its first-phase streams (for all its points), up to
+`Settings.max_streams`.
 """
 
 from __future__ import annotations
@@ -25,8 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from streamray_des.auxiliary import StepProfile, auxiliary, cost_model, step_profile
 from streamray_des.config import ArchConfig, load_config
 from streamray_des.frame_estimate import (
+    FirstPhase,
     FrameEstimate,
     FramePopulation,
     Interval,
@@ -39,7 +47,6 @@ from streamray_des.frame_estimate import (
     stream_windows,
     traced_population,
 )
-from streamray_des.replay import StreamJob
 from workloads.utilization import LaneTally
 
 #: The paper's scenes, in its tables' order.
@@ -56,31 +63,39 @@ class Settings:
     width: int = 1024  # pixels
     height: int = 1024  # pixels
     spp: int = 64  # samples per pixel
-    streams: int = 8  # streams drawn per population before the first look
+    first_phase: int = 2048  # streams traced per population for the auxiliary figures
+    strata: int = 2  # contiguous tile groups (both phases)
+    streams: int = 8  # streams simulated per population before the first look
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
     batch: int = 8  # streams added per population while too wide
-    max_streams: int = 16  # per population
-    windows: WindowPlan = field(
-        default_factory=lambda: WindowPlan(per_stream=16, shading_per_stream=8)
-    )
+    max_streams: int = 24  # simulated per population
+    windows: WindowPlan | None = None  # None: simulate whole streams
     seed: int = 0
     workers: int = 2  # measuring processes (1: in this process)
 
     def describe(self) -> str:
-        sample = f"{self.streams} streams per scene and stream size"
+        sample = (
+            f"two-phase sampling in {self.strata} strata of tiles: {self.first_phase} streams "
+            f"traced per scene and stream size (or all, if fewer), {self.streams} of them "
+            "simulated"
+        )
         if self.target_ci is not None:
             sample += (
                 f", more in batches of {self.batch} until every headline 95% half-width is "
                 f"<= {100 * self.target_ci:.0f}% (at most {self.max_streams})"
             )
         w = self.windows
+        measured = (
+            "each simulated stream measured whole"
+            if w is None
+            else f"each simulated stream measured on {w.per_stream} traversal/intersection "
+            f"and {w.shading_per_stream} shading windows of ~{w.work:,} cycles of work, "
+            f"drawn with probability proportional to work ({w.warmup}-step warm-up)"
+        )
         return (
             f"{'quick' if self.quick else 'full'} run: frames of {self.width}x{self.height} px "
             f"at {self.spp} spp (fps scaled to 1024x1024 at 64 spp by camera rays); {sample}; "
-            f"each stream measured on {w.per_stream} traversal/intersection and "
-            f"{w.shading_per_stream} shading windows of ~{w.work:,} cycles of work, drawn "
-            f"with probability proportional to work ({w.warmup}-step warm-up); sampling seed "
-            f"{self.seed}"
+            f"{measured}; sampling seed {self.seed}"
         )
 
 
@@ -89,6 +104,7 @@ QUICK = Settings(
     width=256,
     height=256,
     spp=4,
+    first_phase=256,
     streams=4,
     target_ci=None,
     windows=WindowPlan(per_stream=12, shading_per_stream=6),
@@ -113,19 +129,56 @@ def _arch(preset: str, overrides: tuple[str, ...]) -> ArchConfig:
     return load_config(preset_name=preset, overrides=list(overrides))
 
 
+@dataclass(frozen=True)
+class _Source:
+    """Where a worker finds one stream: its population's frame and its unit id."""
+
+    scene: str
+    stream_size: tuple[int, int]
+    width: int
+    height: int
+    spp: int
+    seed: int
+
+    def population(self) -> FramePopulation:
+        return _traced(self)
+
+
+@functools.lru_cache(maxsize=8)
+def _traced(source: _Source) -> FramePopulation:
+    return traced_population(
+        source.scene, source.stream_size, width=source.width, height=source.height,
+        spp=source.spp, seed=source.seed,
+    )  # fmt: skip
+
+
 @dataclass
 class _Population:
-    """One scene and stream size: its traced frame, its sampler and the drawn streams."""
+    """One scene and stream size: its frame, the first phase's profiles and the drawn
+    (simulated) streams."""
 
+    source: _Source
     population: FramePopulation
-    sampler: StratifiedSampler
-    drawn: list[tuple[int, int]] = field(default_factory=list)  # (stratum, unit)
-    pieces: dict[int, StreamJob | Any] = field(default_factory=dict)  # unit -> windows
-    steps: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+    first: StratifiedSampler  # the first phase: strata of the frame, drawn units
+    profiles: dict[int, StepProfile] = field(default_factory=dict)  # first-phase unit -> profile
+    second: StratifiedSampler | None = None  # the second phase: strata of first-phase units
+    drawn: list[tuple[int, int]] = field(default_factory=list)  # (stratum, unit) simulated
 
 
-def _measure_task(task: tuple[Any, str, tuple[str, ...]]) -> StreamMeasure:
-    pieces, preset, overrides = task
+def _profile_task(task: tuple[_Source, list[int]]) -> list[StepProfile]:
+    """Trace `units` of a population and keep their step profiles (first phase)."""
+    source, units = task
+    steps_of = source.population().steps_of
+    assert steps_of is not None
+    return [step_profile(steps_of(unit)) for unit in units]
+
+
+def _measure_task(
+    task: tuple[tuple[_Source, int, WindowPlan | None], str, tuple[str, ...]],
+) -> StreamMeasure:
+    (source, unit, windows), preset, overrides = task
+    job = source.population().job_of(unit)
+    pieces = job if windows is None else stream_windows(job, windows)
     return measure_windows(pieces, _arch(preset, overrides), "fast")
 
 
@@ -137,6 +190,7 @@ class Runner:
         self.progress = progress
         self._populations: dict[tuple[str, str], _Population] = {}
         self._measures: dict[tuple[Point, int], StreamMeasure] = {}
+        self._first_phases: dict[Point, FirstPhase] = {}
         self._pool: ProcessPoolExecutor | None = None
 
     # ------------------------------------------------------------------ populations
@@ -149,51 +203,84 @@ class Runner:
             s = self.settings
             arch = point.arch()
             size = (arch.core.stream_width, arch.core.stream_height)
-            population = traced_population(
-                point.scene, size, width=s.width, height=s.height, spp=s.spp, seed=s.seed
-            )
-            strata = max(1, min(population.tiles, s.streams // 2))
-            sampler = StratifiedSampler.for_frame(population.tiles, population.spp, strata, s.seed)
-            self._populations[key] = _Population(population, sampler)
-            self._draw(self._populations[key], s.streams)
+            source = _Source(point.scene, size, s.width, s.height, s.spp, s.seed)
+            population = source.population()
+            strata = max(1, min(population.tiles, s.strata, s.streams // 2))
+            first = StratifiedSampler.for_frame(population.tiles, population.spp, strata, s.seed)
+            pop = _Population(source, population, first)
+            self._trace_first_phase(pop)
+            self._populations[key] = pop
+            self._draw(pop, s.streams)
         return self._populations[key]
 
+    def _trace_first_phase(self, pop: _Population) -> None:
+        """Draw and trace the first phase; its strata, in draw order, are the second's."""
+        s = self.settings
+        draws = pop.first.draw(max(s.first_phase, s.streams))
+        units = [unit for _, unit in draws]
+        chunks = [units[i : i + 64] for i in range(0, len(units), 64)]
+        tasks = [(pop.source, chunk) for chunk in chunks]
+        self._say(f"tracing {len(units)} streams of {pop.population.scene} (first phase)")
+        for profiles in self._map(_profile_task, tasks, "streams traced", len(units), 64):
+            pop.profiles.update((p.stream_id, p) for p in profiles)
+        groups: list[list[int]] = [[] for _ in pop.first.strata]
+        for h, unit in draws:
+            groups[h].append(unit)
+        pop.second = StratifiedSampler(groups, [0] * len(groups))
+
     def _draw(self, pop: _Population, count: int) -> None:
-        plan = replace(self.settings.windows, seed=self.settings.seed)
-        for h, unit in pop.sampler.draw(count):
-            self._say(f"tracing {pop.population.scene} stream {unit}")
-            job = pop.population.job_of(unit)
-            pop.pieces[unit] = stream_windows(job, plan)
-            pop.steps[unit] = (
-                np.array([s.stage for s in job.steps], np.int64),
-                np.array([s.generation for s in job.steps], np.int64),
-                np.array([len(s.ray_ids) for s in job.steps], np.int64),
+        assert pop.second is not None
+        pop.drawn += pop.second.draw(count)
+
+    def first_phase(self, point: Point) -> FirstPhase:
+        """The point's auxiliary figures of every first-phase stream, per stratum."""
+        if point not in self._first_phases:
+            pop = self._population(point)
+            assert pop.second is not None
+            model = cost_model(point.arch())
+            self._first_phases[point] = FirstPhase(
+                [
+                    {u: auxiliary(pop.profiles[u], model) for u in group}
+                    for group in pop.second.strata
+                ]
             )
-            pop.drawn.append((h, unit))
+        return self._first_phases[point]
 
     # ------------------------------------------------------------------ measuring
     def _measure(self, tasks: list[tuple[Point, int]]) -> None:
         todo = [t for t in dict.fromkeys(tasks) if t not in self._measures]
         if not todo:
             return
+        windows = self.settings.windows
+        if windows is not None:
+            windows = replace(windows, seed=self.settings.seed)
         payload = [
-            (self._population(point).pieces[unit], point.preset, point.overrides)
+            ((self._population(point).source, unit, windows), point.preset, point.overrides)
             for point, unit in todo
         ]
+        results = self._map(_measure_task, payload, "streams measured", len(todo), 1)
+        for task, measure in zip(todo, results, strict=True):
+            self._measures[task] = measure
+
+    def _map(self, task: Callable[[Any], Any], payload: list[Any], what: str, total: int,
+             per_item: int) -> list[Any]:  # fmt: skip
+        """`task` over `payload` on the workers, with a progress bar of `total` `what`."""
         from tqdm import tqdm
 
         bar = tqdm(
-            total=len(todo), desc="streams measured", unit="stream", file=sys.stderr,
+            total=total, desc=what, unit="stream", file=sys.stderr,
             disable=not self.progress, leave=False,
         )  # fmt: skip
         if self.settings.workers <= 1:
-            results: Iterable[StreamMeasure] = map(_measure_task, payload)
+            results: Iterable[Any] = map(task, payload)
         else:
-            results = self._executor().map(_measure_task, payload)
-        for task, measure in zip(todo, results, strict=True):
-            self._measures[task] = measure
-            bar.update()
+            results = self._executor().map(task, payload)
+        out = []
+        for result in results:
+            out.append(result)
+            bar.update(per_item if per_item > 1 else 1)
         bar.close()
+        return out
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
@@ -208,17 +295,18 @@ class Runner:
 
     def _estimate(self, point: Point) -> FrameEstimate:
         pop = self._population(point)
-        measures: list[list[StreamMeasure]] = [[] for _ in pop.sampler.strata]
+        measures: list[list[StreamMeasure]] = [[] for _ in pop.first.strata]
         for h, unit in pop.drawn:
             measures[h].append(self._measures[(point, unit)])
         return estimate(
             measures,
-            pop.sampler.sizes,
+            pop.first.sizes,
             point.arch(),
             scene=pop.population.scene,
             mode="fast",
             camera_rays=pop.population.camera_rays,
             description=pop.population.description,
+            first_phase=self.first_phase(point),
         )
 
     def run(self, points: Sequence[Point]) -> dict[Point, FrameEstimate]:
@@ -238,7 +326,7 @@ class Runner:
             grew = False
             for key in wide:
                 pop = self._populations[key]
-                room = min(s.max_streams, pop.sampler.population) - len(pop.drawn)
+                room = min(s.max_streams, pop.first.sampled) - len(pop.drawn)
                 if room > 0:
                     self._draw(pop, min(s.batch, room))
                     grew = True
@@ -247,13 +335,13 @@ class Runner:
 
     # ------------------------------------------------------------------ derived figures
     def oracle(self, point: Point, rays: str = "secondary") -> dict[str, float]:
-        """The no-stall utilisation Σn / ΣN⌈n/N⌉ of the point's sampled streams (whole
+        """The no-stall utilisation Σn / ΣN⌈n/N⌉ of the point's first-phase streams (whole
         streams, every step), at its SIMD width."""
         pop = self._population(point)
         width = point.arch().core.simd_width
         tally = LaneTally((width,))
-        for _, unit in pop.drawn:
-            tally.add_counts(*pop.steps[unit])
+        for p in pop.profiles.values():
+            tally.add_counts(p.stage, p.secondary.astype(np.int64), p.n_in, p.count)
         return tally.utilization(width, rays)
 
     def ratio(self, top: Point, bottom: Point, get: Callable[[StreamMeasure], float]) -> Interval:

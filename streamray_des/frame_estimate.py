@@ -60,7 +60,6 @@ from streamray_des.errors import BadInputError
 from streamray_des.params import apply_overrides
 from streamray_des.replay import (
     LINKS,
-    StepJob,
     StreamJob,
     kernel_request,
     recording_tracer,
@@ -140,26 +139,125 @@ def stratified_total(
     V is NaN when a stratum with unsampled units has fewer than two samples. `fpc=False`
     drops the correction: the values are themselves estimates (a unit's windows were
     sampled), and the with-replacement formula then carries their own variance too."""
-    total = variance = 0.0
+    if any(not sample and size for sample, size in zip(values, sizes, strict=True)):
+        return math.nan, math.nan, math.nan
+    total = _expanded(values, sizes)
+    no_residual = [[0.0] * len(sample) for sample in values]
+    first = [len(sample) for sample in values]
+    return (total, *two_phase_variance(values, no_residual, first, sizes, fpc))
+
+
+def _expanded(values: Sequence[Sequence[float]], sizes: Sequence[int]) -> float:
+    """Σ_h N_h · mean(values_h) over the strata with values."""
+    return sum(n * float(np.mean(v)) for v, n in zip(values, sizes, strict=True) if len(v))
+
+
+def two_phase_variance(
+    spread: Sequence[Sequence[float]],
+    residuals: Sequence[Sequence[float]],
+    first: Sequence[int],
+    sizes: Sequence[int],
+    fpc: bool = True,
+) -> tuple[float, float]:
+    """(V, df) of a (linearised) two-phase stratified estimator.
+
+    Stratum h holds N_h units (`sizes`); n1_h of them are in the first phase (`first`), and
+    the second-phase values come from an SRS of n2_h of those. `spread` are the second
+    phase's values of the estimator's linearised variable z, `residuals` those of the
+    ratio's residuals d = y − R·x (Cochran's two-phase ratio estimator):
+
+        V = Σ_h N_h² [ (1/n1_h − 1/N_h) s²(z)_h + (1/n2_h − 1/n1_h) s²(d)_h ]
+
+    (`fpc=False` drops the 1/N_h). With n1_h = n2_h it is the stratified estimator's
+    variance. df: Satterthwaite's, each stratum's term with n2_h − 1 degrees of freedom.
+    V is NaN when a stratum that needs a variance has fewer than two second-phase values."""
+    variance = 0.0
     df_denominator = 0.0
-    for sample, size in zip(values, sizes, strict=True):
-        n = len(sample)
-        if n == 0:
-            if size:
-                return math.nan, math.nan, math.nan
-            continue
-        y = np.asarray(sample, np.float64)
-        total += size * float(y.mean())
-        if fpc and n >= size:
+    for z, d, n1, size in zip(spread, residuals, first, sizes, strict=True):
+        n = len(z)
+        phase_one = 1 / n1 - (1 / size if fpc else 0.0) if n1 else 0.0
+        phase_two = 1 / n - 1 / n1 if n and n1 else 0.0
+        if phase_one <= 1e-15 and phase_two <= 1e-15:
             continue
         if n < 2:
-            return total, math.nan, math.nan
-        shrink = (1 - n / size) if fpc else 1.0
-        term = size**2 * shrink * float(y.var(ddof=1)) / n
+            return math.nan, math.nan
+        term = size**2 * (
+            max(phase_one, 0.0) * float(np.var(z, ddof=1))
+            + max(phase_two, 0.0) * float(np.var(d, ddof=1))
+        )
         variance += term
         df_denominator += term**2 / (n - 1)
     df = variance**2 / df_denominator if df_denominator > 0 else math.inf
-    return total, variance, df
+    return variance, df
+
+
+def two_phase_total(
+    values: Sequence[Sequence[float]],
+    aux: Sequence[Sequence[float]],
+    first_aux: Sequence[Sequence[float]],
+    sizes: Sequence[int],
+    fpc: bool = True,
+) -> tuple[float, float, float, float]:
+    """(Ŷ, V, df, R): the two-phase (combined) ratio estimate of a population total.
+
+    `values` are the simulated units' figures y per stratum, `aux` their auxiliary figures
+    x, `first_aux` the auxiliary figures of every first-phase unit (a superset).
+    R = Σ_h N_h ȳ_h / Σ_h N_h x̄_h over the second phase; Ŷ = R · Σ_h N_h x̄1_h. Without
+    a usable auxiliary (Σ x = 0) it is the direct stratified estimate."""
+    if any(not sample and size for sample, size in zip(values, sizes, strict=True)):
+        return math.nan, math.nan, math.nan, math.nan
+    top, bottom = _expanded(values, sizes), _expanded(aux, sizes)
+    first = [len(x) for x in first_aux]
+    if not bottom:
+        no_residual = [[0.0] * len(y) for y in values]
+        return (top, *two_phase_variance(values, no_residual, first, sizes, fpc), math.nan)
+    ratio = top / bottom
+    total = ratio * _expanded(first_aux, sizes)
+    residuals = [
+        [a - ratio * b for a, b in zip(y, x, strict=True)] for y, x in zip(values, aux, strict=True)
+    ]
+    return (total, *two_phase_variance(values, residuals, first, sizes, fpc), ratio)
+
+
+#: (values, aux, first_aux) of one total, per stratum (`two_phase_total`).
+Columns = tuple[Sequence[Sequence[float]], Sequence[Sequence[float]], Sequence[Sequence[float]]]
+
+
+def two_phase_ratio(
+    numerator: Columns,
+    denominator: Columns,
+    sizes: Sequence[int],
+    fpc: bool = True,
+) -> Interval:
+    """95% interval of Y_top / Y_bottom, each total a `two_phase_total` given as (values,
+    aux, first_aux). Linearised: z = y_top − θ·y_bottom and
+    d = (y_top − R_top·x_top) − θ·(y_bottom − R_bottom·x_bottom), over Ŷ_bottom²."""
+    top, _, _, r_top = two_phase_total(*numerator, sizes, fpc)
+    bottom, _, _, r_bottom = two_phase_total(*denominator, sizes, fpc)
+    if not bottom or math.isnan(bottom):
+        return Interval(1.0, 1.0, 1.0) if bottom == 0 else Interval(math.nan, math.nan, math.nan)
+    theta = top / bottom
+    (y_top, x_top, first_aux), (y_bottom, x_bottom, _) = numerator, denominator
+    r_top, r_bottom = (0.0 if math.isnan(r) else r for r in (r_top, r_bottom))
+
+    def residual(y: float, x: float, r: float) -> float:
+        return y - r * x if r else 0.0
+
+    spread, residuals = [], []
+    for yt, xt, yb, xb in zip(y_top, x_top, y_bottom, x_bottom, strict=True):
+        spread.append([a - theta * b for a, b in zip(yt, yb, strict=True)])
+        residuals.append(
+            [
+                residual(a, c, r_top) - theta * residual(b, e, r_bottom)
+                for a, c, b, e in zip(yt, xt, yb, xb, strict=True)
+            ]
+        )
+    first = [len(x) for x in first_aux]
+    variance, df = two_phase_variance(spread, residuals, first, sizes, fpc)
+    if math.isnan(variance):
+        return Interval(theta, math.nan, math.nan)
+    half = _t_quantile_975(df) * math.sqrt(variance) / abs(bottom) if variance > 0 else 0.0
+    return Interval(theta, theta - half, theta + half)
 
 
 def interval(total: float, variance: float, df: float, scale: float = 1.0) -> Interval:
@@ -186,20 +284,10 @@ def ratio_interval(
 ) -> Interval:
     """95% interval of Σ numerator / Σ denominator over the population (combined ratio
     estimator, linearised variance)."""
-    top, _, _ = stratified_total(numerators, sizes, fpc)
-    bottom, _, _ = stratified_total(denominators, sizes, fpc)
-    if not bottom:
-        return Interval(1.0, 1.0, 1.0)
-    ratio = top / bottom
-    residuals = [
-        [u - ratio * o for u, o in zip(num, den, strict=True)]
-        for num, den in zip(numerators, denominators, strict=True)
-    ]
-    _, variance, df = stratified_total(residuals, sizes, fpc)
-    if math.isnan(variance):
-        return Interval(ratio, math.nan, math.nan)
-    half = _t_quantile_975(df) * math.sqrt(variance) / abs(bottom) if variance > 0 else 0.0
-    return Interval(ratio, ratio - half, ratio + half)
+    return two_phase_ratio(
+        (numerators, numerators, numerators), (denominators, denominators, denominators),
+        sizes, fpc,
+    )  # fmt: skip
 
 
 # =============================================================================== the design
@@ -447,25 +535,16 @@ class WindowPlan:
 @functools.cache
 def kernel_issue_costs(lanes: int) -> dict[str, tuple[int, int]]:
     """{kernel: (fixed, per group)} issue cycles of the paper machine's micro-code at `lanes`
-    lanes (kernel control's own plan of a one- and a two-group step)."""
-    from components.kernel_control import plan_request
+    lanes for all-active steps (`streamray_des.auxiliary.cost_model`)."""
+    from streamray_des.auxiliary import cost_model
     from streamray_des.config import load_config
-    from workloads.kernel_catalogue import KERNELS
+    from workloads.recorder import KERNEL_NAMES
 
-    arch = load_config(overrides=[f"simd_width={lanes}"])
-    params = compute_params(arch)
-    microcode = microcode_for(params)
-
-    def issue(kernel: str, n: int) -> int:
-        step = StepJob(0, kernel, 0, 1, tuple(range(n)), (True,) * n, 16)
-        phases = plan_request(kernel_request(step), microcode[kernel], params)
-        return sum(g.initiation_interval for phase in phases for g in phase.groups)
-
-    costs = {}
-    for kernel in KERNELS:
-        one, two = issue(kernel, lanes), issue(kernel, 2 * lanes)
-        costs[kernel] = (one - (two - one), two - one)
-    return costs
+    issue = cost_model(load_config(overrides=[f"simd_width={lanes}"])).issue
+    return {
+        kernel: (int(issue[k, 0]), int(issue[k, 1] + issue[k, 2]))
+        for k, kernel in enumerate(KERNEL_NAMES)
+    }
 
 
 @dataclass(frozen=True)
@@ -647,6 +726,8 @@ class FramePopulation:
     camera_rays: int  # the frame's camera rays (pixels × spp)
     units: Sequence[int] | None = None  # the unit ids present (None: all tiles × spp)
     description: str = ""
+    #: unit id -> its `StreamSteps` (what `job_of` builds its job from)
+    steps_of: Callable[[int], Any] | None = None
 
 
 def traced_population(
@@ -670,11 +751,13 @@ def traced_population(
     )  # fmt: skip
     grid = image_tiles(width, height, stream_size)
 
-    def job_of(unit: int) -> StreamJob:
+    def steps_of(unit: int) -> Any:
         tile, sample = divmod(int(unit), spp)
         result = tracer.trace_pass(grid[tile], sample, True)
-        steps = steps_from_pass(stream_id_of(tile, sample, spp), result, tile)
-        return stream_job(steps, address_map, 0)
+        return steps_from_pass(stream_id_of(tile, sample, spp), result, tile)
+
+    def job_of(unit: int) -> StreamJob:
+        return stream_job(steps_of(unit), address_map, 0)
 
     return FramePopulation(
         scene.name,
@@ -684,6 +767,7 @@ def traced_population(
         width * height * spp,
         description=f"{width}x{height} px at {spp} spp, {stream_size[0]}x{stream_size[1]} "
         f"streams, traced with seed {seed}",
+        steps_of=steps_of,
     )
 
 
@@ -702,8 +786,11 @@ def recorded_population(directory: Any) -> FramePopulation:
     height = int(source.settings.get("height", 0) or 0)
     camera = width * height * spp if width and height and len(ids) == tiles * spp else 0
 
+    def steps_of(unit: int) -> Any:
+        return reader.stream(int(unit))
+
     def job_of(unit: int) -> StreamJob:
-        return stream_job(reader.stream(int(unit)), source.address_map, 0)
+        return stream_job(steps_of(unit), source.address_map, 0)
 
     return FramePopulation(
         source.scene,
@@ -713,6 +800,7 @@ def recorded_population(directory: Any) -> FramePopulation:
         camera,
         units=ids,
         description=f"workload {directory} ({len(ids)} recorded streams)",
+        steps_of=steps_of,
     )
 
 
@@ -745,10 +833,27 @@ class FrameEstimate:
     #: measured on the same streams: `paired_ratio`)
     measures: list[list[StreamMeasure]] = field(default_factory=list, repr=False)
     strata_sizes: list[int] = field(default_factory=list, repr=False)
+    first_phase_streams: int = 0  # streams traced for the auxiliary figures (two-phase)
 
     @property
     def cycles(self) -> float:
         return self.frame_cycles.value
+
+    @property
+    def estimator(self) -> str:
+        """How the figures were estimated (for the report and ``--json``)."""
+        if self.first_phase_streams > self.streams_simulated:
+            return (
+                f"two-phase: {self.first_phase_streams} streams traced, "
+                f"{self.streams_simulated} of them simulated; every total is the combined "
+                "ratio estimate on its auxiliary figure (work, issue cycles, exact useful "
+                "lane-cycles, ...: streamray_des.auxiliary) with Cochran's two-phase "
+                "variance; utilisation: ratio of two such totals; Student t (Satterthwaite df)"
+            )
+        return (
+            "stratified mean x N_h with finite-population correction, "
+            "Student t (Satterthwaite df); utilisation: combined ratio estimator"
+        )
 
     @property
     def headline(self) -> dict[str, Interval]:
@@ -781,6 +886,7 @@ class FrameEstimate:
             "mode": self.mode,
             "streams_simulated": self.streams_simulated,
             "streams_total": self.streams_total,
+            "streams_traced": self.first_phase_streams,
             "cycles": round(self.frame_cycles.value),
             "busy_cycles": round(self.busy_cycles),
             "stall_cycles": {k: round(v) for k, v in self.stall_cycles.items()},
@@ -801,8 +907,7 @@ class FrameEstimate:
                 "fps": self.fps.as_list(),
             },
             "sampling": {
-                "estimator": "stratified mean x N_h with finite-population correction, "
-                "Student t (Satterthwaite df); utilisation: combined ratio estimator",
+                "estimator": self.estimator,
                 "strata": self.strata,
                 "cores": self.cores,
                 "fps_rule": "frame cycles = mean first fill + sum of streams' steady cycles / "
@@ -816,6 +921,29 @@ class FrameEstimate:
 _COMPUTE = ("add_sub", "mul", "reciprocal", "sqrt", "bitmask", "compare")
 
 
+@dataclass(frozen=True)
+class FirstPhase:
+    """Two-phase sampling's first phase: per stratum, the auxiliary figures
+    (`streamray_des.auxiliary.auxiliary`) of every unit traced, by unit (stream) id. The
+    simulated units must be among them."""
+
+    strata: list[dict[int, dict[str, float]]]
+
+    @property
+    def units(self) -> int:
+        return sum(len(s) for s in self.strata)
+
+
+#: The auxiliary figure each measured figure is carried out to the first phase by.
+AUXILIARY_OF: dict[str, str] = {
+    "steady_energy_pj": "issue",
+    "rays": "rays",
+    "primary_rays": "primary_rays",
+    **{f"useful.{s}": f"useful.{s}" for s in STAGES},
+    **{f"offered.{s}": f"offered.{s}" for s in STAGES},
+}
+
+
 def estimate(
     measures: Sequence[Sequence[StreamMeasure]],
     sizes: Sequence[int],
@@ -825,32 +953,48 @@ def estimate(
     mode: str,
     camera_rays: int,
     description: str = "",
+    first_phase: FirstPhase | None = None,
 ) -> FrameEstimate:
-    """The frame's figures from per-stratum measures (see the module docstring)."""
+    """The frame's figures from per-stratum measures (see the module docstring); with
+    `first_phase`, every total is the two-phase ratio estimate on its auxiliary figure
+    (`AUXILIARY_OF`, else ``work``)."""
     cores = int(arch.core.cores)
     flat = [m for group in measures for m in group]
     if not flat:
         raise ValueError("no stream measured")
+    fpc = not any(m.windowed for m in flat)
 
-    def col(get: Callable[[StreamMeasure], float]) -> list[list[float]]:
-        return [[get(m) for m in group] for group in measures]
+    def columns(get: Callable[[StreamMeasure], float], figure: str) -> Columns:
+        values = [[get(m) for m in group] for group in measures]
+        if first_phase is None:
+            return values, values, values
+        name = AUXILIARY_OF.get(figure, "work")
+        aux = [
+            [known[m.stream_id][name] for m in group]
+            for group, known in zip(measures, first_phase.strata, strict=True)
+        ]
+        first_aux = [[a[name] for a in known.values()] for known in first_phase.strata]
+        return values, aux, first_aux
 
-    def tot(get: Callable[[StreamMeasure], float]) -> float:
-        return stratified_total(col(get), sizes)[0]
+    def total(get: Callable[[StreamMeasure], float], figure: str = "") -> Interval:
+        value, variance, df, _ = two_phase_total(*columns(get, figure), sizes, fpc)
+        return interval(value, variance, df)
+
+    def tot(get: Callable[[StreamMeasure], float], figure: str = "") -> float:
+        return total(get, figure).value
 
     fill = float(np.mean([m.fill_cycles for m in flat]))
     fill_energy = float(np.mean([m.fill_energy_pj for m in flat]))
-    fpc = not any(m.windowed for m in flat)
-    steady = total_interval(col(lambda m: m.steady_cycles), sizes, fpc)
+    steady = total(lambda m: m.steady_cycles, "steady_cycles")
     frame = Interval(
         fill + steady.value / cores, fill + steady.low / cores, fill + steady.high / cores
     )
-    e = total_interval(col(lambda m: m.steady_energy_pj), sizes, fpc)
+    e = total(lambda m: m.steady_energy_pj, "steady_energy_pj")
     extra = cores * fill_energy
     energy = Interval(e.value + extra, e.low + extra, e.high + extra)
     clock = arch.clock()
-    primary = tot(lambda m: m.primary_rays)
-    rays = tot(lambda m: m.rays)
+    primary = tot(lambda m: m.primary_rays, "primary_rays")
+    rays = tot(lambda m: m.rays, "rays")
     scale = arch.frame.primary_rays / (camera_rays or primary) if (camera_rays or primary) else 1.0
 
     def fps_of(cycles: float) -> float:
@@ -860,29 +1004,24 @@ def estimate(
         return 1.0 / seconds if seconds > 0 else math.nan
 
     fps = Interval(fps_of(frame.value), fps_of(frame.high), fps_of(frame.low))
-    utilization = {
-        s: ratio_interval(
-            [[m.useful[s] for m in g] for g in measures],
-            [[m.offered[s] for m in g] for g in measures],
+
+    def utilization_of(stage: str) -> Interval:
+        return two_phase_ratio(
+            columns(lambda m: m.useful[stage], f"useful.{stage}"),
+            columns(lambda m: m.offered[stage], f"offered.{stage}"),
             sizes,
             fpc,
         )
-        for s in STAGES
-    }
+
+    utilization = {s: utilization_of(s) for s in STAGES}
     causes = sorted({c for m in flat for c in m.stall_cycles})
-    stalls = {
-        c: stratified_total([[m.stall_cycles.get(c, 0.0) for m in g] for g in measures], sizes)[0]
-        for c in causes
-    }
+    stalls = {c: tot(functools.partial(_stall_of, cause=c)) for c in causes}
     stalls[Cause.DRAM_WAIT.value] = stalls.get(Cause.DRAM_WAIT.value, 0.0) + cores * fill
     kinds = sorted({k for m in flat for k in m.op_counts})
-    ops = {
-        k: stratified_total([[m.op_counts.get(k, 0.0) for m in g] for g in measures], sizes)[0]
-        for k in kinds
-    }
+    ops = {k: tot(functools.partial(_ops_of, kind=k)) for k in kinds}
     accesses = tot(lambda m: m.buffer_accesses)
     seconds = clock.cycles_to_seconds(frame.value) if frame.value > 0 else 0.0
-    core_energy = tot(lambda m: m.steady_energy_pj) + extra
+    core_energy = e.value + extra
     history: list[tuple[int, float]] = []
     result = FrameEstimate(
         scene=scene,
@@ -908,8 +1047,17 @@ def estimate(
         history=history,
         measures=[list(group) for group in measures],
         strata_sizes=list(sizes),
+        first_phase_streams=first_phase.units if first_phase is not None else len(flat),
     )
     return result
+
+
+def _stall_of(m: StreamMeasure, cause: str) -> float:
+    return m.stall_cycles.get(cause, 0.0)
+
+
+def _ops_of(m: StreamMeasure, kind: str) -> float:
+    return m.op_counts.get(kind, 0.0)
 
 
 def paired_ratio(

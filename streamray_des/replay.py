@@ -170,35 +170,46 @@ def stream_job(steps: Any, address_map: AddressMap, step_base: int) -> StreamJob
             addresses[chosen] = found
             sizes[chosen] = size
     read_bytes = {name: max(4, field_bytes(KERNEL_RAY_ACCESS[name][0])) for name in KERNELS}
-    jobs = []
+    names = [KERNELS[k] for k in kernels.tolist()]
     id_list = ids.tolist()
     active_list = active.tolist()
     off = offsets.tolist()
     generations = np.asarray(steps.generation).tolist()
     stages = np.asarray(steps.stage).tolist()
-    for index in range(count):
-        name = KERNELS[int(kernels[index])]
-        lo, hi = off[index], off[index + 1]
-        jobs.append(
-            StepJob(
-                step=step_base + index,
-                kernel=name,
-                stage=int(stages[index]),
-                generation=int(generations[index]),
-                ray_ids=tuple(id_list[lo:hi]),
-                mask=tuple(active_list[lo:hi]),
-                operand_bytes=read_bytes[name],
-                scene_address=int(max(0, addresses[index])),
-                scene_bytes=int(sizes[index]),
-                slots=ids[lo:hi],
-            )
+    scene_addresses = np.maximum(addresses, 0).tolist()
+    scene_sizes = sizes.tolist()
+    jobs = [
+        StepJob(
+            step_base + index,
+            names[index],
+            stages[index],
+            generations[index],
+            tuple(id_list[off[index] : off[index + 1]]),
+            tuple(active_list[off[index] : off[index + 1]]),
+            read_bytes[names[index]],
+            scene_addresses[index],
+            scene_sizes[index],
+            ids[off[index] : off[index + 1]],
         )
+        for index in range(count)
+    ]
     working_set = int(ids.max()) + 1 if ids.size else 0
+    primary, traced = stream_ray_counts(steps)
+    return StreamJob(int(steps.stream_id), working_set, primary, traced, tuple(jobs))
+
+
+def stream_ray_counts(steps: Any) -> tuple[int, int]:
+    """(camera rays, traced rays) of a stream's `StreamSteps`: from its ``meta`` (rays per
+    generation), else the first step's rays."""
     meta = dict(getattr(steps, "meta", None) or {})
     per_generation = meta.get("generation_rays") or []
-    primary = int(per_generation[0]) if per_generation else (len(jobs[0].ray_ids) if jobs else 0)
+    if per_generation:
+        primary = int(per_generation[0])
+    else:
+        offsets = np.asarray(steps.ray_offsets)
+        primary = int(offsets[1] - offsets[0]) if offsets.size > 1 else 0
     traced = int(meta.get("rays", sum(per_generation) if per_generation else primary))
-    return StreamJob(int(steps.stream_id), working_set, primary, traced, tuple(jobs))
+    return primary, traced
 
 
 class WorkQueue:

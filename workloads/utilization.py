@@ -108,20 +108,29 @@ class LaneTally:
         self.offered = np.zeros((classes, stages, widths), np.int64)
         self.groups = np.zeros((classes, stages, widths), np.int64)
 
-    def add_counts(self, stage: np.ndarray, generation: np.ndarray, n_in: np.ndarray) -> None:
-        """Account steps given by their stage codes, generations and input counts."""
+    def add_counts(
+        self,
+        stage: np.ndarray,
+        generation: np.ndarray,
+        n_in: np.ndarray,
+        repeats: np.ndarray | None = None,
+    ) -> None:
+        """Account steps given by their stage codes, generations and input counts (each
+        step `repeats` times, when given)."""
         stage = np.asarray(stage, np.int64)
         n_in = np.asarray(n_in, np.int64)
+        times = np.ones_like(n_in) if repeats is None else np.asarray(repeats, np.int64)
         secondary = np.asarray(generation) >= FIRST_SECONDARY_GENERATION
         for c, selected in enumerate((np.ones_like(secondary), secondary)):
             for s in range(len(STAGE_NAMES)):
-                n = n_in[selected & (stage == s)]
-                self.used[c, s] += int(n.sum())
-                self.steps[c, s] += n.shape[0]
+                chosen = selected & (stage == s)
+                n, k = n_in[chosen], times[chosen]
+                self.used[c, s] += int(n @ k)
+                self.steps[c, s] += int(k.sum())
                 for w, width in enumerate(self.simd_widths):
-                    groups = (n + width - 1) // width
-                    self.groups[c, s, w] += int(groups.sum())
-                    self.offered[c, s, w] += width * int(groups.sum())
+                    groups = int(((n + width - 1) // width) @ k)
+                    self.groups[c, s, w] += groups
+                    self.offered[c, s, w] += width * groups
 
     def add(self, steps: StreamSteps) -> None:
         """Account every step of one stream's records."""

@@ -1,0 +1,176 @@
+"""Auxiliary figures: what a stream will cost, known from its workload without simulating it.
+
+Two-phase sampling (`frame_estimate`) traces many streams cheaply (the first phase), and
+simulates a few of them (the second). The traced streams' *auxiliary* figures, computed here,
+carry the second phase's ratios out to the whole first phase: a stream's steady cycles are
+nearly proportional to its `work`, so the frame's cycles are estimated as (Σ simulated
+cycles / Σ their work) × the first phase's work, far tighter than from cycles alone.
+
+A stream is first reduced to its `StepProfile`: its distinct (kernel, stage, secondary,
+rays in, rays active) steps and how many of each. A machine's `CostModel` gives, per kernel,
+
+- **useful lane-cycles** of a step = u0 + u_in · n_in + u_active · n_active, the figure
+  `frame_estimate.measure_stream` takes from kernel control's plan for secondary rays. It is
+  exactly linear in the counts (every busy group's elements × its initiation interval, a
+  phase's groups holding n_in, n_active or N elements): so a stream's useful lane-cycles are
+  known exactly from its profile;
+- **issue cycles** of a step ≈ f + g · ⌈n_in / N⌉ + h · ⌈n_active / N⌉ (the partition's and
+  the spill's issue depend on the mask's pattern, so this is a close model, not exact).
+
+Auxiliary figures of one stream (`auxiliary`, all at the machine's SIMD width N):
+
+- ``work``: Σ (issue cycles + `overhead`) over every step (cycles);
+- ``issue``: Σ issue cycles over every step (cycles);
+- ``useful.<stage>``: Σ useful lane-cycles over the stage's secondary-ray steps (exact);
+- ``offered.<stage>``: N × Σ (issue + `overhead`) over the stage's secondary-ray steps;
+- ``rays``, ``primary_rays``: the stream's traced and camera rays (exact).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from components.kernel_control import ComputeParams, plan_request
+from streamray_des.replay import StepJob, kernel_request, stream_ray_counts
+from streamray_des.system import compute_params, microcode_for
+from streamray_des.trace import Cause
+from workloads.recorder import KERNEL_NAMES
+
+STAGES: tuple[str, ...] = ("traversal", "intersection", "shading")
+FIRST_SECONDARY_GENERATION = 1
+#: Cycles per step beyond its issue cycles (phase drains, barriers, stream control).
+STEP_OVERHEAD = 40
+
+
+@dataclass(frozen=True)
+class StepProfile:
+    """One stream's steps as distinct (kernel, stage, secondary, n_in, n_active) rows with
+    their multiplicity `count`; `rays` and `primary_rays` are the stream's traced and camera
+    rays."""
+
+    stream_id: int
+    kernel: np.ndarray  # kernel index (`workloads.recorder.KERNEL_NAMES` order)
+    stage: np.ndarray  # stage index (STAGES order)
+    secondary: np.ndarray  # bool: generation >= 1
+    n_in: np.ndarray  # rays in the step
+    n_active: np.ndarray  # rays the step's mask keeps
+    count: np.ndarray  # steps of this kind
+    rays: int
+    primary_rays: int
+
+    @property
+    def steps(self) -> int:
+        return int(self.count.sum())
+
+
+def step_profile(steps: Any) -> StepProfile:
+    """The profile of a stream's `workloads.workload_format.StreamSteps`."""
+    n_in = np.asarray(steps.n_in, np.int64)
+    n_active = np.asarray(steps.n_active, np.int64)
+    kernel = np.asarray(steps.kernel, np.int64)
+    stage = np.asarray(steps.stage, np.int64)
+    secondary = np.asarray(steps.generation, np.int64) >= FIRST_SECONDARY_GENERATION
+    width = int(n_in.max(initial=0)) + 1
+    key = (((kernel * len(STAGES) + stage) * 2 + secondary) * width + n_in) * width + n_active
+    _, first, count = np.unique(key, return_index=True, return_counts=True)
+    primary, traced = stream_ray_counts(steps)
+    return StepProfile(
+        int(steps.stream_id),
+        kernel[first],
+        stage[first],
+        secondary[first],
+        n_in[first],
+        n_active[first],
+        count.astype(np.int64),
+        traced,
+        primary,
+    )
+
+
+@dataclass(frozen=True)
+class CostModel:
+    """Per-kernel cost coefficients (rows in `KERNEL_NAMES` order) at `lanes` SIMD lanes."""
+
+    lanes: int
+    useful: np.ndarray  # [kernel, (per step, per ray in, per active ray)] lane-cycles
+    issue: np.ndarray  # [kernel, (per step, per group in, per active group)] cycles
+
+
+def cost_model(arch: Any) -> CostModel:
+    """The cost model of `arch`'s kernel control and micro-code (cached per machine)."""
+    return _cost_model(compute_params(arch))
+
+
+@functools.lru_cache(maxsize=64)
+def _cost_model(params: ComputeParams) -> CostModel:
+    microcode = microcode_for(params)
+    lanes = params.simd_width
+
+    def plan(kernel: str, n_in: int, n_active: int) -> tuple[int, int]:
+        mask = (True,) * n_active + (False,) * (n_in - n_active)
+        step = StepJob(0, kernel, 0, 1, tuple(range(n_in)), mask, 16)
+        useful = issue = 0
+        for phase in plan_request(kernel_request(step), microcode[kernel], params):
+            for group in phase.groups:
+                issue += group.initiation_interval
+                if group.work == Cause.BUSY.value:
+                    useful += group.elements * (group.initiation_interval - group.partition_slots)
+        return useful, issue
+
+    useful = np.zeros((len(KERNEL_NAMES), 3))
+    issue = np.zeros((len(KERNEL_NAMES), 3))
+    for k, kernel in enumerate(KERNEL_NAMES):
+        (w1, c1), (w2, c2), (w3, c3) = (
+            plan(kernel, lanes, 0), plan(kernel, 2 * lanes, 0), plan(kernel, lanes, lanes)
+        )  # fmt: skip
+        per_ray = (w2 - w1) / lanes
+        useful[k] = (w1 - per_ray * lanes, per_ray, (w3 - w1) / lanes)
+        per_group = c2 - c1
+        issue[k] = (c1 - per_group, per_group, c3 - c1)
+    return CostModel(lanes, useful, issue)
+
+
+def step_costs(profile: StepProfile, model: CostModel) -> tuple[np.ndarray, np.ndarray]:
+    """(useful lane-cycles, issue cycles) of each profile row (one step of its kind)."""
+    lanes = model.lanes
+    k = profile.kernel
+    n_in, n_active = profile.n_in, profile.n_active
+    u, c = model.useful, model.issue
+    useful = u[k, 0] + u[k, 1] * n_in + u[k, 2] * n_active
+    issue = c[k, 0] + c[k, 1] * (-(-n_in // lanes)) + c[k, 2] * (-(-n_active // lanes))
+    empty = n_in == 0
+    return np.where(empty, 0.0, useful), np.where(empty, 0.0, issue)
+
+
+def auxiliary(
+    profile: StepProfile, model: CostModel, overhead: int = STEP_OVERHEAD
+) -> dict[str, float]:
+    """The stream's auxiliary figures (module docstring)."""
+    useful, issue = step_costs(profile, model)
+    count = profile.count
+    held = issue + overhead
+    out = {
+        "work": float(count @ held),
+        "issue": float(count @ issue),
+        "rays": float(profile.rays),
+        "primary_rays": float(profile.primary_rays),
+    }
+    for s, stage in enumerate(STAGES):
+        chosen = profile.secondary & (profile.stage == s)
+        out[f"useful.{stage}"] = float(count[chosen] @ useful[chosen])
+        out[f"offered.{stage}"] = float(model.lanes * (count[chosen] @ held[chosen]))
+    return out
+
+
+__all__ = [
+    "CostModel",
+    "StepProfile",
+    "auxiliary",
+    "cost_model",
+    "step_costs",
+    "step_profile",
+]
