@@ -17,7 +17,7 @@ BASE_KB = 512
 def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = {(s, kb): point(s, 12, "64x64", f"buffer_kb={kb}") for s in scenes for kb in SIZES_KB}
-    estimates = runner.run(list(points.values()))
+    estimates = runner.run(list(points.values()), figures=("cycles",))
     rows = []
     for scene in scenes:
         base = estimates[points[(scene, BASE_KB)]]

@@ -29,16 +29,16 @@ def grid_points(
     }
 
 
-def run_grid(runner: Runner, preset: str = "paper") -> Grid:
-    """The grid's estimates, keyed as `grid_points`."""
+def run_grid(runner: Runner, preset: str = "paper", figures: tuple[str, ...] | None = None) -> Grid:
+    """The grid's estimates, keyed as `grid_points` (the target on `figures`: `Runner.run`)."""
     points = grid_points(runner.settings.scenes, preset)
-    estimates = runner.run(list(points.values()))
+    estimates = runner.run(list(points.values()), figures)
     return {key: (p, estimates[p]) for key, p in points.items()}
 
 
 def fps_rows(runner: Runner, paper_name: str, preset: str = "paper") -> tuple[pd.DataFrame, Grid]:
     """Frames per second over the grid on `preset`, beside the paper's table `paper_name`."""
-    grid = run_grid(runner, preset)
+    grid = run_grid(runner, preset, figures=("cycles",))
     paper = paper_lookup(paper_table(paper_name), "scene", "simd", "stream")
     rows = []
     for (scene, n, stream), (_, est) in grid.items():

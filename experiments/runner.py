@@ -309,29 +309,34 @@ class Runner:
             first_phase=self.first_phase(point),
         )
 
-    def run(self, points: Sequence[Point]) -> dict[Point, FrameEstimate]:
-        """Estimates at every point (all points of a population share its streams)."""
-        s = self.settings
+    def run(
+        self, points: Sequence[Point], figures: Sequence[str] | None = None
+    ) -> dict[Point, FrameEstimate]:
+        """Estimates at every point (all points of a population share its streams). With a
+        target, a population grows until the `figures` (keys of `FrameEstimate.headline`,
+        a trailing ``*`` matching any; None: all) of each of its points are narrow enough."""
         while True:
             tasks = [(p, unit) for p in points for _, unit in self._population(p).drawn]
             self._measure(tasks)
             estimates = {p: self._estimate(p) for p in points}
-            if s.target_ci is None:
+            target = self.settings.target_ci
+            wide = {self._key(p) for p, e in estimates.items() if _too_wide(e, figures, target)}
+            if not self._grow(wide):
                 return estimates
-            wide = {
-                self._key(p)
-                for p, e in estimates.items()
-                if not e.max_relative_halfwidth <= s.target_ci
-            }
-            grew = False
-            for key in wide:
-                pop = self._populations[key]
-                room = min(s.max_streams, pop.first.sampled) - len(pop.drawn)
-                if room > 0:
-                    self._draw(pop, min(s.batch, room))
-                    grew = True
-            if not grew:
-                return estimates
+
+    def _grow(self, keys: Iterable[tuple[str, str]]) -> bool:
+        """Simulate another batch of the populations `keys` (False: none had room)."""
+        s = self.settings
+        if s.target_ci is None:
+            return False
+        grew = False
+        for key in keys:
+            pop = self._populations[key]
+            room = min(s.max_streams, pop.first.sampled) - len(pop.drawn)
+            if room > 0:
+                self._draw(pop, min(s.batch, room))
+                grew = True
+        return grew
 
     # ------------------------------------------------------------------ derived figures
     def oracle(self, point: Point, rays: str = "secondary") -> dict[str, float]:
@@ -345,15 +350,36 @@ class Runner:
         return tally.utilization(width, rays)
 
     def ratio(self, top: Point, bottom: Point, get: Callable[[StreamMeasure], float]) -> Interval:
-        """Σ get over the frame at `top` / at `bottom`, paired on the same streams."""
+        """Σ get over the frame at `top` / at `bottom`, paired on the same streams (with a
+        target: grown until the ratio's interval is narrow enough)."""
         if self._key(top) != self._key(bottom):
             raise ValueError(f"{top} and {bottom} do not share a population")
-        estimates = self.run([top, bottom])
-        return paired_ratio(estimates[top], estimates[bottom], get)
+        while True:
+            estimates = self.run([top, bottom], figures=())
+            result = paired_ratio(estimates[top], estimates[bottom], get)
+            target = self.settings.target_ci
+            if target is None or result.relative_halfwidth <= target:
+                return result
+            if not self._grow([self._key(top)]):
+                return result
 
     def _say(self, text: str) -> None:
         if self.progress:
             print(text, file=sys.stderr, flush=True)
+
+
+def _too_wide(estimate: FrameEstimate, figures: Sequence[str] | None, target: float | None) -> bool:
+    """Whether any of `figures` of `estimate` is wider than `target` (relative half-width)."""
+    if target is None:
+        return False
+    for name, value in estimate.headline.items():
+        chosen = figures is None or any(
+            name == f or (f.endswith("*") and name.startswith(f[:-1])) for f in figures
+        )
+        width = value.relative_halfwidth
+        if chosen and not width <= target:  # NaN: too wide
+            return True
+    return False
 
 
 def steady_cycles(m: StreamMeasure) -> float:

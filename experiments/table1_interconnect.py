@@ -27,7 +27,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     points = {
         (s, v): point(s, SIMD, "64x64", f"interconnect={v}") for s in scenes for v in VARIANTS
     }
-    runner.run(list(points.values()))
+    runner.run(list(points.values()), figures=())  # the table's figures are ratios
     paper = paper_lookup(paper_table("table1_interconnect"), "interconnect")
     rows = []
     for variant in VARIANTS:

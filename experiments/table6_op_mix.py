@@ -16,7 +16,7 @@ CATEGORIES: tuple[str, ...] = ("load", "store", "compute", "scatter_gather", "pa
 def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = {s: point(s) for s in scenes}
-    estimates = runner.run(list(points.values()))
+    estimates = runner.run(list(points.values()), figures=())  # shares: no interval
     paper = paper_lookup(paper_table("table6_op_mix"), "scene")
     rows = []
     for scene, p in points.items():

@@ -28,7 +28,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         for n in SIMD_WIDTHS
         for units in ("ray_engine", "filter_engine")
     }
-    estimates = runner.run(list(points.values()))
+    estimates = runner.run(list(points.values()), figures=("cycles", "energy_pj"))
     paper = paper_lookup(paper_table("table7_address_separation"), "simd", "scene")
     rows = []
     for scene in scenes:

@@ -10,19 +10,22 @@ A stream is first reduced to its `StepProfile`: its distinct (kernel, stage, sec
 rays in, rays active) steps and how many of each. A machine's `CostModel` gives, per kernel,
 
 - **useful lane-cycles** of a step = u0 + u_in · n_in + u_active · n_active, the figure
-  `frame_estimate.measure_stream` takes from kernel control's plan for secondary rays. It is
-  exactly linear in the counts (every busy group's elements × its initiation interval, a
-  phase's groups holding n_in, n_active or N elements): so a stream's useful lane-cycles are
-  known exactly from its profile;
+  `frame_estimate.measure_stream` takes from kernel control's plan for secondary rays. With
+  the ray engine's AGUs (`integer_units=ray_engine`, the paper machine) it is exactly linear
+  in the counts (every busy group's elements × its initiation interval, a phase's groups
+  holding n_in, n_active or N elements): a stream's useful lane-cycles are known exactly
+  from its profile. With the filter engine's, the lanes' address prologue is sized by the
+  first group, so steps smaller than N are only modelled;
 - **issue cycles** of a step ≈ f + g · ⌈n_in / N⌉ + h · ⌈n_active / N⌉ (the partition's and
   the spill's issue depend on the mask's pattern, so this is a close model, not exact).
 
 Auxiliary figures of one stream (`auxiliary`, all at the machine's SIMD width N):
 
 - ``work``: Σ (issue cycles + `overhead`) over every step (cycles);
-- ``issue``: Σ issue cycles over every step (cycles);
+- ``issue``: Σ issue cycles over every step (cycles); ``steps``: the stream's steps;
 - ``useful.<stage>``: Σ useful lane-cycles over the stage's secondary-ray steps (exact);
-- ``offered.<stage>``: N × Σ (issue + `overhead`) over the stage's secondary-ray steps;
+- ``offered.<stage>``: N × Σ (issue + `overhead`) over the stage's secondary-ray steps,
+  and ``steps.<stage>`` their number;
 - ``rays``, ``primary_rays``: the stream's traced and camera rays (exact).
 """
 
@@ -156,6 +159,7 @@ def auxiliary(
     out = {
         "work": float(count @ held),
         "issue": float(count @ issue),
+        "steps": float(count.sum()),
         "rays": float(profile.rays),
         "primary_rays": float(profile.primary_rays),
     }
@@ -163,6 +167,7 @@ def auxiliary(
         chosen = profile.secondary & (profile.stage == s)
         out[f"useful.{stage}"] = float(count[chosen] @ useful[chosen])
         out[f"offered.{stage}"] = float(model.lanes * (count[chosen] @ held[chosen]))
+        out[f"steps.{stage}"] = float(count[chosen].sum())
     return out
 
 

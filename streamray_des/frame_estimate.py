@@ -80,13 +80,11 @@ def _t_central_mass(t: float, df: float) -> float:
     density; 2000 panels, far below the bisection's tolerance)."""
     log_norm = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
     panels = 2000
-    step = t / panels
-    total = 0.0
-    for i in range(panels + 1):
-        x = i * step
-        weight = 1 if i in (0, panels) else (4 if i % 2 else 2)
-        total += weight * math.exp(log_norm - (df + 1) / 2 * math.log1p(x * x / df))
-    return 2 * total * step / 3
+    x = np.linspace(0.0, t, panels + 1)
+    weights = np.where(np.arange(panels + 1) % 2 == 1, 4.0, 2.0)
+    weights[0] = weights[-1] = 1.0
+    density = np.exp(log_norm - (df + 1) / 2 * np.log1p(x * x / df))
+    return float(2 * (weights @ density) * (t / panels) / 3)
 
 
 def _t_quantile_975(df: float) -> float:
@@ -158,6 +156,7 @@ def two_phase_variance(
     first: Sequence[int],
     sizes: Sequence[int],
     fpc: bool = True,
+    residual_scale: float = 1.0,
 ) -> tuple[float, float]:
     """(V, df) of a (linearised) two-phase stratified estimator.
 
@@ -168,7 +167,8 @@ def two_phase_variance(
 
         V = Σ_h N_h² [ (1/n1_h − 1/N_h) s²(z)_h + (1/n2_h − 1/n1_h) s²(d)_h ]
 
-    (`fpc=False` drops the 1/N_h). With n1_h = n2_h it is the stratified estimator's
+    (`fpc=False` drops the 1/N_h; s²(d) is multiplied by `residual_scale`, the correction
+    for fitted coefficients). With n1_h = n2_h it is the stratified estimator's
     variance. df: Satterthwaite's, each stratum's term with n2_h − 1 degrees of freedom.
     V is NaN when a stratum that needs a variance has fewer than two second-phase values."""
     variance = 0.0
@@ -183,7 +183,7 @@ def two_phase_variance(
             return math.nan, math.nan
         term = size**2 * (
             max(phase_one, 0.0) * float(np.var(z, ddof=1))
-            + max(phase_two, 0.0) * float(np.var(d, ddof=1))
+            + max(phase_two, 0.0) * residual_scale * float(np.var(d, ddof=1))
         )
         variance += term
         df_denominator += term**2 / (n - 1)
@@ -193,34 +193,60 @@ def two_phase_variance(
 
 def two_phase_total(
     values: Sequence[Sequence[float]],
-    aux: Sequence[Sequence[float]],
-    first_aux: Sequence[Sequence[float]],
+    aux: Sequence[Sequence[Any]],
+    first_aux: Sequence[Sequence[Any]],
     sizes: Sequence[int],
     fpc: bool = True,
-) -> tuple[float, float, float, float]:
-    """(Ŷ, V, df, R): the two-phase (combined) ratio estimate of a population total.
+) -> tuple[float, float, float, np.ndarray]:
+    """(Ŷ, V, df, B): the two-phase regression (GREG) estimate of a population total.
 
     `values` are the simulated units' figures y per stratum, `aux` their auxiliary figures
-    x, `first_aux` the auxiliary figures of every first-phase unit (a superset).
-    R = Σ_h N_h ȳ_h / Σ_h N_h x̄_h over the second phase; Ŷ = R · Σ_h N_h x̄1_h. Without
-    a usable auxiliary (Σ x = 0) it is the direct stratified estimate."""
+    x (a number, or p numbers, per unit; the first is the unit's size), `first_aux` those of
+    every first-phase unit (a superset). B is the weighted least-squares fit of y on x over
+    the second phase (weights N_h / n_h over the size x₀: with one auxiliary,
+    B = Σ_h N_h ȳ_h / Σ_h N_h x̄_h, the ratio estimator), and
+    Ŷ = Σ_h N_h ȳ_h + B · (X̂₁ − X̂₂), X̂ the first and second phases' expanded totals of x.
+    The residuals y − B·x give the second phase's variance term (scaled by
+    (n − 1)/(n − p) for the p fitted coefficients). Without a usable auxiliary (x = 0)
+    B = 0: the direct stratified estimate."""
     if any(not sample and size for sample, size in zip(values, sizes, strict=True)):
-        return math.nan, math.nan, math.nan, math.nan
-    top, bottom = _expanded(values, sizes), _expanded(aux, sizes)
-    first = [len(x) for x in first_aux]
-    if not bottom:
-        no_residual = [[0.0] * len(y) for y in values]
-        return (top, *two_phase_variance(values, no_residual, first, sizes, fpc), math.nan)
-    ratio = top / bottom
-    total = ratio * _expanded(first_aux, sizes)
-    residuals = [
-        [a - ratio * b for a, b in zip(y, x, strict=True)] for y, x in zip(values, aux, strict=True)
-    ]
-    return (total, *two_phase_variance(values, residuals, first, sizes, fpc), ratio)
+        return math.nan, math.nan, math.nan, np.zeros(0)
+    x2 = [_matrix(x) for x in aux]
+    x1 = [_matrix(x) for x in first_aux]
+    width = next((m.shape[1] for m in x2 + x1 if m.size), 1)
+    normal = np.zeros((width, width))
+    right = np.zeros(width)
+    for y, x, size in zip(values, x2, sizes, strict=True):
+        if not len(y):
+            continue
+        unit_size = np.where(x[:, 0] > 0, x[:, 0], 1.0)
+        weight = size / len(y) / unit_size
+        normal += (x * weight[:, None]).T @ x
+        right += (x * weight[:, None]).T @ np.asarray(y, np.float64)
+    fit = np.linalg.lstsq(normal, right, rcond=None)[0] if normal.any() else np.zeros(width)
+    gap = _expanded_rows(x1, sizes, width) - _expanded_rows(x2, sizes, width)
+    total = _expanded(values, sizes) + float(fit @ gap)
+    variance, df = _linearised_variance([(1.0, (values, aux, first_aux), fit)], sizes, fpc)
+    return total, variance, df, fit
+
+
+def _matrix(rows: Sequence[Any]) -> np.ndarray:
+    """Per-unit auxiliary figures as an (n, p) array (a number per unit: p = 1)."""
+    array = np.asarray(rows, np.float64)
+    return array.reshape(len(rows), -1) if array.size else np.zeros((0, 1))
+
+
+def _expanded_rows(rows: Sequence[np.ndarray], sizes: Sequence[int], width: int) -> np.ndarray:
+    """Σ_h N_h · (column means of rows_h) over the strata with rows."""
+    out = np.zeros(width)
+    for x, n in zip(rows, sizes, strict=True):
+        if len(x):
+            out += n * x.mean(axis=0)
+    return out
 
 
 #: (values, aux, first_aux) of one total, per stratum (`two_phase_total`).
-Columns = tuple[Sequence[Sequence[float]], Sequence[Sequence[float]], Sequence[Sequence[float]]]
+Columns = tuple[Sequence[Sequence[float]], Sequence[Sequence[Any]], Sequence[Sequence[Any]]]
 
 
 def two_phase_ratio(
@@ -231,33 +257,75 @@ def two_phase_ratio(
 ) -> Interval:
     """95% interval of Y_top / Y_bottom, each total a `two_phase_total` given as (values,
     aux, first_aux). Linearised: z = y_top − θ·y_bottom and
-    d = (y_top − R_top·x_top) − θ·(y_bottom − R_bottom·x_bottom), over Ŷ_bottom²."""
-    top, _, _, r_top = two_phase_total(*numerator, sizes, fpc)
-    bottom, _, _, r_bottom = two_phase_total(*denominator, sizes, fpc)
+    d = (y_top − B_top·x_top) − θ·(y_bottom − B_bottom·x_bottom), over Ŷ_bottom²."""
+    top, _, _, fit_top = two_phase_total(*numerator, sizes, fpc)
+    bottom, _, _, fit_bottom = two_phase_total(*denominator, sizes, fpc)
     if not bottom or math.isnan(bottom):
         return Interval(1.0, 1.0, 1.0) if bottom == 0 else Interval(math.nan, math.nan, math.nan)
     theta = top / bottom
-    (y_top, x_top, first_aux), (y_bottom, x_bottom, _) = numerator, denominator
-    r_top, r_bottom = (0.0 if math.isnan(r) else r for r in (r_top, r_bottom))
+    terms = [(1.0, numerator, fit_top), (-theta, denominator, fit_bottom)]
+    return _linearised_interval(theta, terms, sizes, fpc, bottom)
 
-    def residual(y: float, x: float, r: float) -> float:
-        return y - r * x if r else 0.0
 
-    spread, residuals = [], []
-    for yt, xt, yb, xb in zip(y_top, x_top, y_bottom, x_bottom, strict=True):
-        spread.append([a - theta * b for a, b in zip(yt, yb, strict=True)])
-        residuals.append(
-            [
-                residual(a, c, r_top) - theta * residual(b, e, r_bottom)
-                for a, c, b, e in zip(yt, xt, yb, xb, strict=True)
-            ]
-        )
-    first = [len(x) for x in first_aux]
-    variance, df = two_phase_variance(spread, residuals, first, sizes, fpc)
+def two_phase_sum(
+    parts: Sequence[tuple[float, Columns]], sizes: Sequence[int], fpc: bool = True
+) -> Interval:
+    """95% interval of Σ_j c_j Y_j, each total a `two_phase_total` given as (c_j, (values,
+    aux, first_aux)): each part carried out by its own auxiliary figures."""
+    terms, value = [], 0.0
+    for coefficient, columns in parts:
+        total, _, _, fit = two_phase_total(*columns, sizes, fpc)
+        value += coefficient * total
+        terms.append((coefficient, columns, fit))
+    return _linearised_interval(value, terms, sizes, fpc, 1.0)
+
+
+def _linearised_interval(
+    value: float,
+    terms: Sequence[tuple[float, Columns, np.ndarray]],
+    sizes: Sequence[int],
+    fpc: bool,
+    divisor: float,
+) -> Interval:
+    """The interval of an estimate whose error is Σ_j c_j (Ŷ_j − Y_j) / divisor, for terms
+    (c_j, columns_j, B_j): z = Σ c_j y_j and d = Σ c_j (y_j − B_j·x_j) per unit."""
+    if math.isnan(value):
+        return Interval(value, math.nan, math.nan)
+    variance, df = _linearised_variance(terms, sizes, fpc)
     if math.isnan(variance):
-        return Interval(theta, math.nan, math.nan)
-    half = _t_quantile_975(df) * math.sqrt(variance) / abs(bottom) if variance > 0 else 0.0
-    return Interval(theta, theta - half, theta + half)
+        return Interval(value, math.nan, math.nan)
+    half = _t_quantile_975(df) * math.sqrt(variance) / abs(divisor) if variance > 0 else 0.0
+    return Interval(value, value - half, value + half)
+
+
+def _linearised_variance(
+    terms: Sequence[tuple[float, Columns, np.ndarray]], sizes: Sequence[int], fpc: bool
+) -> tuple[float, float]:
+    """(V, df) of Σ_j c_j Ŷ_j for terms (c_j, columns_j, B_j): z = Σ c_j y_j and
+    d = Σ c_j g_j (y_j − B_j·x_j) per unit, where g_j = X̂₁/X̂₂ of the term's size figure
+    (the g-weight: the sample's residuals at the first phase's size). s²(d) is scaled by
+    (n − 1)/(n − p + terms − 1) for the p coefficients fitted (1 for one each)."""
+    weights = []
+    for _, (_, aux, first_aux), fit in terms:
+        second = _expanded_rows([_matrix(x) for x in aux], sizes, len(fit) or 1)[0]
+        first_size = _expanded_rows([_matrix(x) for x in first_aux], sizes, len(fit) or 1)[0]
+        weights.append(first_size / second if fit.any() and second > 0 else 1.0)
+    spread: list[list[float]] = []
+    residuals: list[list[float]] = []
+    for h in range(len(sizes)):
+        z = d = np.zeros(len(terms[0][1][0][h]))
+        for (coefficient, (values, aux, _), fit), g in zip(terms, weights, strict=True):
+            y = np.asarray(values[h], np.float64)
+            z = z + coefficient * y
+            if len(y):
+                d = d + coefficient * g * (y - _matrix(aux[h]) @ fit)
+        spread.append(z.tolist())
+        residuals.append(d.tolist())
+    first = [len(x) for x in terms[0][1][2]]
+    fitted = sum(int(np.count_nonzero(fit)) for _, _, fit in terms)
+    count = sum(len(z) for z in spread)
+    scale = (count - 1) / (count - fitted + len(terms) - 1) if count > fitted >= 1 else 1.0
+    return two_phase_variance(spread, residuals, first, sizes, fpc, scale)
 
 
 def interval(total: float, variance: float, df: float, scale: float = 1.0) -> Interval:
@@ -372,6 +440,7 @@ class StreamMeasure:
     windowed: bool = False  # True: the steady figures are estimates from sampled windows
     dram_standby_pj: float = 0.0  # the DRAM's standby energy within steady_energy_pj
     dram_refresh_pj: float = 0.0  # the DRAM's refresh energy within steady_energy_pj
+    steady_leakage_pj: float = 0.0  # the core's leakage within steady_energy_pj (∝ cycles)
 
 
 def _counters_of(counters: Any, keep_dram: bool) -> Any:
@@ -381,8 +450,9 @@ def _counters_of(counters: Any, keep_dram: bool) -> Any:
     return counters[~names.str.startswith("link.") & ~names.str.startswith("dram.")]
 
 
-def _energy_pj(run: MachineRun, cycles: int) -> float:
-    """The run's energy (every block + the DRAM) as if it lasted `cycles` core cycles."""
+def _energy_pj(run: MachineRun, cycles: int) -> tuple[float, float]:
+    """(energy, of which the core's leakage) of the run (every block + the DRAM) as if it
+    lasted `cycles` core cycles (pJ)."""
     arch = run.arch
     clock = arch.clock()
     inputs = energy_inputs(arch)
@@ -397,7 +467,8 @@ def _energy_pj(run: MachineRun, cycles: int) -> float:
     dram = energy_by_block(
         _counters_of(run.counters, True), cycles, clock, table=inputs.table, config=inputs.config
     )
-    return float(core["energy_pj"].sum()) + float(dram["energy_pj"].sum())
+    leakage = float(core["leakage_pj"].sum())
+    return float(core["energy_pj"].sum()) + float(dram["energy_pj"].sum()), leakage
 
 
 def _counter(run: MachineRun, suffix: str) -> float:
@@ -412,8 +483,8 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     log = run.cores[0].log
     fill = int(log.first_fill_wait)
     steady = int(run.cycles) - fill
-    full_energy = _energy_pj(run, int(run.cycles))
-    steady_energy = _energy_pj(run, steady)
+    full_energy, _ = _energy_pj(run, int(run.cycles))
+    steady_energy, steady_leakage = _energy_pj(run, steady)
     causes = {k: float(v) for k, v in run.cores[0].kernel_causes.items()}
     busy = causes.pop(Cause.BUSY.value, 0.0)
     swap = Cause.BUFFER_SWAP_WAIT.value
@@ -459,6 +530,7 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         primary_rays=float(job.primary_rays),
         dram_standby_pj=standby,
         dram_refresh_pj=refresh,
+        steady_leakage_pj=steady_leakage,
     )
 
 
@@ -934,14 +1006,16 @@ class FirstPhase:
         return sum(len(s) for s in self.strata)
 
 
-#: The auxiliary figure each measured figure is carried out to the first phase by.
-AUXILIARY_OF: dict[str, str] = {
-    "steady_energy_pj": "issue",
-    "rays": "rays",
-    "primary_rays": "primary_rays",
-    **{f"useful.{s}": f"useful.{s}" for s in STAGES},
-    **{f"offered.{s}": f"offered.{s}" for s in STAGES},
+#: The auxiliary figures (`streamray_des.auxiliary`; the first is the unit's size) each
+#: measured figure is regressed on; any other figure: ``DEFAULT_AUXILIARY``.
+AUXILIARY_OF: dict[str, tuple[str, ...]] = {
+    "steady_energy_pj": ("issue",),  # its part that is not time-driven (`_steady_energy`)
+    "rays": ("rays",),
+    "primary_rays": ("primary_rays",),
+    **{f"useful.{s}": (f"useful.{s}",) for s in STAGES},
+    **{f"offered.{s}": (f"offered.{s}",) for s in STAGES},
 }
+DEFAULT_AUXILIARY: tuple[str, ...] = ("work",)
 
 
 def estimate(
@@ -957,7 +1031,7 @@ def estimate(
 ) -> FrameEstimate:
     """The frame's figures from per-stratum measures (see the module docstring); with
     `first_phase`, every total is the two-phase ratio estimate on its auxiliary figure
-    (`AUXILIARY_OF`, else ``work``)."""
+    (`AUXILIARY_OF`)."""
     cores = int(arch.core.cores)
     flat = [m for group in measures for m in group]
     if not flat:
@@ -968,12 +1042,12 @@ def estimate(
         values = [[get(m) for m in group] for group in measures]
         if first_phase is None:
             return values, values, values
-        name = AUXILIARY_OF.get(figure, "work")
+        names = AUXILIARY_OF.get(figure, DEFAULT_AUXILIARY)
         aux = [
-            [known[m.stream_id][name] for m in group]
+            [[known[m.stream_id][n] for n in names] for m in group]
             for group, known in zip(measures, first_phase.strata, strict=True)
         ]
-        first_aux = [[a[name] for a in known.values()] for known in first_phase.strata]
+        first_aux = [[[a[n] for n in names] for a in k.values()] for k in first_phase.strata]
         return values, aux, first_aux
 
     def total(get: Callable[[StreamMeasure], float], figure: str = "") -> Interval:
@@ -989,7 +1063,7 @@ def estimate(
     frame = Interval(
         fill + steady.value / cores, fill + steady.low / cores, fill + steady.high / cores
     )
-    e = total(lambda m: m.steady_energy_pj, "steady_energy_pj")
+    e = _steady_energy(columns, sizes, fpc)
     extra = cores * fill_energy
     energy = Interval(e.value + extra, e.low + extra, e.high + extra)
     clock = arch.clock()
@@ -1050,6 +1124,25 @@ def estimate(
         first_phase_streams=first_phase.units if first_phase is not None else len(flat),
     )
     return result
+
+
+def _steady_energy(
+    columns: Callable[[Callable[[StreamMeasure], float], str], Columns],
+    sizes: Sequence[int],
+    fpc: bool,
+) -> Interval:
+    """The frame's steady energy in two parts, each carried out by its own auxiliary: the
+    time-driven part (the core's leakage, the DRAM's standby and refresh), which follows the
+    cycles, and the rest (dynamic energy), which follows the issue cycles."""
+    parts = [
+        (1.0, columns(_timed_energy, "steady_cycles")),
+        (1.0, columns(lambda m: m.steady_energy_pj - _timed_energy(m), "steady_energy_pj")),
+    ]
+    return two_phase_sum(parts, sizes, fpc)
+
+
+def _timed_energy(m: StreamMeasure) -> float:
+    return m.steady_leakage_pj + m.dram_standby_pj + m.dram_refresh_pj
 
 
 def _stall_of(m: StreamMeasure, cause: str) -> float:

@@ -135,3 +135,25 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     assert one.loc["full", "area model"] == pytest.approx(3.0)
     sweep = pd.read_csv(tmp_path / "simd_sweep.csv")
     assert sorted(sweep["N"]) == [4, 8, 12, 16, 24, 32]
+
+
+@pytest.mark.slow
+def test_two_phase_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> None:
+    """cornell 128x128 at 4 spp, 32x32 streams (64): every stream simulated whole (census:
+    exact) against 8 simulated of the 64 traced (two-phase, whole streams)."""
+    frame = replace(TINY, width=128, height=128, spp=4, windows=None, strata=2)
+    here = point("cornell", 12, "32x32")
+    full = Runner(replace(frame, streams=64, first_phase=64), progress=False).run([here])[here]
+    assert full.streams_simulated == full.streams_total == 64
+    assert full.frame_cycles.low == full.frame_cycles.high
+    sampled = Runner(replace(frame, streams=8, first_phase=64), progress=False).run([here])[here]
+    assert sampled.streams_simulated == 8 and sampled.first_phase_streams == 64
+    assert "two-phase" in sampled.to_dict()["sampling"]["estimator"]
+    pairs = [(sampled.frame_cycles, full.frame_cycles.value)]
+    pairs += [(sampled.utilization[s], full.utilization[s].value) for s in full.utilization]
+    pairs += [(sampled.energy_pj, full.energy_pj.value)]
+    for est, truth in pairs:
+        print(f"{est.value / truth - 1:+.4f}  ±{est.relative_halfwidth:.4f}")
+    for est, truth in pairs:
+        assert est.low <= truth <= est.high
+        assert abs(est.value / truth - 1) <= 0.03

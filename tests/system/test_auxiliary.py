@@ -1,0 +1,109 @@
+"""Auxiliary figures: a stream's costs known from its workload, without simulating it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from components.kernel_control import plan_request
+from streamray_des.auxiliary import (
+    STAGES,
+    StepProfile,
+    auxiliary,
+    cost_model,
+    step_costs,
+    step_profile,
+)
+from streamray_des.config import load_config
+from streamray_des.frame_estimate import kernel_issue_costs, measure_stream
+from streamray_des.replay import StepJob, kernel_request, stream_job, traced_workload
+from streamray_des.system import compute_params, microcode_for
+from streamray_des.trace import Cause
+from workloads.recorder import KERNEL_NAMES
+
+
+def _planned(arch: object, kernel: str, mask: tuple[bool, ...]) -> tuple[int, int]:
+    """(useful lane-cycles, issue cycles) of one step from kernel control's own plan."""
+    params = compute_params(arch)  # type: ignore[arg-type]
+    step = StepJob(0, kernel, 0, 1, tuple(range(len(mask))), mask, 16)
+    useful = issue = 0
+    for phase in plan_request(kernel_request(step), microcode_for(params)[kernel], params):
+        for g in phase.groups:
+            issue += g.initiation_interval
+            if g.work == Cause.BUSY.value:
+                useful += g.elements * (g.initiation_interval - g.partition_slots)
+    return useful, issue
+
+
+def _one_row(kernel: int, n_in: int, n_active: int) -> StepProfile:
+    one = np.array([1])
+    return StepProfile(
+        0, one * kernel, one * 0, one.astype(bool), one * n_in, one * n_active, one, 0, 0
+    )
+
+
+@pytest.mark.parametrize(
+    "preset,width,exact",
+    [("paper", 8, True), ("paper", 12, True), ("paper_750mhz", 16, True), ("traditional", 16, False)],
+)
+def test_useful_lane_cycles_are_exact_for_any_mask(preset: str, width: int, exact: bool) -> None:
+    """Exact with the ray engine's AGUs; with the filter engine's the lanes' address
+    prologue is sized by the first group, so small steps are only modelled."""
+    arch = load_config(preset_name=preset, overrides=[f"simd_width={width}"])
+    model = cost_model(arch)
+    rng = np.random.default_rng(width)
+    for k, kernel in enumerate(KERNEL_NAMES):
+        for _ in range(6):
+            n_in = int(rng.integers(1, 5 * width))
+            mask = tuple(bool(v) for v in rng.random(n_in) < rng.random())
+            useful, issue = _planned(arch, kernel, mask)
+            model_useful, model_issue = step_costs(_one_row(k, n_in, sum(mask)), model)
+            if exact or n_in >= width:
+                assert model_useful[0] == useful, (kernel, n_in, sum(mask))
+            else:
+                assert useful / 2 <= model_useful[0] <= 2 * useful
+            assert model_issue[0] == pytest.approx(issue, rel=0.35)  # a model, not exact
+
+
+def test_issue_model_is_exact_for_all_active_steps_and_matches_the_window_costs() -> None:
+    arch = load_config(overrides=["simd_width=12"])
+    model = cost_model(arch)
+    costs = kernel_issue_costs(12)
+    for k, kernel in enumerate(KERNEL_NAMES):
+        for groups in (1, 2, 5):
+            mask = (True,) * (12 * groups)
+            _, issue = _planned(arch, kernel, mask)
+            assert step_costs(_one_row(k, 12 * groups, 12 * groups), model)[1][0] == issue
+            fixed, per_group = costs[kernel]
+            assert fixed + per_group * groups == issue
+
+
+def test_profile_keeps_every_step_once() -> None:
+    source = traced_workload("cornell", (16, 16), width=16, height=16, spp=1, seed=0)
+    steps = next(iter(source.streams))
+    profile = step_profile(steps)
+    assert profile.steps == steps.step_count
+    rows = set(
+        zip(profile.kernel.tolist(), profile.stage.tolist(), profile.secondary.tolist(),
+            profile.n_in.tolist(), profile.n_active.tolist(), strict=True)
+    )  # fmt: skip
+    assert len(rows) == len(profile.count)  # distinct rows
+    assert int(profile.count @ profile.n_in) == int(steps.n_in.sum())
+    assert int(profile.count @ profile.n_active) == int(steps.n_active.sum())
+
+
+def test_auxiliary_useful_equals_the_simulated_streams_useful() -> None:
+    arch = load_config(overrides=["cores=1", "stream_size=16x16", "simd_width=8"])
+    source = traced_workload("cornell", (16, 16), width=16, height=16, spp=1, seed=0)
+    steps = next(iter(source.streams))
+    job = stream_job(steps, source.address_map, 0)
+    measured = measure_stream(job, arch)
+    aux = auxiliary(step_profile(steps), cost_model(arch))
+    for stage in STAGES:
+        assert aux[f"useful.{stage}"] == measured.useful[stage]
+    assert aux["rays"] == measured.rays and aux["primary_rays"] == measured.primary_rays
+    # the offered and work models leave out stalls and guess the per-step overhead
+    for stage in STAGES:
+        if measured.offered[stage]:
+            assert 0.3 < aux[f"offered.{stage}"] / measured.offered[stage] < 3
+    assert 0.3 < aux["work"] / measured.steady_cycles < 3
