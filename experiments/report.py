@@ -133,9 +133,10 @@ def write_report(
         f"varies it, {arch.ray_buffer.buffer_kb} KB ray buffers, {arch.core.stream_size} "
         f"streams unless varied, `{arch.interconnect.interconnect}` interconnect, "
         f"integer units in the `{arch.core.integer_units}`.",
-        "- Intervals are 95% (stratified two-stage sampling: streams, then windows inside "
-        "them; streamray_des/frame_estimate.py). Ratios between configurations are paired on "
-        "the same streams and windows.",
+        "- Intervals are 95% (two-phase sampling: many streams traced, a few of them "
+        "simulated, each total a ratio estimate on a figure known from the trace; "
+        "streamray_des/frame_estimate.py, experiments/README.md). Ratios between "
+        "configurations are paired on the same simulated streams.",
         "- Nothing is tuned to the paper: where the model disagrees, the section says so and "
         "gives the likely cause.",
         "",

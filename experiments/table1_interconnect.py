@@ -49,7 +49,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     result.tables[result.name] = table
     result.notes += [
         f"Relative performance = cycles with {BASE} / cycles with the variant, paired on the "
-        "same sampled streams and windows (N = 12, 64x64).",
+        "same simulated streams (N = 12, 64x64).",
         "Area model = multiplexer inputs per lane relative to neighbours (4): full has N, "
         "simple 2 (own bank + scratchpad); wiring is not modelled beyond that count.",
     ]

@@ -57,7 +57,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     mean_speed = table["speedup model"].mean()
     saving = table["power saving model %"].mean()
     result.notes += [
-        "Speedup = cycles(filter_engine) / cycles(ray_engine) on the same streams and windows.",
+        "Speedup = cycles(filter_engine) / cycles(ray_engine) on the same simulated streams.",
         "Power saving = 1 − P(ray_engine) / P(filter_engine), P = energy / time per core. "
         "The model's saving is negative: moving the address arithmetic to the AGUs shortens "
         "the run more than it removes energy, so the same work in less time draws more power; "

@@ -42,7 +42,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     result.notes += [
         f"Mean speedup over the grid: model {model:.3f}, paper {paper:.3f} (text: about 27%).",
         "Speedup = (750 / 500) × steady cycles at 500 MHz / steady cycles at 750 MHz, paired "
-        "on the same sampled streams and windows (the interval is the ratio's, far tighter "
+        "on the same simulated streams (the interval is the ratio's, far tighter "
         "than either fps interval; the per-core first fill, negligible in a full frame, is "
         "left out).",
         "The speedup falls short of the clock ratio (1.5) by the cycles the doubled delay adds "

@@ -33,6 +33,21 @@ V = Σ_h N_h² (1 − n_h/N_h) s_h² / n_h (finite-population correction), and i
 lane-cycles, with the linearised variance (the same formula on residuals u − R·o, over Ô²).
 With every unit sampled, V = 0 and the figures are the exact totals.
 
+**Two phases (optional, `FirstPhase`; used by `experiments/`).** Tracing a stream costs
+about 1/300 of simulating it, so many streams (the first phase, a stratified sample) are
+traced and reduced to auxiliary figures known without simulation (`streamray_des.
+auxiliary`: work, issue cycles, exact useful lane-cycles, ...), and a subsample of them (an
+SRS of each stratum's first-phase units) is simulated. Each total is then a regression
+estimate Ŷ = Ŷ₂ + B·(X̂₁ − X̂₂) on its auxiliary (`AUXILIARY_OF`; with one auxiliary it is
+the ratio estimator (Σ y / Σ x) · X̂₁), with Cochran's two-phase variance
+V = Σ_h N_h² [(1/n1_h − 1/N_h) s²_y + (1/n2_h − 1/n1_h) g² s²_e] on the residuals
+e = y − B·x (`two_phase_total`; g = X̂₁/X̂₂, the g-weight). A stream's steady cycles are
+within about 2–3% of proportional to its work (its y/x varies that little where y varies
+20–30%), so the frame's interval shrinks about tenfold at the same simulation cost. The
+steady energy is estimated in two parts (`_steady_energy`): the time-driven part follows the
+cycles' auxiliary, the dynamic part the issue cycles. Utilisation is the ratio of two such
+totals; its numerator (useful lane-cycles) is exact on every first-phase stream.
+
 **Cores and fps.** The frame's streams are shared by `core.cores` = C identical cores, each
 taking the next stream when it starts a fill. Frame cycles = f̄ + Ŷ / C, where f̄ is the mean
 first-fill time (one unoverlapped fill per core). This assumes the work queue balances the

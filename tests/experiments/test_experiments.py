@@ -56,6 +56,39 @@ def test_points_of_one_population_share_streams_and_measurements(monkeypatch: An
     assert all(0 < v <= 1 for v in oracle.values())
 
 
+def test_the_simulated_streams_are_a_subsample_of_the_traced_ones() -> None:
+    settings = replace(TINY, width=64, height=64, first_phase=12, streams=4, windows=None)
+    runner = Runner(settings, progress=False)
+    here = point("cornell", 8, "16x16")
+    estimate = runner.run([here])[here]
+    first = runner.first_phase(here)
+    assert first.units == estimate.first_phase_streams == 12
+    assert estimate.streams_simulated == 4 and estimate.streams_total == 32
+    for traced, simulated in zip(first.strata, estimate.measures, strict=True):
+        assert len(simulated) == 2 and {m.stream_id for m in simulated} <= set(traced)
+        for m in simulated:  # the exact auxiliary is the simulated figure
+            for stage in ("traversal", "intersection", "shading"):
+                assert traced[m.stream_id][f"useful.{stage}"] == m.useful[stage]
+    assert "two-phase: 12 streams traced, 4 of them simulated" in estimate.estimator
+
+
+def test_the_target_applies_to_the_chosen_figures() -> None:
+    from experiments.runner import _too_wide
+
+    runner = Runner(TINY, progress=False)
+    here = point("cornell", 8, "32x32")
+    estimate = runner.run([here])[here]
+    widths = {k: v.relative_halfwidth for k, v in estimate.headline.items()}
+    widest = max(widths, key=lambda k: widths[k])
+    assert _too_wide(estimate, None, widths[widest] / 2)
+    assert not _too_wide(estimate, (), widths[widest] / 2)
+    assert not _too_wide(estimate, None, None)
+    others = tuple(k for k in widths if widths[k] < widths[widest] / 2)
+    assert not _too_wide(estimate, others, widths[widest] / 2)
+    if widest.startswith("utilization."):
+        assert _too_wide(estimate, ("utilization.*",), widths[widest] / 2)
+
+
 def test_points_drop_overrides_that_change_nothing() -> None:
     assert point("cornell", 12, "64x64", "buffer_kb=512") == point("cornell")
     assert point("cornell", 12, "64x64", "interconnect=neighbours") == point("cornell")
