@@ -44,7 +44,12 @@ def _one_row(kernel: int, n_in: int, n_active: int) -> StepProfile:
 
 @pytest.mark.parametrize(
     "preset,width,exact",
-    [("paper", 8, True), ("paper", 12, True), ("paper_750mhz", 16, True), ("traditional", 16, False)],
+    [
+        ("paper", 8, True),
+        ("paper", 12, True),
+        ("paper_750mhz", 16, True),
+        ("traditional", 16, False),
+    ],
 )
 def test_useful_lane_cycles_are_exact_for_any_mask(preset: str, width: int, exact: bool) -> None:
     """Exact with the ray engine's AGUs; with the filter engine's the lanes' address

@@ -40,9 +40,7 @@ def _two_phase(
     return one, two, sampler.sizes
 
 
-def _columns(
-    values: list[np.ndarray], units: list[list[int]]
-) -> list[list[float]]:
+def _columns(values: list[np.ndarray], units: list[list[int]]) -> list[list[float]]:
     return [[float(v[u]) for u in group] for v, group in zip(values, units, strict=True)]
 
 
