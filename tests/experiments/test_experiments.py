@@ -17,6 +17,7 @@ from experiments.runner import Runner, Settings, point
 from streamray_des.cli import main
 from streamray_des.errors import BadInputError
 from streamray_des.frame_estimate import WindowPlan
+from tests.system.conftest import assert_agrees_with_truth
 
 TINY = Settings(
     quick=True,
@@ -185,8 +186,4 @@ def test_two_phase_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> 
     pairs = [(sampled.frame_cycles, full.frame_cycles.value)]
     pairs += [(sampled.utilization[s], full.utilization[s].value) for s in full.utilization]
     pairs += [(sampled.energy_pj, full.energy_pj.value)]
-    for est, truth in pairs:
-        print(f"{est.value / truth - 1:+.4f}  ±{est.relative_halfwidth:.4f}")
-    for est, truth in pairs:
-        assert est.low <= truth <= est.high
-        assert abs(est.value / truth - 1) <= 0.03
+    assert_agrees_with_truth(pairs)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 from streamray_des.replay import StreamJob, stream_job, traced_workload
 from workloads.utilization import LaneTally
@@ -28,3 +29,13 @@ def tiny_tally(scene: str, side: int = 16, spp: int = 1, seed: int = 0) -> LaneT
     for steps in source.streams:
         tally.add(steps)
     return tally
+
+
+def assert_agrees_with_truth(pairs: list[tuple[Any, float]], error: float = 0.03) -> None:
+    """Each (estimate interval, true value): the truth inside the interval and the relative
+    error at most `error` (printed first, for the log)."""
+    for est, truth in pairs:
+        print(f"{est.value / truth - 1:+.4f}  ±{est.relative_halfwidth:.4f}")
+    for est, truth in pairs:
+        assert est.low <= truth <= est.high
+        assert abs(est.value / truth - 1) <= error

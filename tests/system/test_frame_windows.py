@@ -20,7 +20,7 @@ from streamray_des.frame_estimate import (
     window_bounds,
     window_edges,
 )
-from tests.system.conftest import tiny_jobs
+from tests.system.conftest import assert_agrees_with_truth, tiny_jobs
 
 SHADING = STAGES.index("shading")
 
@@ -138,8 +138,4 @@ def test_windowed_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> N
     pairs = [(result.frame_cycles, whole.frame_cycles.value)]
     pairs += [(result.utilization[s], whole.utilization[s].value) for s in STAGES]
     pairs += [(result.energy_pj, whole.energy_pj.value)]
-    for est, truth in pairs:
-        print(f"{est.value / truth - 1:+.4f}  ±{est.relative_halfwidth:.4f}")
-    for est, truth in pairs:
-        assert est.low <= truth <= est.high
-        assert abs(est.value / truth - 1) <= 0.03
+    assert_agrees_with_truth(pairs)
