@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from streamray_des.auxiliary import StepProfile, auxiliary, cost_model, step_profile
+from streamray_des.auxiliary import StepProfile, step_profile
 from streamray_des.config import ArchConfig, load_config
 from streamray_des.frame_estimate import (
     FirstPhase,
@@ -42,8 +42,10 @@ from streamray_des.frame_estimate import (
     StreamMeasure,
     WindowPlan,
     estimate,
+    first_phase_figures,
     measure_windows,
     paired_ratio,
+    second_phase,
     stream_windows,
     traced_population,
 )
@@ -223,10 +225,7 @@ class Runner:
         self._say(f"tracing {len(units)} streams of {pop.population.scene} (first phase)")
         for profiles in self._map(_profile_task, tasks, "streams traced", len(units), 64):
             pop.profiles.update((p.stream_id, p) for p in profiles)
-        groups: list[list[int]] = [[] for _ in pop.first.strata]
-        for h, unit in draws:
-            groups[h].append(unit)
-        pop.second = StratifiedSampler(groups, [0] * len(groups))
+        pop.second = second_phase(draws, len(pop.first.strata))
 
     def _draw(self, pop: _Population, count: int) -> None:
         assert pop.second is not None
@@ -237,13 +236,8 @@ class Runner:
         if point not in self._first_phases:
             pop = self._population(point)
             assert pop.second is not None
-            model = cost_model(point.arch())
-            self._first_phases[point] = FirstPhase(
-                [
-                    {u: auxiliary(pop.profiles[u], model) for u in group}
-                    for group in pop.second.strata
-                ]
-            )
+            figures = first_phase_figures(pop.second, pop.profiles.__getitem__, point.arch())
+            self._first_phases[point] = figures
         return self._first_phases[point]
 
     # ------------------------------------------------------------------ measuring

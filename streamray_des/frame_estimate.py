@@ -1185,6 +1185,27 @@ def paired_ratio(
     return ratio_interval(numerators, denominators, top.strata_sizes, fpc)
 
 
+def second_phase(draws: Sequence[tuple[int, int]], strata: int) -> StratifiedSampler:
+    """The second phase's sampler over the first phase's `draws` (stratum, unit): each
+    stratum's first-phase units in their (random) draw order, so that any prefix of a
+    stratum is an SRS of its first-phase units."""
+    groups: list[list[int]] = [[] for _ in range(strata)]
+    for h, unit in draws:
+        groups[h].append(int(unit))
+    return StratifiedSampler(groups, [0] * strata)
+
+
+def first_phase_figures(
+    second: StratifiedSampler, profiles: Callable[[int], Any], arch: Any
+) -> FirstPhase:
+    """`arch`'s auxiliary figures of every first-phase unit (`profiles(unit)`: its
+    `StepProfile`), per stratum of the `second_phase` sampler."""
+    from streamray_des.auxiliary import auxiliary, cost_model
+
+    model = cost_model(arch)
+    return FirstPhase([{u: auxiliary(profiles(u), model) for u in g} for g in second.strata])
+
+
 def estimate_frame(
     population: FramePopulation,
     arch: Any,
@@ -1196,12 +1217,16 @@ def estimate_frame(
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
     measure: Callable[[StreamJob, Any, str], StreamMeasure] = measure_stream,
+    first_phase: int = 0,
+    traced: Callable[[int, int], None] | None = None,
 ) -> FrameEstimate:
     """Sample `population`'s streams and estimate the frame (module docstring).
 
     `streams`: simulate exactly K sampled streams. `target_ci`: simulate batches of `batch`
     streams until every headline figure's relative half-width is ≤ target_ci (or all streams
-    are done). `progress(done, planned)` after every stream.
+    are done). `progress(done, planned)` after every stream. `first_phase` > 0: two-phase
+    sampling, tracing that many streams first (`traced(done, planned)` after each) and
+    simulating streams among them only.
     """
     if streams is not None and streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {streams}")
@@ -1209,6 +1234,10 @@ def estimate_frame(
         raise BadInputError(None, "--target-ci", f"must be > 0, got {target_ci}")
     if batch < 2:
         raise BadInputError(None, "batch", f"must be >= 2, got {batch}")
+    if first_phase < 0:
+        raise BadInputError(None, "--first-phase", f"must be >= 0, got {first_phase}")
+    if first_phase and population.steps_of is None:
+        raise BadInputError(None, "--first-phase", "this population cannot be traced alone")
     first = streams if streams is not None else batch
     strata = max(1, min(population.tiles, first // 2))
     if population.units is None:
@@ -1219,6 +1248,21 @@ def estimate_frame(
             tile = int(unit) // population.spp
             groups[min(strata - 1, tile * strata // max(1, population.tiles))].append(int(unit))
         sampler = StratifiedSampler.for_units([g for g in groups if g], seed)
+    sizes = sampler.sizes
+    figures: FirstPhase | None = None
+    if first_phase:
+        from streamray_des.auxiliary import step_profile
+
+        steps_of = population.steps_of
+        assert steps_of is not None
+        draws = sampler.draw(max(first_phase, first))
+        profiles = {}
+        for done, (_, unit) in enumerate(draws, 1):
+            profiles[unit] = step_profile(steps_of(unit))
+            if traced is not None:
+                traced(done, len(draws))
+        sampler = second_phase(draws, len(sizes))
+        figures = first_phase_figures(sampler, profiles.__getitem__, arch)
     measures: list[list[StreamMeasure]] = [[] for _ in sampler.strata]
     history: list[tuple[int, float]] = []
     planned = min(first, sampler.population)
@@ -1229,12 +1273,13 @@ def estimate_frame(
                 progress(sampler.sampled, planned)
         result = estimate(
             measures,
-            sampler.sizes,
+            sizes,
             arch,
             scene=population.scene,
             mode=mode,
             camera_rays=population.camera_rays,
             description=population.description,
+            first_phase=figures,
         )
         history.append((sampler.sampled, result.max_relative_halfwidth))
         result.history = list(history)
@@ -1284,6 +1329,7 @@ def measure_all(
 
 
 __all__ = [
+    "FirstPhase",
     "FrameEstimate",
     "FramePopulation",
     "Interval",
@@ -1295,15 +1341,20 @@ __all__ = [
     "describe",
     "estimate",
     "estimate_frame",
+    "first_phase_figures",
     "measure_stream",
     "measure_windows",
     "paired_ratio",
     "ratio_interval",
     "recorded_population",
+    "second_phase",
     "stratified_total",
     "stream_windows",
     "total_interval",
     "traced_population",
+    "two_phase_ratio",
+    "two_phase_sum",
+    "two_phase_total",
     "window_bounds",
     "window_edges",
     "windowed_population",

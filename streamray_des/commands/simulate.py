@@ -10,7 +10,10 @@ prints Table 7's speedup and per-core power saving of `ray_engine` over `filter_
 `--streams K` or `--target-ci X` estimate a whole frame by sampling its streams
 (`streamray_des.frame_estimate`): the frame is `--width/--height/--spp` or, if not given, the
 configured `frame.*` (1024x1024 at 64 spp); the output says how many streams were simulated of
-how many and gives 95% intervals (`fps_ci95`, `ci95` in the JSON).
+how many and gives 95% intervals (`fps_ci95`, `ci95` in the JSON). `--first-phase M` traces M
+streams first and simulates streams among them only (two-phase sampling: each total a ratio
+estimate on figures known from the trace, `streams_traced` in the JSON), far tighter for the
+same number of simulated streams.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +73,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="X",
         help="sample streams in batches until every headline figure's 95%% half-width is "
         "<= X relative (e.g. 0.03)",
+    )
+    parser.add_argument(
+        "--first-phase",
+        type=int,
+        default=0,
+        metavar="M",
+        help="two-phase sampling: trace M streams first (cheap) and simulate streams among "
+        "them only; every total is then a ratio estimate on figures known from the trace, "
+        "far tighter for the same --streams (e.g. 2048; default 0: one phase)",
     )
     parser.add_argument(
         "--sample-seed", type=int, default=0, help="seed of the stream sample (default 0)"
@@ -252,10 +265,14 @@ def _estimate(args: argparse.Namespace, machine: Any, placement: str) -> Any:
         disable=None,
     ) as bar:
 
-        def progress(done: int, planned: int) -> None:
-            bar.total = planned
-            bar.n = done
-            bar.refresh()
+        def reporter(what: str) -> Callable[[int, int], None]:
+            def report(done: int, planned: int) -> None:
+                bar.set_description(what, refresh=False)
+                bar.total = planned
+                bar.n = done
+                bar.refresh()
+
+            return report
 
         return estimate_frame(
             population,
@@ -264,7 +281,9 @@ def _estimate(args: argparse.Namespace, machine: Any, placement: str) -> Any:
             streams=args.streams,
             target_ci=args.target_ci,
             seed=args.sample_seed,
-            progress=progress,
+            progress=reporter(f"sampling {population.scene} ({placement})"),
+            first_phase=args.first_phase,
+            traced=reporter(f"tracing {population.scene} (first phase)"),
         )
 
 

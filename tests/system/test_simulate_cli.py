@@ -67,6 +67,19 @@ def test_compare_integer_units_prints_table_7(tmp_path, capsys) -> None:
     assert "Table 7" in capsys.readouterr().out
 
 
+def test_two_phase_sampling_traces_more_streams_than_it_simulates(tmp_path) -> None:
+    out = tmp_path / "run.json"
+    argv = ["simulate", "cornell", "--set", "stream_size=8x8", "--set", "cores=1",
+            "--width", "32", "--height", "32", "--spp", "2", "--streams", "4",
+            "--first-phase", "12", "--json", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    data = json.loads(out.read_text())
+    assert (data["streams_simulated"], data["streams_traced"], data["streams_total"]) == (4, 12, 32)
+    assert data["sampling"]["estimator"].startswith("two-phase: 12 streams traced, 4 of them")
+    low, high = data["ci95"]["cycles"]
+    assert low < data["cycles"] < high
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -74,6 +87,7 @@ def test_compare_integer_units_prints_table_7(tmp_path, capsys) -> None:
         (["--set", "afu.banks=16"], "afu.banks: is set by ray_buffer.banks"),
         (["--set", "nonsense=1"], "nonsense: unknown parameter"),
         (["--streams", "0"], "--streams: must be >= 1"),
+        (["--streams", "2", "--first-phase", "-1"], "--first-phase: must be >= 0"),
         (["--mode", "exact"], "invalid choice"),
     ],
 )
