@@ -17,14 +17,20 @@ rays in, rays active) steps and how many of each. A machine's `CostModel` gives,
   from its profile. With the filter engine's, the lanes' address prologue is sized by the
   first group, so steps smaller than N are only modelled;
 - **issue cycles** of a step ≈ f + g · ⌈n_in / N⌉ + h · ⌈n_active / N⌉ (the partition's and
-  the spill's issue depend on the mask's pattern, so this is a close model, not exact).
+  the spill's issue depend on the mask's pattern, so this is a close model, not exact);
+- **span** of a step ≈ F + g' · ⌈n_in / N⌉ + h' · ⌈n_active / N⌉ + D · [n_active > 0]: its
+  issue cycles plus the pipeline drain at every phase barrier (the phase's longest latency;
+  D is the drain of the phases that run on active rays only). Kernel control holds a step
+  for about its span plus its stalls: the drain of a `coupled` step is ~1,000 cycles
+  whatever its size, so the span, not the issue cycles, predicts where time goes.
 
 Auxiliary figures of one stream (`auxiliary`, all at the machine's SIMD width N):
 
 - ``work``: Σ (issue cycles + `overhead`) over every step (cycles);
 - ``issue``: Σ issue cycles over every step (cycles); ``steps``: the stream's steps;
 - ``useful.<stage>``: Σ useful lane-cycles over the stage's secondary-ray steps (exact);
-- ``offered.<stage>``: N × Σ (issue + `overhead`) over the stage's secondary-ray steps,
+- ``offered.<stage>``: N × Σ (issue cycles + `overhead`) over the stage's secondary-ray
+  steps, for shading N × Σ (span + `STEP_GAP`) (below),
   and ``steps.<stage>`` their number;
 - ``rays``, ``primary_rays``: the stream's traced and camera rays (exact).
 """
@@ -45,8 +51,19 @@ from workloads.recorder import KERNEL_NAMES
 
 STAGES: tuple[str, ...] = ("traversal", "intersection", "shading")
 FIRST_SECONDARY_GENERATION = 1
-#: Cycles per step beyond its issue cycles (phase drains, barriers, stream control).
+#: Cycles per step beyond its issue cycles in ``work`` (phase drains, barriers, stream
+#: control: a round figure; any value keeps the estimates consistent).
 STEP_OVERHEAD = 40
+#: Cycles per step beyond its span: the gap between kernel control finishing one step and
+#: starting the next (2 on a conf 32x32 stream at N = 12, fast mode).
+STEP_GAP = 2
+
+# Which predicts better was measured on 16 conf 32x32 streams at N = 12 (coefficient of
+# variation of simulated / auxiliary): steady cycles / work 1.2% with issue cycles + 40,
+# 1.8% with the span; shading's offered lane-cycles 6.5% with issue + 40, 4.4% with the
+# span (its `coupled` steps' ~1,000-cycle drains); traversal and intersection within 0.1%.
+# On a cornell 128x128 census the span did worse for intersection (error 1.0% against 0.2%
+# over 300 samples of 8 streams): so only shading's offered figure uses the span.
 
 
 @dataclass(frozen=True)
@@ -101,6 +118,7 @@ class CostModel:
     lanes: int
     useful: np.ndarray  # [kernel, (per step, per ray in, per active ray)] lane-cycles
     issue: np.ndarray  # [kernel, (per step, per group in, per active group)] cycles
+    span: np.ndarray  # [kernel, (per step, per group in, per active group, if any active)]
 
 
 def cost_model(arch: Any) -> CostModel:
@@ -113,51 +131,60 @@ def _cost_model(params: ComputeParams) -> CostModel:
     microcode = microcode_for(params)
     lanes = params.simd_width
 
-    def plan(kernel: str, n_in: int, n_active: int) -> tuple[int, int]:
+    def plan(kernel: str, n_in: int, n_active: int) -> tuple[int, int, int]:
         mask = (True,) * n_active + (False,) * (n_in - n_active)
         step = StepJob(0, kernel, 0, 1, tuple(range(n_in)), mask, 16)
-        useful = issue = 0
+        useful = issue = span = 0
         for phase in plan_request(kernel_request(step), microcode[kernel], params):
             for group in phase.groups:
                 issue += group.initiation_interval
                 if group.work == Cause.BUSY.value:
                     useful += group.elements * (group.initiation_interval - group.partition_slots)
-        return useful, issue
+            if phase.groups:
+                span += max(group.latency_cycles for group in phase.groups)
+        return useful, issue, issue + span
 
     useful = np.zeros((len(KERNEL_NAMES), 3))
     issue = np.zeros((len(KERNEL_NAMES), 3))
+    span = np.zeros((len(KERNEL_NAMES), 4))
     for k, kernel in enumerate(KERNEL_NAMES):
-        (w1, c1), (w2, c2), (w3, c3) = (
-            plan(kernel, lanes, 0), plan(kernel, 2 * lanes, 0), plan(kernel, lanes, lanes)
+        (w1, c1, s1), (w2, c2, s2), (w3, c3, s3), (_, _, s4) = (
+            plan(kernel, lanes, 0), plan(kernel, 2 * lanes, 0), plan(kernel, lanes, lanes),
+            plan(kernel, 2 * lanes, 2 * lanes),
         )  # fmt: skip
         per_ray = (w2 - w1) / lanes
         useful[k] = (w1 - per_ray * lanes, per_ray, (w3 - w1) / lanes)
         per_group = c2 - c1
         issue[k] = (c1 - per_group, per_group, c3 - c1)
-    return CostModel(lanes, useful, issue)
+        per_group, per_active = s2 - s1, (s4 - s3) - (s2 - s1)
+        span[k] = (s1 - per_group, per_group, per_active, s3 - s1 - per_active)
+    return CostModel(lanes, useful, issue, span)
 
 
-def step_costs(profile: StepProfile, model: CostModel) -> tuple[np.ndarray, np.ndarray]:
-    """(useful lane-cycles, issue cycles) of each profile row (one step of its kind)."""
+def step_costs(profile: StepProfile, model: CostModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(useful lane-cycles, issue cycles, span) of each profile row (one step of its kind)."""
     lanes = model.lanes
     k = profile.kernel
     n_in, n_active = profile.n_in, profile.n_active
-    u, c = model.useful, model.issue
+    groups, active_groups = -(-n_in // lanes), -(-n_active // lanes)
+    u, c, s = model.useful, model.issue, model.span
     useful = u[k, 0] + u[k, 1] * n_in + u[k, 2] * n_active
-    issue = c[k, 0] + c[k, 1] * (-(-n_in // lanes)) + c[k, 2] * (-(-n_active // lanes))
+    issue = c[k, 0] + c[k, 1] * groups + c[k, 2] * active_groups
+    span = s[k, 0] + s[k, 1] * groups + s[k, 2] * active_groups + s[k, 3] * (n_active > 0)
     empty = n_in == 0
-    return np.where(empty, 0.0, useful), np.where(empty, 0.0, issue)
+    return np.where(empty, 0.0, useful), np.where(empty, 0.0, issue), np.where(empty, 0.0, span)
 
 
 def auxiliary(
     profile: StepProfile, model: CostModel, overhead: int = STEP_OVERHEAD
 ) -> dict[str, float]:
     """The stream's auxiliary figures (module docstring)."""
-    useful, issue = step_costs(profile, model)
+    useful, issue, span = step_costs(profile, model)
     count = profile.count
-    held = issue + overhead
+    work = issue + overhead
+    held = span + STEP_GAP
     out = {
-        "work": float(count @ held),
+        "work": float(count @ work),
         "issue": float(count @ issue),
         "steps": float(count.sum()),
         "rays": float(profile.rays),
@@ -166,7 +193,8 @@ def auxiliary(
     for s, stage in enumerate(STAGES):
         chosen = profile.secondary & (profile.stage == s)
         out[f"useful.{stage}"] = float(count[chosen] @ useful[chosen])
-        out[f"offered.{stage}"] = float(model.lanes * (count[chosen] @ held[chosen]))
+        per_step = held if stage == "shading" else work
+        out[f"offered.{stage}"] = float(model.lanes * (count[chosen] @ per_step[chosen]))
         out[f"steps.{stage}"] = float(count[chosen].sum())
     return out
 

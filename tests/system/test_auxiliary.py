@@ -62,7 +62,7 @@ def test_useful_lane_cycles_are_exact_for_any_mask(preset: str, width: int, exac
             n_in = int(rng.integers(1, 5 * width))
             mask = tuple(bool(v) for v in rng.random(n_in) < rng.random())
             useful, issue = _planned(arch, kernel, mask)
-            model_useful, model_issue = step_costs(_one_row(k, n_in, sum(mask)), model)
+            model_useful, model_issue, _ = step_costs(_one_row(k, n_in, sum(mask)), model)
             if exact or n_in >= width:
                 assert model_useful[0] == useful, (kernel, n_in, sum(mask))
             else:
