@@ -133,7 +133,7 @@ def _arch(preset: str, overrides: tuple[str, ...]) -> ArchConfig:
 
 @dataclass(frozen=True)
 class _Source:
-    """Where a worker finds one stream: its population's frame and its unit id."""
+    """A population's frame, as a worker rebuilds it to trace its streams (cached)."""
 
     scene: str
     stream_size: tuple[int, int]

@@ -18,7 +18,7 @@ SIMD_WIDTHS: tuple[int, ...] = (4, 8, 12, 16, 24, 32)
 def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = {(s, n): point(s, n) for s in scenes for n in SIMD_WIDTHS}
-    estimates = runner.run(list(points.values()))
+    estimates = runner.run(list(points.values()), figures=("utilization.*", "cycles"))
     rows = []
     for (scene, n), p in points.items():
         est = estimates[p]

@@ -26,7 +26,7 @@ from experiments.runner import Runner
 
 
 def run(runner: Runner, out: Path) -> ExperimentResult:
-    grid = run_grid(runner)
+    grid = run_grid(runner, figures=("utilization.*",))  # the table reports utilisation
     paper = paper_lookup(paper_table("table4_utilization_secondary"), "scene", "simd", "stream")
     rows = []
     for (scene, n, stream), (p, est) in grid.items():
