@@ -534,6 +534,17 @@ def request_mask(request: KernelRequest) -> tuple[bool, ...]:
     return (True,) * active + (False,) * (n - active)
 
 
+def useful_lane_cycles(phases: Iterable[PhasePlan]) -> int:
+    """Lane-cycles of a plan's busy groups that do real work: Σ elements × (initiation
+    interval − partition slots) (the stall-adjusted utilisation's numerator)."""
+    return sum(
+        g.elements * (g.initiation_interval - g.partition_slots)
+        for phase in phases
+        for g in phase.groups
+        if g.work == Cause.BUSY.value
+    )
+
+
 def plan_request(
     request: KernelRequest, micro: KernelMicroCode, params: ComputeParams
 ) -> list[PhasePlan]:

@@ -43,14 +43,13 @@ from typing import Any
 
 import numpy as np
 
-from components.kernel_control import ComputeParams, plan_request
+from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
 from streamray_des.replay import StepJob, kernel_request, stream_ray_counts
 from streamray_des.system import compute_params, microcode_for
-from streamray_des.trace import Cause
 from workloads.recorder import KERNEL_NAMES
+from workloads.recorder import STAGE_NAMES as STAGES
+from workloads.workload_format import FIRST_SECONDARY_GENERATION
 
-STAGES: tuple[str, ...] = ("traversal", "intersection", "shading")
-FIRST_SECONDARY_GENERATION = 1
 #: Cycles per step beyond its issue cycles in ``work`` (phase drains, barriers, stream
 #: control: a round figure; any value keeps the estimates consistent).
 STEP_OVERHEAD = 40
@@ -134,15 +133,10 @@ def _cost_model(params: ComputeParams) -> CostModel:
     def plan(kernel: str, n_in: int, n_active: int) -> tuple[int, int, int]:
         mask = (True,) * n_active + (False,) * (n_in - n_active)
         step = StepJob(0, kernel, 0, 1, tuple(range(n_in)), mask, 16)
-        useful = issue = span = 0
-        for phase in plan_request(kernel_request(step), microcode[kernel], params):
-            for group in phase.groups:
-                issue += group.initiation_interval
-                if group.work == Cause.BUSY.value:
-                    useful += group.elements * (group.initiation_interval - group.partition_slots)
-            if phase.groups:
-                span += max(group.latency_cycles for group in phase.groups)
-        return useful, issue, issue + span
+        phases = plan_request(kernel_request(step), microcode[kernel], params)
+        issue = sum(g.initiation_interval for phase in phases for g in phase.groups)
+        drains = sum(max(g.latency_cycles for g in p.groups) for p in phases if p.groups)
+        return useful_lane_cycles(phases), issue, issue + drains
 
     useful = np.zeros((len(KERNEL_NAMES), 3))
     issue = np.zeros((len(KERNEL_NAMES), 3))

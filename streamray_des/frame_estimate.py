@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 
 from components.energy import energy_by_block, energy_inputs
-from components.kernel_control import plan_request
+from components.kernel_control import plan_request, useful_lane_cycles
 from streamray_des.errors import BadInputError
 from streamray_des.params import apply_overrides
 from streamray_des.replay import (
@@ -80,11 +80,12 @@ from streamray_des.replay import (
     recording_tracer,
     stream_job,
 )
+from streamray_des.results import COMPUTE_KINDS
 from streamray_des.system import MachineRun, compute_params, microcode_for, run_machine
 from streamray_des.trace import Cause
+from workloads.recorder import STAGE_NAMES as STAGES
+from workloads.workload_format import FIRST_SECONDARY_GENERATION
 
-STAGES: tuple[str, ...] = ("traversal", "intersection", "shading")
-FIRST_SECONDARY_GENERATION = 1
 #: Units simulated before the first look at the interval (and per later batch).
 DEFAULT_BATCH = 16
 
@@ -514,15 +515,11 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         if step.generation < FIRST_SECONDARY_GENERATION:
             continue
         held = (received - LINKS.kernel_to_control) - (sent + LINKS.control_to_kernel)
-        work = 0
-        for phase in plan_request(kernel_request(step), microcode[step.kernel], params):
-            for issue in phase.groups:
-                if issue.work == Cause.BUSY.value:
-                    work += issue.elements * (issue.initiation_interval - issue.partition_slots)
-        useful[STAGES[step.stage]] += work
+        phases = plan_request(kernel_request(step), microcode[step.kernel], params)
+        useful[STAGES[step.stage]] += useful_lane_cycles(phases)
         offered[STAGES[step.stage]] += params.simd_width * held
-    kinds = ("add_sub", "mul", "reciprocal", "sqrt", "bitmask", "compare")
-    ops = {k: _counter(run, f".ops_{k}") for k in (*kinds, "load", "store", "scatter_gather")}
+    kinds = (*COMPUTE_KINDS, "load", "store", "scatter_gather")
+    ops = {k: _counter(run, f".ops_{k}") for k in kinds}
     ops["partition"] = _counter(run, ".ops_partition")
     hits = _counter(run, "ray_buffer.hits")
     misses = _counter(run, "ray_buffer.misses")
@@ -958,12 +955,12 @@ class FrameEstimate:
         """`streamray simulate --json` keys (DESIGN.md) plus ``ci95`` and ``sampling``."""
         total_ops = sum(
             self.op_counts.get(k, 0.0)
-            for k in ("load", "store", "scatter_gather", "partition", *_COMPUTE)
+            for k in ("load", "store", "scatter_gather", "partition", *COMPUTE_KINDS)
         )
         mix = {
             "load": self.op_counts.get("load", 0.0),
             "store": self.op_counts.get("store", 0.0),
-            "compute": sum(self.op_counts.get(k, 0.0) for k in _COMPUTE),
+            "compute": sum(self.op_counts.get(k, 0.0) for k in COMPUTE_KINDS),
             "scatter_gather": self.op_counts.get("scatter_gather", 0.0),
             "partition": self.op_counts.get("partition", 0.0),
         }
@@ -1003,9 +1000,6 @@ class FrameEstimate:
                 "history": [[n, w if math.isfinite(w) else None] for n, w in self.history],
             },
         }
-
-
-_COMPUTE = ("add_sub", "mul", "reciprocal", "sqrt", "bitmask", "compare")
 
 
 @dataclass(frozen=True)

@@ -43,18 +43,18 @@ from typing import Any
 import pandas as pd
 
 from components.energy import energy_by_block, energy_inputs
-from components.kernel_control import plan_request
+from components.kernel_control import plan_request, useful_lane_cycles
 from streamray_des.errors import BadInputError
 from streamray_des.replay import LINKS, StreamJob, WorkloadSource, kernel_request, stream_job
 from streamray_des.system import MachineRun, compute_params, microcode_for, run_machine
 from streamray_des.trace import Cause
+from workloads.recorder import STAGE_NAMES as STAGES
 from workloads.utilization import LaneTally
+from workloads.workload_format import FIRST_SECONDARY_GENERATION
 
-STAGES: tuple[str, ...] = ("traversal", "intersection", "shading")
 STALL_CAUSES: tuple[str, ...] = tuple(c.value for c in Cause if c is not Cause.BUSY)
 COMPUTE_KINDS: tuple[str, ...] = ("add_sub", "mul", "reciprocal", "sqrt", "bitmask", "compare")
 OP_MIX_KINDS: tuple[str, ...] = ("load", "store", "compute", "scatter_gather", "partition")
-FIRST_SECONDARY_GENERATION = 1
 
 
 @dataclass
@@ -144,14 +144,9 @@ def stage_lane_cycles(run: MachineRun) -> pd.DataFrame:
     for core in run.cores:
         for step, sent, received in core.log.steps:
             held = (received - LINKS.kernel_to_control) - (sent + LINKS.control_to_kernel)
-            useful = groups = 0
-            for phase in plan_request(kernel_request(step), microcode[step.kernel], params):
-                for issue in phase.groups:
-                    groups += 1
-                    if issue.work == Cause.BUSY.value:
-                        useful += issue.elements * (
-                            issue.initiation_interval - issue.partition_slots
-                        )
+            phases = plan_request(kernel_request(step), microcode[step.kernel], params)
+            groups = sum(len(phase.groups) for phase in phases)
+            useful = useful_lane_cycles(phases)
             classes = ["all"]
             if step.generation >= FIRST_SECONDARY_GENERATION:
                 classes.append("secondary")
