@@ -225,8 +225,30 @@ def two_phase_total(
     The residuals y − B·x give the second phase's variance term (scaled by
     (n − 1)/(n − p) for the p fitted coefficients). Without a usable auxiliary (x = 0)
     B = 0: the direct stratified estimate."""
+    fitted = _regress(values, aux, first_aux, sizes)
+    variance, df = _linearised_variance([(1.0, (values, aux, first_aux), fitted)], sizes, fpc)
+    return fitted.total, variance, df, fitted.fit
+
+
+@dataclass(frozen=True)
+class _Regression:
+    """One total's fit (`two_phase_total`): Ŷ, B, and the g-weight X̂₁/X̂₂ of the size figure
+    (1 without a fit)."""
+
+    total: float
+    fit: np.ndarray
+    g: float
+
+
+def _regress(
+    values: Sequence[Sequence[float]],
+    aux: Sequence[Sequence[Any]],
+    first_aux: Sequence[Sequence[Any]],
+    sizes: Sequence[int],
+) -> _Regression:
+    """The point estimate and fit of `two_phase_total` (no variance)."""
     if any(not sample and size for sample, size in zip(values, sizes, strict=True)):
-        return math.nan, math.nan, math.nan, np.zeros(0)
+        return _Regression(math.nan, np.zeros(0), 1.0)
     x2 = [_matrix(x) for x in aux]
     x1 = [_matrix(x) for x in first_aux]
     width = next((m.shape[1] for m in x2 + x1 if m.size), 1)
@@ -240,10 +262,10 @@ def two_phase_total(
         normal += (x * weight[:, None]).T @ x
         right += (x * weight[:, None]).T @ np.asarray(y, np.float64)
     fit = np.linalg.lstsq(normal, right, rcond=None)[0] if normal.any() else np.zeros(width)
-    gap = _expanded_rows(x1, sizes, width) - _expanded_rows(x2, sizes, width)
-    total = _expanded(values, sizes) + float(fit @ gap)
-    variance, df = _linearised_variance([(1.0, (values, aux, first_aux), fit)], sizes, fpc)
-    return total, variance, df, fit
+    first_total, second_total = _expanded_rows(x1, sizes, width), _expanded_rows(x2, sizes, width)
+    total = _expanded(values, sizes) + float(fit @ (first_total - second_total))
+    g = first_total[0] / second_total[0] if fit.any() and second_total[0] > 0 else 1.0
+    return _Regression(total, fit, float(g))
 
 
 def _matrix(rows: Sequence[Any]) -> np.ndarray:
@@ -274,13 +296,14 @@ def two_phase_ratio(
     """95% interval of Y_top / Y_bottom, each total a `two_phase_total` given as (values,
     aux, first_aux). Linearised: z = y_top − θ·y_bottom and
     d = (y_top − B_top·x_top) − θ·(y_bottom − B_bottom·x_bottom), over Ŷ_bottom²."""
-    top, _, _, fit_top = two_phase_total(*numerator, sizes, fpc)
-    bottom, _, _, fit_bottom = two_phase_total(*denominator, sizes, fpc)
-    if not bottom or math.isnan(bottom):
-        return Interval(1.0, 1.0, 1.0) if bottom == 0 else Interval(math.nan, math.nan, math.nan)
-    theta = top / bottom
-    terms = [(1.0, numerator, fit_top), (-theta, denominator, fit_bottom)]
-    return _linearised_interval(theta, terms, sizes, fpc, bottom)
+    top, bottom = _regress(*numerator, sizes), _regress(*denominator, sizes)
+    if not bottom.total or math.isnan(bottom.total):
+        if bottom.total == 0:
+            return Interval(1.0, 1.0, 1.0)
+        return Interval(math.nan, math.nan, math.nan)
+    theta = top.total / bottom.total
+    terms = [(1.0, numerator, top), (-theta, denominator, bottom)]
+    return _linearised_interval(theta, terms, sizes, fpc, bottom.total)
 
 
 def two_phase_sum(
@@ -288,23 +311,20 @@ def two_phase_sum(
 ) -> Interval:
     """95% interval of Σ_j c_j Y_j, each total a `two_phase_total` given as (c_j, (values,
     aux, first_aux)): each part carried out by its own auxiliary figures."""
-    terms, value = [], 0.0
-    for coefficient, columns in parts:
-        total, _, _, fit = two_phase_total(*columns, sizes, fpc)
-        value += coefficient * total
-        terms.append((coefficient, columns, fit))
+    terms = [(c, columns, _regress(*columns, sizes)) for c, columns in parts]
+    value = sum(c * fitted.total for c, _, fitted in terms)
     return _linearised_interval(value, terms, sizes, fpc, 1.0)
 
 
 def _linearised_interval(
     value: float,
-    terms: Sequence[tuple[float, Columns, np.ndarray]],
+    terms: Sequence[tuple[float, Columns, _Regression]],
     sizes: Sequence[int],
     fpc: bool,
     divisor: float,
 ) -> Interval:
     """The interval of an estimate whose error is Σ_j c_j (Ŷ_j − Y_j) / divisor, for terms
-    (c_j, columns_j, B_j): z = Σ c_j y_j and d = Σ c_j (y_j − B_j·x_j) per unit."""
+    (c_j, columns_j, fit_j): z = Σ c_j y_j and d = Σ c_j (y_j − B_j·x_j) per unit."""
     if math.isnan(value):
         return Interval(value, math.nan, math.nan)
     variance, df = _linearised_variance(terms, sizes, fpc)
@@ -315,32 +335,29 @@ def _linearised_interval(
 
 
 def _linearised_variance(
-    terms: Sequence[tuple[float, Columns, np.ndarray]], sizes: Sequence[int], fpc: bool
+    terms: Sequence[tuple[float, Columns, _Regression]], sizes: Sequence[int], fpc: bool
 ) -> tuple[float, float]:
-    """(V, df) of Σ_j c_j Ŷ_j for terms (c_j, columns_j, B_j): z = Σ c_j y_j and
+    """(V, df) of Σ_j c_j Ŷ_j for terms (c_j, columns_j, fit_j): z = Σ c_j y_j and
     d = Σ c_j g_j (y_j − B_j·x_j) per unit, where g_j = X̂₁/X̂₂ of the term's size figure
     (the g-weight: the sample's residuals at the first phase's size). s²(d) is scaled by
     (n − 1)/(n − p + terms − 1) for the p coefficients fitted (1 for one each)."""
-    weights = []
-    for _, (_, aux, first_aux), fit in terms:
-        second = _expanded_rows([_matrix(x) for x in aux], sizes, len(fit) or 1)[0]
-        first_size = _expanded_rows([_matrix(x) for x in first_aux], sizes, len(fit) or 1)[0]
-        weights.append(first_size / second if fit.any() and second > 0 else 1.0)
     spread: list[list[float]] = []
     residuals: list[list[float]] = []
     for h in range(len(sizes)):
         z = d = np.zeros(len(terms[0][1][0][h]))
-        for (coefficient, (values, aux, _), fit), g in zip(terms, weights, strict=True):
+        for coefficient, (values, aux, _), fitted in terms:
             y = np.asarray(values[h], np.float64)
             z = z + coefficient * y
             if len(y):
-                d = d + coefficient * g * (y - _matrix(aux[h]) @ fit)
+                d = d + coefficient * fitted.g * (y - _matrix(aux[h]) @ fitted.fit)
         spread.append(z.tolist())
         residuals.append(d.tolist())
     first = [len(x) for x in terms[0][1][2]]
-    fitted = sum(int(np.count_nonzero(fit)) for _, _, fit in terms)
+    coefficients = sum(int(np.count_nonzero(t.fit)) for _, _, t in terms)
     count = sum(len(z) for z in spread)
-    scale = (count - 1) / (count - fitted + len(terms) - 1) if count > fitted >= 1 else 1.0
+    scale = (
+        (count - 1) / (count - coefficients + len(terms) - 1) if count > coefficients >= 1 else 1.0
+    )
     return two_phase_variance(spread, residuals, first, sizes, fpc, scale)
 
 
@@ -1064,7 +1081,7 @@ def estimate(
         return interval(value, variance, df)
 
     def tot(get: Callable[[StreamMeasure], float], figure: str = "") -> float:
-        return total(get, figure).value
+        return _regress(*columns(get, figure), sizes).total
 
     fill = float(np.mean([m.fill_cycles for m in flat]))
     fill_energy = float(np.mean([m.fill_energy_pj for m in flat]))
