@@ -160,11 +160,14 @@ class _Population:
     (simulated) streams."""
 
     source: _Source
-    population: FramePopulation
     first: StratifiedSampler  # the first phase: strata of the frame, drawn units
-    profiles: dict[int, StepProfile] = field(default_factory=dict)  # first-phase unit -> profile
-    second: StratifiedSampler | None = None  # the second phase: strata of first-phase units
+    profiles: dict[int, StepProfile]  # first-phase unit -> profile
+    second: StratifiedSampler  # the second phase: strata of first-phase units
     drawn: list[tuple[int, int]] = field(default_factory=list)  # (stratum, unit) simulated
+
+    @property
+    def population(self) -> FramePopulation:
+        return self.source.population()
 
 
 def _profile_task(task: tuple[_Source, list[int]]) -> list[StepProfile]:
@@ -209,33 +212,28 @@ class Runner:
             population = source.population()
             strata = max(1, min(population.tiles, s.strata, s.streams // 2))
             first = StratifiedSampler.for_frame(population.tiles, population.spp, strata, s.seed)
-            pop = _Population(source, population, first)
-            self._trace_first_phase(pop)
+            draws = first.draw(max(s.first_phase, s.streams))
+            self._say(f"tracing {len(draws)} streams of {population.scene} (first phase)")
+            profiles = self._trace(source, [unit for _, unit in draws])
+            pop = _Population(source, first, profiles, second_phase(draws, len(first.strata)))
             self._populations[key] = pop
             self._draw(pop, s.streams)
         return self._populations[key]
 
-    def _trace_first_phase(self, pop: _Population) -> None:
-        """Draw and trace the first phase; its strata, in draw order, are the second's."""
-        s = self.settings
-        draws = pop.first.draw(max(s.first_phase, s.streams))
-        units = [unit for _, unit in draws]
+    def _trace(self, source: _Source, units: list[int]) -> dict[int, StepProfile]:
+        """The step profiles of `units` of `source`, traced on the workers."""
         chunks = [units[i : i + 64] for i in range(0, len(units), 64)]
-        tasks = [(pop.source, chunk) for chunk in chunks]
-        self._say(f"tracing {len(units)} streams of {pop.population.scene} (first phase)")
-        for profiles in self._map(_profile_task, tasks, "streams traced", len(units), 64):
-            pop.profiles.update((p.stream_id, p) for p in profiles)
-        pop.second = second_phase(draws, len(pop.first.strata))
+        tasks = [(source, chunk) for chunk in chunks]
+        profiles = self._map(_profile_task, tasks, "streams traced", len(units), len)
+        return {p.stream_id: p for chunk in profiles for p in chunk}
 
     def _draw(self, pop: _Population, count: int) -> None:
-        assert pop.second is not None
         pop.drawn += pop.second.draw(count)
 
     def first_phase(self, point: Point) -> FirstPhase:
         """The point's auxiliary figures of every first-phase stream, per stratum."""
         if point not in self._first_phases:
             pop = self._population(point)
-            assert pop.second is not None
             figures = first_phase_figures(pop.second, pop.profiles.__getitem__, point.arch())
             self._first_phases[point] = figures
         return self._first_phases[point]
@@ -252,13 +250,14 @@ class Runner:
             ((self._population(point).source, unit, windows), point.preset, point.overrides)
             for point, unit in todo
         ]
-        results = self._map(_measure_task, payload, "streams measured", len(todo), 1)
+        results = self._map(_measure_task, payload, "streams measured", len(todo))
         for task, measure in zip(todo, results, strict=True):
             self._measures[task] = measure
 
     def _map(self, task: Callable[[Any], Any], payload: list[Any], what: str, total: int,
-             per_item: int) -> list[Any]:  # fmt: skip
-        """`task` over `payload` on the workers, with a progress bar of `total` `what`."""
+             streams: Callable[[Any], int] = lambda _: 1) -> list[Any]:  # fmt: skip
+        """`task` over `payload` on the workers, with a progress bar of `total` `what`
+        (`streams(result)` of them done per result)."""
         from tqdm import tqdm
 
         bar = tqdm(
@@ -272,7 +271,7 @@ class Runner:
         out = []
         for result in results:
             out.append(result)
-            bar.update(per_item if per_item > 1 else 1)
+            bar.update(streams(result))
         bar.close()
         return out
 
