@@ -65,12 +65,18 @@ class Settings:
     width: int = 1024  # pixels
     height: int = 1024  # pixels
     spp: int = 64  # samples per pixel
+    # 2,048 traced streams put the first phase's share of a ±3% interval near ±1.5% at the
+    # ±30% stream-to-stream spread of 32x32 streams, for about a minute of tracing.
     first_phase: int = 2048  # streams traced per population for the auxiliary figures
+    # Two strata: with two simulated streams per stratum (8 in 4), Satterthwaite's degrees
+    # of freedom fell to about 1.5 and Student's t to about 6.
     strata: int = 2  # contiguous tile groups (both phases)
     streams: int = 8  # streams simulated per population before the first look
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
     batch: int = 8  # streams added per population while too wide
     max_streams: int = 24  # simulated per population
+    # Whole streams: windows cost 1/3.5 as much, but their sampling noise on secondary-ray
+    # figures (23–35% per conf stream) would swamp the auxiliary figures' gain.
     windows: WindowPlan | None = None  # None: simulate whole streams
     seed: int = 0
     workers: int = 2  # measuring processes (1: in this process)
