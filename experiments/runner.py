@@ -14,9 +14,12 @@ Tracing and measuring run on `Settings.workers` processes (each traces what it m
 measurement is kept per (point, stream), so a later experiment asking for a point again
 costs nothing.
 
-With `Settings.target_ci`, a population whose points' headline figures are wider than the
-target simulates another batch of its first-phase streams (for all its points), up to
-`Settings.max_streams`.
+Each point simulates a prefix of its population's draw order (the first `Settings.streams`
+to begin with: a stratified subsample of the first phase, as any prefix is). With
+`Settings.target_ci`, a point whose chosen headline figures are wider than the target
+simulates the next batch of that order, up to `Settings.max_streams`; the population's other
+points keep theirs. A ratio between two points takes both to the same prefix (the larger of
+the two) and grows them together, so it stays paired.
 """
 
 from __future__ import annotations
@@ -202,6 +205,7 @@ class Runner:
         self._populations: dict[tuple[str, str], _Population] = {}
         self._measures: dict[tuple[Point, int], StreamMeasure] = {}
         self._first_phases: dict[Point, FirstPhase] = {}
+        self._counts: dict[Point, int] = {}  # streams of its population's draw order simulated
         self._pool: ProcessPoolExecutor | None = None
 
     # ------------------------------------------------------------------ populations
@@ -235,6 +239,20 @@ class Runner:
 
     def _draw(self, pop: _Population, count: int) -> None:
         pop.drawn += pop.second.draw(count)
+
+    def _units(self, point: Point) -> list[tuple[int, int]]:
+        """The (stratum, unit) draws `point` simulates: a prefix of its population's."""
+        pop = self._population(point)
+        count = self._counts.setdefault(point, min(self.settings.streams, len(pop.drawn)))
+        if count > len(pop.drawn):
+            self._draw(pop, count - len(pop.drawn))
+        return pop.drawn[:count]
+
+    def _room(self, point: Point) -> int:
+        """How many more streams `point` may simulate (`Settings.max_streams`, and the first
+        phase's size)."""
+        pop = self._population(point)
+        return min(self.settings.max_streams, pop.first.sampled) - len(self._units(point))
 
     def first_phase(self, point: Point) -> FirstPhase:
         """The point's auxiliary figures of every first-phase stream, per stratum."""
@@ -295,7 +313,7 @@ class Runner:
     def _estimate(self, point: Point) -> FrameEstimate:
         pop = self._population(point)
         measures: list[list[StreamMeasure]] = [[] for _ in pop.first.strata]
-        for h, unit in pop.drawn:
+        for h, unit in self._units(point):
             measures[h].append(self._measures[(point, unit)])
         return estimate(
             measures,
@@ -311,29 +329,28 @@ class Runner:
     def run(
         self, points: Sequence[Point], figures: Sequence[str] | None = None
     ) -> dict[Point, FrameEstimate]:
-        """Estimates at every point (all points of a population share its streams). With a
-        target, a population grows until the `figures` (keys of `FrameEstimate.headline`,
-        a trailing ``*`` matching any; None: all) of each of its points are narrow enough."""
+        """Estimates at every point (the points of a population simulate prefixes of one draw
+        order). With a target, each point grows until its `figures` (keys of
+        `FrameEstimate.headline`, a trailing ``*`` matching any; None: all) are narrow
+        enough."""
         while True:
-            tasks = [(p, unit) for p in points for _, unit in self._population(p).drawn]
+            tasks = [(p, unit) for p in points for _, unit in self._units(p)]
             self._measure(tasks)
             estimates = {p: self._estimate(p) for p in points}
             target = self.settings.target_ci
-            wide = {self._key(p) for p, e in estimates.items() if _too_wide(e, figures, target)}
+            wide = [p for p, e in estimates.items() if _too_wide(e, figures, target)]
             if not self._grow(wide):
                 return estimates
 
-    def _grow(self, keys: Iterable[tuple[str, str]]) -> bool:
-        """Simulate another batch of the populations `keys` (False: none had room)."""
-        s = self.settings
-        if s.target_ci is None:
+    def _grow(self, points: Iterable[Point]) -> bool:
+        """Let `points` simulate another batch of their draw order (False: none had room)."""
+        if self.settings.target_ci is None:
             return False
         grew = False
-        for key in keys:
-            pop = self._populations[key]
-            room = min(s.max_streams, pop.first.sampled) - len(pop.drawn)
+        for p in dict.fromkeys(points):
+            room = self._room(p)
             if room > 0:
-                self._draw(pop, min(s.batch, room))
+                self._counts[p] += min(self.settings.batch, room)
                 grew = True
         return grew
 
@@ -354,12 +371,14 @@ class Runner:
         if self._key(top) != self._key(bottom):
             raise ValueError(f"{top} and {bottom} do not share a population")
         while True:
+            shared = max(len(self._units(top)), len(self._units(bottom)))
+            self._counts[top] = self._counts[bottom] = shared
             estimates = self.run([top, bottom], figures=())
             result = paired_ratio(estimates[top], estimates[bottom], get)
             target = self.settings.target_ci
             if target is None or result.relative_halfwidth <= target:
                 return result
-            if not self._grow([self._key(top)]):
+            if not self._grow([top, bottom]):
                 return result
 
     def _say(self, text: str) -> None:

@@ -109,6 +109,21 @@ def test_target_ci_draws_more_streams_until_narrow_enough() -> None:
     assert estimate.streams_simulated == 6  # never narrow enough: stops at max_streams
 
 
+def test_each_point_grows_alone_and_a_ratio_pairs_its_points() -> None:
+    settings = replace(TINY, width=64, height=64, target_ci=1e-9, batch=2, max_streams=6)
+    runner = Runner(settings, progress=False)
+    wide, narrow = point("cornell", 8, "32x32"), point("cornell", 16, "32x32")
+    assert runner.run([wide])[wide].streams_simulated == 6
+    assert runner.run([narrow], figures=())[narrow].streams_simulated == settings.streams
+    ratio = runner.ratio(wide, narrow, runner_module.steady_cycles)
+    both = runner.run([wide, narrow], figures=())
+    assert both[narrow].streams_simulated == both[wide].streams_simulated == 6
+    assert [[m.stream_id for m in g] for g in both[narrow].measures] == [
+        [m.stream_id for m in g] for g in both[wide].measures
+    ]
+    assert ratio.low < ratio.value < ratio.high
+
+
 def test_parse_tables() -> None:
     assert parse_tables(None) == list(EXPERIMENTS)
     assert parse_tables("buffer,1") == ["1", "buffer"]  # report order
