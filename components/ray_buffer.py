@@ -41,6 +41,7 @@ import simpy
 from simpy.events import Event
 
 from components.dram import DramRequest, DramResponse
+from components.dram_engine import NEVER
 from streamray_des.block import Block, Simulation
 from streamray_des.link import InPort, Message, OutPort, message
 from streamray_des.model_errors import ModelError
@@ -334,6 +335,18 @@ class FastEngine:
             by_logic[logic.fast_rank] = [(key, item)]
         else:
             entries.append((key, item))
+
+    def next_pending(self) -> int:
+        """The earliest cycle with a batch still to run (`NEVER` if none), the current
+        cycle included. Only the current cycle's entry can be empty (its batches ran), so the
+        answer is among the heap's first three."""
+        cycles, pending = self._cycles, self._pending
+        earliest = NEVER
+        for index in range(min(3, len(cycles))):
+            cycle = cycles[index]
+            if cycle < earliest and pending[cycle]:
+                earliest = cycle
+        return earliest
 
     def run(self, max_cycles: int = 10**9) -> int:
         """Process every batch in cycle order; returns the last cycle handled."""

@@ -512,15 +512,26 @@ class FastDram:
         self.engine.admit(self._backlog)
 
     def _plan(self, now: int) -> None:
-        wake = self.engine.next_activity()
-        if wake >= NEVER:
-            return
-        at = self.clocks.core_cycle_after(wake)
-        if at <= now:
-            at = now + 1
-        if at < self._drive_at:
+        """Drive the engine at its next activity: at once while no other batch is pending
+        before it (nothing can reach the DRAM in between: the drive's event would be the
+        next to run), else by a ``drive`` event."""
+        while True:
+            wake = self.engine.next_activity()
+            if wake >= NEVER:
+                return
+            at = self.clocks.core_cycle_after(wake)
+            if at <= now:
+                at = now + 1
+            if at >= self._drive_at:
+                return
+            if at < self.fast_engine.next_pending():
+                now = self.now = at
+                self._drive_at = NEVER  # as if a drive at `at` had run (a later one is stale)
+                self._catch_up(at)
+                continue
             self._drive_at = at
             self.fast_engine.push(at, self, ("drive",), (0, at))
+            return
 
     def _burst_done(self, pending: list[Any], done_dram: int) -> None:
         pending[4] = max(pending[4], done_dram)
