@@ -21,6 +21,15 @@ whose order at a port may differ, are where the fast path's cycles can differ fr
 (the AFU sends its `BankRequest` at the cycle the AGU has it ready): the DRAM's timing
 is the DRAM block's.
 
+Under ``simple`` a read whose bank is not its lane's own is copied through the lane's bank,
+which also serves its own direct reads, so booking a chain at once would take the lane's
+bank before reads that are ready earlier. A step's gathers are therefore booked access by
+access in (cycle, element) order (`price_gathers_in_order`, the ray buffer's batch order),
+and every bank booking of the run (results, fills, misses too) goes on a calendar
+(`fit_bank`: the first free cycles at or after ready, so a gap left by a booking made for a
+later cycle can still be used; in ready order it is busy-until). Lane-sent addresses with
+bank copies (``simple`` with ``filter_engine``) stay on the message path.
+
 Counts (AFU, ray buffer, interconnect energy activities) are those the message path would
 have counted for the same elements; `COUNT_NAMES` gives each block's names.
 """
@@ -132,6 +141,38 @@ def reserve_bank(
     counts[R_BANK_ACCESSES] += 1
     counts[R_CONFLICT] += start - ready
     return end, start - ready
+
+
+#: Cycles per bank kept in the ring of `fit_bank` (a booking this far ahead overflows).
+BANK_RING_SLOTS = 1 << 13
+
+
+@njit(cache=True)
+def fit_bank(
+    ring: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
+) -> tuple[int, int]:
+    """`reserve_bank` on a calendar: the first `occupancy` free cycles of the bank at or
+    after `ready` (a gap left by a booking made earlier for a later cycle can be used).
+    ``ring[buffer, bank, c % W]`` holds ``c + 1`` when cycle ``c`` is booked. Booked in
+    ready order, it gives `reserve_bank`'s cycles. Returns (end cycle, waited cycles)."""
+    mask = ring.shape[2] - 1
+    start = ready
+    k = 0
+    while k < occupancy:
+        cycle = start + k
+        held = ring[buffer, bank, cycle & mask]
+        if held == cycle + 1:
+            start = cycle + 1
+            k = 0
+            continue
+        if held > cycle + 1:
+            counts[OVERFLOW] += 1
+        k += 1
+    for cycle in range(start, start + occupancy):
+        ring[buffer, bank, cycle & mask] = cycle + 1
+    counts[R_BANK_ACCESSES] += 1
+    counts[R_CONFLICT] += start - ready
+    return start + occupancy, start - ready
 
 
 @njit(cache=True)
@@ -252,6 +293,125 @@ def price_gathers(
 
 
 @njit(cache=True)
+def _heap_push(heap: Any, size: int, key: int) -> int:
+    """Push `key` on the binary min-heap ``heap[:size]``; returns the new size."""
+    at = size
+    heap[at] = key
+    while at:
+        parent = (at - 1) >> 1
+        if heap[parent] <= key:
+            break
+        heap[at] = heap[parent]
+        at = parent
+    heap[at] = key
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(heap: Any, size: int) -> int:
+    """Remove the least key of ``heap[:size]`` (returned; the heap holds size - 1 after)."""
+    least = heap[0]
+    size -= 1
+    last = heap[size]
+    at = 0
+    while True:
+        child = 2 * at + 1
+        if child >= size:
+            break
+        if child + 1 < size and heap[child + 1] < heap[child]:
+            child += 1
+        if heap[child] >= last:
+            break
+        heap[at] = heap[child]
+        at = child
+    if size:
+        heap[at] = last
+    return least
+
+
+#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (element << 2) | stage.
+CYCLE_SHIFT = 24
+
+
+@njit(cache=True)
+def price_gathers_in_order(
+    agu_free: Any,
+    ring: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    routes: Any,
+    lengths: Any,
+    slots: Any,
+    now: int,
+    buffer: int,
+    occupancy: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    delay: int,
+    agu_cycles: int,
+    records: Any,
+    miss_ready: Any,
+    heap: Any,
+    waits: Any,
+) -> int:
+    """`price_gathers` under ``simple``: a read whose bank is not its lane's own is read,
+    written into the lane's bank and read there, and the lane's bank serves its own direct
+    reads too. Each access is booked when it is ready, in (cycle, element) order (the ray
+    buffer's batch order), so the port order is the message path's for the step's gathers.
+    Stages: 0 first read, 1 copy in, 2 copy out, 3 the route to the lane (at the cycle the
+    data reaches the interconnect). Banks are booked on `fit_bank`'s calendar `ring` (what
+    the step's accesses cannot order among the results, fills and misses booked at other
+    moments, a gap can still take). `heap` and `waits` hold an entry per element."""
+    for g in range((slots.shape[0] + lanes - 1) // lanes):
+        records[g, 0] = 0
+        records[g, 1] = -1
+        records[g, 2] = 0
+        records[g, 3] = 0
+    missing = 0
+    size = 0
+    for i in range(slots.shape[0]):
+        slot = slots[i]
+        ready = reserve_agu(agu_free, (slot % banks) % lanes, now, agu_cycles)
+        counts[A_COMPUTED] += 1
+        counts[A_BANK_REQUESTS] += 1
+        if slot >= resident:
+            miss_ready[i] = ready
+            missing += 1
+            continue
+        miss_ready[i] = -1
+        counts[R_HITS] += 1
+        waits[i] = 0
+        size = _heap_push(heap, size, ((ready + 1) << CYCLE_SHIFT) | (i << 2))
+    while size:
+        key = _heap_pop(heap, size)
+        size -= 1
+        cycle, i, stage = key >> CYCLE_SHIFT, (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
+        lane = i % lanes
+        bank = slots[i] % banks
+        copied = bank % lanes != lane
+        if stage == 3:
+            arrival, mux_wait = book_route(
+                booked, counts, routes, lengths, lane if copied else bank, lane, cycle, delay
+            )
+            counts[I_OPERANDS] += 1
+            lane_operands[lane] += 1
+            _note(records[i // lanes], arrival + 1, lane, _cause(waits[i], mux_wait))
+            continue
+        end, wait = fit_bank(ring, counts, buffer, bank if stage == 0 else lane, cycle, occupancy)
+        waits[i] += wait
+        if stage == 0 and copied:
+            counts[R_COPIES] += 1
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (i << 2) | 1)
+        elif stage == 1:
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (i << 2) | 2)
+        else:
+            size = _heap_push(heap, size, ((end + 1) << CYCLE_SHIFT) | (i << 2) | 3)
+    return missing
+
+
+@njit(cache=True)
 def price_addresses(
     agu_free: Any,
     bank_free: Any,
@@ -367,12 +527,14 @@ def write_results(
     agu_cycles: int,
     computed: bool,
     misses: Any,
+    ring: Any,
 ) -> tuple[int, int]:
     """The AFU takes the pending results that reached it by `until`, in (arrival, sending)
     order (its arbitration order): the AGU (the lane's own under ``simple``, else the bank's
     home), then the write into `buffer` (through the lane's own bank under ``simple`` when the
     slot's bank is another's). Capacity misses go to `misses` as rows [AGU ready, slot, lane,
-    step, group]. Returns (rows still pending, misses)."""
+    step, group]; under ``simple`` the banks are booked on `fit_bank`'s calendar `ring`.
+    Returns (rows still pending, misses)."""
     chosen = np.flatnonzero(pending[:count, 0] <= until)
     taken = chosen.shape[0]
     missed = 0
@@ -396,11 +558,14 @@ def write_results(
             continue
         counts[R_HITS] += 1
         at = ready + 1
-        if simple and bank % lanes != lane:  # into the lane's bank, out, then to its own
-            at, _w = reserve_bank(bank_free, counts, buffer, lane, at, occupancy)
-            at, _w = reserve_bank(bank_free, counts, buffer, lane, at, occupancy)
-            counts[R_COPIES] += 1
-        reserve_bank(bank_free, counts, buffer, bank, at, occupancy)
+        if simple:  # on the calendar; through the lane's bank when the slot's is another's
+            if bank % lanes != lane:  # into the lane's bank, out, then to its own
+                at, _w = fit_bank(ring, counts, buffer, lane, at, occupancy)
+                at, _w = fit_bank(ring, counts, buffer, lane, at, occupancy)
+                counts[R_COPIES] += 1
+            fit_bank(ring, counts, buffer, bank, at, occupancy)
+        else:
+            reserve_bank(bank_free, counts, buffer, bank, at, occupancy)
     if taken:  # compact, keeping the sending order
         kept = 0
         for row in range(count):
@@ -449,11 +614,15 @@ class ArrayAguSchedule:
 class ArrayBankSchedule:
     """`BankSchedule` on a numpy array (shared with the numba pricing)."""
 
-    __slots__ = ("_occupancy", "_resident", "config", "free_at")
+    __slots__ = ("_occupancy", "_resident", "calendar", "config", "counts", "free_at", "ring")
 
-    def __init__(self, config: Any) -> None:
+    def __init__(self, config: Any, calendar: bool = False) -> None:
         self.config = config
         self.free_at = np.zeros((2, config.banks), dtype=np.int64)
+        #: `fit_bank`'s calendar, which every booking then uses (``simple``); else busy-until
+        self.ring = np.zeros((2, config.banks, BANK_RING_SLOTS if calendar else 0), np.int64)
+        self.calendar = calendar
+        self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)  # `fit_bank`'s (only OVERFLOW read)
         self._occupancy: dict[int, int] = {}
         self._resident = config.resident_slots
 
@@ -466,8 +635,12 @@ class ArrayBankSchedule:
 
     def reserve(self, buffer: int, bank: int, ready: int, data_bytes: int) -> tuple[int, int]:
         """Book bank `bank` of `buffer` for an access ready at `ready`: (start, end) cycles."""
+        occupancy = self.occupancy(data_bytes)
+        if self.calendar:
+            end, wait = fit_bank(self.ring, self.counts, buffer, bank, ready, occupancy)
+            return ready + wait, end
         start = max(ready, int(self.free_at[buffer, bank]))
-        end = start + self.occupancy(data_bytes)
+        end = start + occupancy
         self.free_at[buffer, bank] = end
         return start, end
 
@@ -592,7 +765,8 @@ class GroupPricer:
         )
         self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)
         afu.agus = ArrayAguSchedule(lanes, afu.config.agu_cycles_per_address)
-        ray_buffer.schedule = ArrayBankSchedule(ray_buffer.config)
+        simple = config.interconnect == "simple"
+        ray_buffer.schedule = ArrayBankSchedule(ray_buffer.config, calendar=simple)
         interconnect.calendar = ArrayMuxCalendar(
             lanes, config.interconnect_delay_cycles, self.counts
         )
@@ -607,9 +781,10 @@ class GroupPricer:
         self.agu_cycles = afu.config.agu_cycles_per_address
         self.resident = ray_buffer.config.resident_slots
         self.ray_engine = afu.config.integer_units == "ray_engine"
-        #: whole chains booked at once; not under ``simple``, whose bank copies share the
-        #: lane's own bank with its direct reads in an order only the message path keeps
-        self.eager = not self.simple
+        #: whole chains booked at once; under ``simple`` (bank copies share the lane's own
+        #: bank with its direct reads) a step's gathers in time order, on a bank calendar, and
+        #: not at all with lane-sent addresses (``filter_engine``): the message path
+        self.eager = not self.simple or self.ray_engine
         self.operand_routes = _route_table(interconnect._operand_routes, lanes)
         self.result_routes = _route_table(interconnect._result_routes, lanes)
         self.lane_operands = np.zeros(lanes, dtype=np.int64)
@@ -627,6 +802,8 @@ class GroupPricer:
         self.misses = np.empty((1024, 5), dtype=np.int64)
         self._miss_ready = np.empty(4096, dtype=np.int64)  # per-step scratch of `gathers`
         self._records = np.empty((4096, 4), dtype=np.int64)
+        self._heap = np.empty(4096, dtype=np.int64)  # per-step scratch of the simple gathers
+        self._waits = np.empty(4096, dtype=np.int64)
 
     # -- gathers (AFU)
     def gathers(self, request: StepGathers, now: int) -> None:
@@ -647,12 +824,25 @@ class GroupPricer:
             self._records = np.empty((2 * request.groups, 4), dtype=np.int64)
         records, miss_ready = self._records, self._miss_ready
         routes, lengths = self.operand_routes
-        missing = price_gathers(
-            self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
-            routes, lengths, slots, now, request.buffer,
-            self.ray_buffer.schedule.occupancy(request.data_bytes), self.resident, self.banks,
-            self.lanes, self.simple, self.delay, self.agu_cycles, records, miss_ready,
-        )  # fmt: skip
+        occupancy = self.ray_buffer.schedule.occupancy(request.data_bytes)
+        if self.simple:
+            if len(self._heap) < len(slots):
+                self._heap = np.empty(2 * len(slots), dtype=np.int64)
+                self._waits = np.empty(2 * len(slots), dtype=np.int64)
+            missing = price_gathers_in_order(
+                self.agu_free, self.ray_buffer.schedule.ring, self.booked, self.counts,
+                self.lane_operands, routes, lengths, slots, now, request.buffer, occupancy,
+                self.resident,
+                self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
+                self._heap, self._waits,
+            )  # fmt: skip
+        else:
+            missing = price_gathers(
+                self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
+                routes, lengths, slots, now, request.buffer, occupancy, self.resident,
+                self.banks, self.lanes, self.simple, self.delay, self.agu_cycles, records,
+                miss_ready,
+            )  # fmt: skip
         if missing:
             lanes = self.lanes
             for i in np.flatnonzero(miss_ready[: len(slots)] >= 0).tolist():
@@ -841,6 +1031,7 @@ class GroupPricer:
             self.agu_free, self.bank_free, self.counts, self.pending, self.pending_count, until,
             buffer, self.ray_buffer.schedule.occupancy(self.result_bytes), self.resident,
             self.banks, self.lanes, self.simple, self.agu_cycles, self.ray_engine, self.misses,
+            self.ray_buffer.schedule.ring,
         )  # fmt: skip
         for ready, slot, lane, step, group in self.misses[:missed].tolist():
             self._send_miss(step, group, lane, buffer, slot, "write", self.result_bytes, ready)
@@ -851,10 +1042,11 @@ class GroupPricer:
 
         self.take_results(NEVER)
         counts = self.counts.tolist()
-        if counts[OVERFLOW]:
+        if counts[OVERFLOW] or self.ray_buffer.schedule.counts[OVERFLOW]:
             raise ModelError(
-                f"fast path: mux bookings spanned more than {RING_SLOTS} cycles "
-                "(raise components.fast_pricing.RING_SLOTS)"
+                f"fast path: mux or bank bookings spanned more than {RING_SLOTS} or "
+                f"{BANK_RING_SLOTS} cycles (raise components.fast_pricing.RING_SLOTS or "
+                "BANK_RING_SLOTS)"
             )
         blocks = {"afu": self.afu, "ray_buffer": self.ray_buffer, "interconnect": self.interconnect}
         for block, name, index in COUNT_NAMES:

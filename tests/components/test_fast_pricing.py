@@ -96,6 +96,79 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     assert counts[fp.R_HITS] == 1 and counts[fp.A_BANK_REQUESTS] == 2
 
 
+def test_fit_bank_fills_a_gap_and_in_ready_order_is_reserve_bank() -> None:
+    ring = np.zeros((2, 1, 16), dtype=np.int64)
+    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    assert fp.fit_bank(ring, counts, 0, 0, 10, 2) == (12, 0)  # [10, 12)
+    assert fp.fit_bank(ring, counts, 0, 0, 4, 2) == (6, 0)  # [4, 6): the gap before 10
+    assert fp.fit_bank(ring, counts, 0, 0, 9, 2) == (14, 3)  # 10 is taken: [12, 14)
+    assert fp.fit_bank(ring, counts, 0, 0, 7, 3) == (10, 0)  # [7, 10) fits before 10
+    assert counts[fp.R_BANK_ACCESSES] == 4 and counts[fp.R_CONFLICT] == 3
+    assert counts[fp.OVERFLOW] == 0
+    fp.fit_bank(ring, counts, 1, 0, 4, 1)  # buffer 1 has its own calendar
+    assert counts[fp.R_CONFLICT] == 3
+    in_order = np.zeros((2, 1, 64), dtype=np.int64)
+    free = np.zeros((2, 1), dtype=np.int64)
+    for ready in (0, 1, 1, 6, 7, 20, 20):
+        expected = fp.reserve_bank(free, counts, 0, 0, ready, 2)
+        assert fp.fit_bank(in_order, counts, 0, 0, ready, 2) == expected
+
+
+def test_fit_bank_counts_a_ring_overflow() -> None:
+    ring = np.zeros((2, 1, 16), dtype=np.int64)
+    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    fp.fit_bank(ring, counts, 0, 0, 16 + 3, 1)  # same ring entry as cycle 3
+    fp.fit_bank(ring, counts, 0, 0, 3, 1)
+    assert counts[fp.OVERFLOW] == 1
+
+
+def test_the_heap_pops_in_key_order() -> None:
+    heap = np.zeros(8, dtype=np.int64)
+    size = 0
+    for key in (5, 1, 7, 3, 3, 0, 9, 2):
+        size = fp._heap_push(heap, size, key)
+    popped = []
+    while size:
+        popped.append(fp._heap_pop(heap, size))
+        size -= 1
+    assert popped == [0, 1, 2, 3, 3, 5, 7, 9]
+
+
+def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
+    """N = B = 2, simple, slots [1, 3 | 0], 2-cycle ports, 1-cycle AGUs, links and muxes.
+
+    AGUs: slots 1 and 3 on AGU 1 (ready 1, 2; at the buffer 2, 3), slot 0 on AGU 0 (ready
+    1, at the buffer 2). In (cycle, element) order:
+    2: element 0 reads bank 1 [2,4) (its lane 0 is not bank 1's home: a copy via bank 0);
+       element 2 reads bank 0 [2,4), to the interconnect at 5;
+    3: element 1 reads bank 1 [4,6) (1 cycle waited), to the interconnect at 7;
+    4: element 0's copy into bank 0 [4,6); 6: its read out of bank 0 [6,8), interconnect at 9.
+    Muxes: element 2 at 5 -> lane at 7, element 1 at 7 -> lane at 9 (bank conflict),
+    element 0 at 9 -> lane at 11. Booking element 0's chain at once (as the other variants
+    do) would have taken bank 0 for [4,8) first and made element 2 wait for it.
+    """
+    agu_free, _bank, booked, counts = _state(2, 2)
+    ring = np.zeros((2, 2, 64), dtype=np.int64)
+    (routes, lengths), _ = _routes(2, 2, "simple")
+    lane_operands = np.zeros(2, dtype=np.int64)
+    records = np.full((2, 4), 99, dtype=np.int64)
+    miss = np.zeros(3, dtype=np.int64)
+    heap, waits = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
+    missing = fp.price_gathers_in_order(
+        agu_free, ring, booked, counts, lane_operands, routes, lengths,
+        np.array([1, 3, 0], dtype=np.int64), 0, 0, 2, 1000, 2, 2, 1, 1, records, miss,
+        heap, waits,
+    )  # fmt: skip
+    assert missing == 0
+    assert records.tolist() == [[2, 11, 0, fp.CAUSE_NONE], [1, 7, 0, fp.CAUSE_NONE]]
+    bank0 = [c for c in range(64) if ring[0, 0, c] == c + 1]
+    bank1 = [c for c in range(64) if ring[0, 1, c] == c + 1]
+    assert bank0 == [2, 3, 4, 5, 6, 7] and bank1 == [2, 3, 4, 5]
+    assert counts[fp.R_COPIES] == 1 and counts[fp.R_HITS] == 3
+    assert counts[fp.R_BANK_ACCESSES] == 5 and counts[fp.R_CONFLICT] == 1
+    assert lane_operands.tolist() == [2, 1]
+
+
 def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     """Lanes 0, 1 send results for slots 1, 0 at 10: mux 1 / mux 0 at 11 -> 12, AFU at 13;
     AGU 1 / AGU 0 [13,14), ports of bank 1 / bank 0 [15,17)."""
@@ -109,7 +182,7 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     assert (count, missing) == (2, 0)
     assert pending[:2].tolist() == [[13, 1, 0, 7, 3], [13, 0, 1, 7, 3]]
     misses = np.zeros((4, 5), dtype=np.int64)
-    args = (0, 2, 1000, 2, 2, False, 1, True, misses)
+    args = (0, 2, 1000, 2, 2, False, 1, True, misses, np.zeros((2, 2, 0), np.int64))
     assert fp.write_results(agu_free, bank_free, counts, pending, count, 12, *args) == (2, 0)
     assert fp.write_results(agu_free, bank_free, counts, pending, count, 13, *args) == (0, 0)
     assert agu_free.tolist() == [14, 14]

@@ -69,7 +69,8 @@ def test_fast_and_detailed_agree_on_the_suite(
     )
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
-    if interconnect == "simple":  # bank copies: the message path, exactly detailed's order
+    if interconnect == "simple" and placement == "filter_engine":
+        # lane-sent addresses with bank copies: the message path, exactly detailed's order
         assert fast.cycles == detailed.cycles
         assert fast.stall_cycles == detailed.stall_cycles
 
