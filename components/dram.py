@@ -512,6 +512,14 @@ class DramClocks:
         """First core cycle whose DRAM edge comes after `dram_cycle` (so that cycle is past)."""
         return (dram_cycle * self._den) // self._num + 1
 
+    def drive_cycle(self, engine: Any, now: int) -> int:
+        """The core cycle after `now` at which to drive `engine` to its next activity (NEVER:
+        nothing to do)."""
+        wake = engine.next_activity()
+        if wake >= NEVER:
+            return NEVER
+        return max(self.core_cycle_after(wake), now + 1)
+
 
 # =============================================================================== the block
 @message
@@ -719,12 +727,7 @@ class Dram(Block):
             room.succeed()
 
     def _plan(self, now: int) -> None:
-        wake = self.engine.next_activity()
-        if wake >= NEVER:
-            return
-        at = self.clocks.core_cycle_after(wake)
-        if at <= now:
-            at = now + 1
+        at = self.clocks.drive_cycle(self.engine, now)
         if at < self._drive_at:
             self._drive_at = at
             self.env.timeout(at - now).callbacks.append(self._drive)

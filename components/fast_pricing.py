@@ -238,6 +238,16 @@ def _note(record: Any, arrival: int, lane: int, cause: int) -> None:
 
 
 @njit(cache=True)
+def _clear_records(records: Any, elements: int, lanes: int) -> None:
+    """Reset the group records [arrived, latest arrival, its lowest lane, cause] of a step."""
+    for g in range((elements + lanes - 1) // lanes):
+        records[g, 0] = 0
+        records[g, 1] = -1
+        records[g, 2] = 0
+        records[g, 3] = 0
+
+
+@njit(cache=True)
 def price_gathers(
     agu_free: Any,
     bank_free: Any,
@@ -266,11 +276,7 @@ def price_gathers(
     (rows set here); miss_ready[i] = the cycle a missing element's address is ready (-1:
     resident). Returns the number of missing elements.
     """
-    for g in range((slots.shape[0] + lanes - 1) // lanes):
-        records[g, 0] = 0
-        records[g, 1] = -1
-        records[g, 2] = 0
-        records[g, 3] = 0
+    _clear_records(records, slots.shape[0], lanes)
     missing = 0
     for i in range(slots.shape[0]):
         slot = slots[i]
@@ -364,11 +370,7 @@ def price_gathers_in_order(
     data reaches the interconnect). Banks are booked on `fit_bank`'s calendar `ring` (what
     the step's accesses cannot order among the results, fills and misses booked at other
     moments, a gap can still take). `heap` and `waits` hold an entry per element."""
-    for g in range((slots.shape[0] + lanes - 1) // lanes):
-        records[g, 0] = 0
-        records[g, 1] = -1
-        records[g, 2] = 0
-        records[g, 3] = 0
+    _clear_records(records, slots.shape[0], lanes)
     missing = 0
     size = 0
     for i in range(slots.shape[0]):

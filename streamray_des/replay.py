@@ -516,13 +516,8 @@ class FastDram:
         before it (nothing can reach the DRAM in between: the drive's event would be the
         next to run), else by a ``drive`` event."""
         while True:
-            wake = self.engine.next_activity()
-            if wake >= NEVER:
-                return
-            at = self.clocks.core_cycle_after(wake)
-            if at <= now:
-                at = now + 1
-            if at >= self._drive_at:
+            at = self.clocks.drive_cycle(self.engine, now)
+            if at >= self._drive_at:  # NEVER included: nothing to drive
                 return
             if at < self.fast_engine.next_pending():
                 now = self.now = at
