@@ -248,6 +248,31 @@ def _clear_records(records: Any, elements: int, lanes: int) -> None:
 
 
 @njit(cache=True)
+def _gather_address(
+    agu_free: Any,
+    counts: Any,
+    miss_ready: Any,
+    element: int,
+    slot: int,
+    now: int,
+    banks: int,
+    lanes: int,
+    agu_cycles: int,
+    resident: int,
+) -> int:
+    """A gathered element's address on its bank's AGU, accepted at `now`: the cycle it is
+    ready, or -1 for a capacity miss (``miss_ready[element]`` then holds that cycle; else -1)."""
+    ready = reserve_agu(agu_free, (slot % banks) % lanes, now, agu_cycles)
+    counts[A_COMPUTED] += 1
+    counts[A_BANK_REQUESTS] += 1
+    if slot >= resident:
+        miss_ready[element] = ready
+        return -1
+    miss_ready[element] = -1
+    return ready
+
+
+@njit(cache=True)
 def price_gathers(
     agu_free: Any,
     bank_free: Any,
@@ -281,14 +306,11 @@ def price_gathers(
     for i in range(slots.shape[0]):
         slot = slots[i]
         lane = i % lanes
-        ready = reserve_agu(agu_free, (slot % banks) % lanes, now, agu_cycles)
-        counts[A_COMPUTED] += 1
-        counts[A_BANK_REQUESTS] += 1
-        if slot >= resident:
-            miss_ready[i] = ready
+        ready = _gather_address(agu_free, counts, miss_ready, i, slot, now, banks, lanes,
+                                agu_cycles, resident)  # fmt: skip
+        if ready < 0:
             missing += 1
             continue
-        miss_ready[i] = -1
         arrival, cause = _read_chain(
             bank_free, booked, counts, routes, lengths, slot, lane, ready + 1,
             buffer, occupancy, banks, lanes, simple, delay,
@@ -335,7 +357,8 @@ def _heap_pop(heap: Any, size: int) -> int:
     return least
 
 
-#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (element << 2) | stage.
+#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (element << 2) | stage
+#: (a step of fewer than 2**22 elements).
 CYCLE_SHIFT = 24
 
 
@@ -374,15 +397,11 @@ def price_gathers_in_order(
     missing = 0
     size = 0
     for i in range(slots.shape[0]):
-        slot = slots[i]
-        ready = reserve_agu(agu_free, (slot % banks) % lanes, now, agu_cycles)
-        counts[A_COMPUTED] += 1
-        counts[A_BANK_REQUESTS] += 1
-        if slot >= resident:
-            miss_ready[i] = ready
+        ready = _gather_address(agu_free, counts, miss_ready, i, slots[i], now, banks, lanes,
+                                agu_cycles, resident)  # fmt: skip
+        if ready < 0:
             missing += 1
             continue
-        miss_ready[i] = -1
         counts[R_HITS] += 1
         waits[i] = 0
         size = _heap_push(heap, size, ((ready + 1) << CYCLE_SHIFT) | (i << 2))
@@ -767,8 +786,8 @@ class GroupPricer:
         )
         self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)
         afu.agus = ArrayAguSchedule(lanes, afu.config.agu_cycles_per_address)
-        simple = config.interconnect == "simple"
-        ray_buffer.schedule = ArrayBankSchedule(ray_buffer.config, calendar=simple)
+        self.simple = config.interconnect == "simple"
+        ray_buffer.schedule = ArrayBankSchedule(ray_buffer.config, calendar=self.simple)
         interconnect.calendar = ArrayMuxCalendar(
             lanes, config.interconnect_delay_cycles, self.counts
         )
@@ -778,7 +797,6 @@ class GroupPricer:
         self.agu_free = afu.agus.free_at
         self.bank_free = ray_buffer.schedule.free_at
         self.booked = interconnect.calendar.booked
-        self.simple = config.interconnect == "simple"
         self.delay = config.interconnect_delay_cycles
         self.agu_cycles = afu.config.agu_cycles_per_address
         self.resident = ray_buffer.config.resident_slots
