@@ -23,7 +23,8 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         base = estimates[points[(scene, BASE_KB)]]
         for kb in SIZES_KB:
             est = estimates[points[(scene, kb)]]
-            rel = runner.ratio(points[(scene, BASE_KB)], points[(scene, kb)], steady_cycles)
+            pair = points[(scene, BASE_KB)], points[(scene, kb)]
+            rel = runner.ratio(*pair, steady_cycles)
             rows.append({
                 "scene": scene,
                 "buffer KB": kb,
@@ -33,6 +34,8 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
                 "fps": est.fps.value,
                 "fps vs 512 KB": rel.value,
                 "95% CI": ci_text(rel.low, rel.high),
+                "streams": est.streams_simulated,
+                "streams paired": runner.paired_streams(*pair),
             })  # fmt: skip
     table = pd.DataFrame(rows)
     result = ExperimentResult("buffer_size", "Ray-buffer size (Section 3)")

@@ -18,8 +18,11 @@ Each point simulates a prefix of its population's draw order (the first `Setting
 to begin with: a stratified subsample of the first phase, as any prefix is). With
 `Settings.target_ci`, a point whose chosen headline figures are wider than the target
 simulates the next batch of that order, up to `Settings.max_streams`; the population's other
-points keep theirs. A ratio between two points takes both to the same prefix (the larger of
-the two) and grows them together, so it stays paired.
+points keep theirs. A ratio between two points is paired on the prefix both have simulated
+(the shorter of the two, and a point's own figures keep its whole prefix), and with a target
+grows that shared prefix in batches until the ratio is narrow enough: a ratio on common
+random numbers is far tighter than either figure, so a configuration compared against a
+well-sampled baseline need not simulate as many streams as the baseline did.
 """
 
 from __future__ import annotations
@@ -76,7 +79,7 @@ class Settings:
     strata: int = 2  # contiguous tile groups (both phases)
     streams: int = 8  # streams simulated per population before the first look
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
-    batch: int = 8  # streams added per population while too wide
+    batch: int = 4  # streams a point (or a ratio's pair) adds while too wide
     max_streams: int = 24  # simulated per population
     # Whole streams: windows cost 1/3.5 as much, but their sampling noise on secondary-ray
     # figures (23–35% per conf stream) would swamp the auxiliary figures' gain.
@@ -206,6 +209,7 @@ class Runner:
         self._measures: dict[tuple[Point, int], StreamMeasure] = {}
         self._first_phases: dict[Point, FirstPhase] = {}
         self._counts: dict[Point, int] = {}  # streams of its population's draw order simulated
+        self._paired: dict[tuple[Point, Point], int] = {}  # (top, bottom) -> ratio's streams
         self._pool: ProcessPoolExecutor | None = None
 
     # ------------------------------------------------------------------ populations
@@ -240,19 +244,23 @@ class Runner:
     def _draw(self, pop: _Population, count: int) -> None:
         pop.drawn += pop.second.draw(count)
 
-    def _units(self, point: Point) -> list[tuple[int, int]]:
-        """The (stratum, unit) draws `point` simulates: a prefix of its population's."""
+    def _units(self, point: Point, count: int | None = None) -> list[tuple[int, int]]:
+        """The (stratum, unit) draws `point` simulates: a prefix of its population's (its
+        first `count`, None: all it simulates)."""
         pop = self._population(point)
-        count = self._counts.setdefault(point, min(self.settings.streams, len(pop.drawn)))
-        if count > len(pop.drawn):
-            self._draw(pop, count - len(pop.drawn))
-        return pop.drawn[:count]
+        simulated = self._counts.setdefault(point, min(self.settings.streams, len(pop.drawn)))
+        if simulated > len(pop.drawn):
+            self._draw(pop, simulated - len(pop.drawn))
+        return pop.drawn[: simulated if count is None else min(count, simulated)]
+
+    def _limit(self, point: Point) -> int:
+        """The most streams `point` may simulate (`Settings.max_streams`, and the first
+        phase's size)."""
+        return min(self.settings.max_streams, self._population(point).first.sampled)
 
     def _room(self, point: Point) -> int:
-        """How many more streams `point` may simulate (`Settings.max_streams`, and the first
-        phase's size)."""
-        pop = self._population(point)
-        return min(self.settings.max_streams, pop.first.sampled) - len(self._units(point))
+        """How many more streams `point` may simulate."""
+        return self._limit(point) - len(self._units(point))
 
     def first_phase(self, point: Point) -> FirstPhase:
         """The point's auxiliary figures of every first-phase stream, per stratum."""
@@ -310,10 +318,11 @@ class Runner:
             self._pool.shutdown()
             self._pool = None
 
-    def _estimate(self, point: Point) -> FrameEstimate:
+    def _estimate(self, point: Point, count: int | None = None) -> FrameEstimate:
+        """The point's estimate on the first `count` streams it simulates (None: all)."""
         pop = self._population(point)
         measures: list[list[StreamMeasure]] = [[] for _ in pop.first.strata]
-        for h, unit in self._units(point):
+        for h, unit in self._units(point, count):
             measures[h].append(self._measures[(point, unit)])
         return estimate(
             measures,
@@ -366,20 +375,28 @@ class Runner:
         return tally.utilization(width, rays)
 
     def ratio(self, top: Point, bottom: Point, get: Callable[[StreamMeasure], float]) -> Interval:
-        """Σ get over the frame at `top` / at `bottom`, paired on the same streams (with a
-        target: grown until the ratio's interval is narrow enough)."""
+        """Σ get over the frame at `top` / at `bottom`, paired on the streams both simulate
+        (with a target: on more of them, simulated as needed, until the ratio's interval is
+        narrow enough). `paired_streams` says on how many."""
         if self._key(top) != self._key(bottom):
             raise ValueError(f"{top} and {bottom} do not share a population")
+        shared = min(len(self._units(top)), len(self._units(bottom)))
+        limit = min(self._limit(top), self._limit(bottom))
         while True:
-            shared = max(len(self._units(top)), len(self._units(bottom)))
-            self._counts[top] = self._counts[bottom] = shared
-            estimates = self.run([top, bottom], figures=())
-            result = paired_ratio(estimates[top], estimates[bottom], get)
+            for p in (top, bottom):
+                self._counts[p] = max(self._counts[p], shared)
+            self._measure([(p, unit) for p in (top, bottom) for _, unit in self._units(p)])
+            pair = self._estimate(top, shared), self._estimate(bottom, shared)
+            result = paired_ratio(*pair, get)
+            self._paired[(top, bottom)] = shared
             target = self.settings.target_ci
-            if target is None or result.relative_halfwidth <= target:
+            if target is None or result.relative_halfwidth <= target or shared >= limit:
                 return result
-            if not self._grow([top, bottom]):
-                return result
+            shared = min(shared + self.settings.batch, limit)
+
+    def paired_streams(self, top: Point, bottom: Point) -> int:
+        """How many streams the last `ratio(top, bottom, ...)` was paired on."""
+        return self._paired[(top, bottom)]
 
     def _say(self, text: str) -> None:
         if self.progress:

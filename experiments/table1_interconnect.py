@@ -38,6 +38,9 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
             rel = runner.ratio(points[(scene, BASE)], points[(scene, variant)], steady_cycles)
             row[f"{scene} perf"] = rel.value
             row[f"{scene} 95% CI"] = ci_text(rel.low, rel.high)
+            row[f"{scene} streams"] = runner.paired_streams(
+                points[(scene, BASE)], points[(scene, variant)]
+            )
             values.append(rel.value)
         row["mean perf model"] = sum(values) / len(values)
         row["perf paper"] = float(paper[(variant,)]["relative_performance"])

@@ -44,6 +44,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
                 "speedup model": speed.value,
                 "speedup 95% CI": ci_text(speed.low, speed.high),
                 "speedup paper": None if ref is None else float(ref["speedup"]),
+                "streams paired": runner.paired_streams(filt, ray),
                 "power saving model %": 100 * (1 - p_ray / p_filt) if p_filt else None,
                 "power saving paper %": None if ref is None
                 else float(ref["power_saving_pct_per_core"]),

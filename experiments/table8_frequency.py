@@ -33,6 +33,8 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
             "speedup 95% CI": ci_text(clock * cycles.low, clock * cycles.high, 3),
             "speedup paper": paper_fast / paper_slow if paper_fast and paper_slow else None,
             "cycles 750 / 500": 1 / cycles.value,
+            "streams 750": e750.streams_simulated,
+            "streams paired": runner.paired_streams(p500, p750),
         })  # fmt: skip
     table = sort_grid(pd.DataFrame(rows))
     result = ExperimentResult("table8_frequency", "Table 8: 750 MHz, interconnect delay doubled")

@@ -115,13 +115,30 @@ def test_each_point_grows_alone_and_a_ratio_pairs_its_points() -> None:
     wide, narrow = point("cornell", 8, "32x32"), point("cornell", 16, "32x32")
     assert runner.run([wide])[wide].streams_simulated == 6
     assert runner.run([narrow], figures=())[narrow].streams_simulated == settings.streams
-    ratio = runner.ratio(wide, narrow, runner_module.steady_cycles)
+    ratio = runner.ratio(wide, narrow, runner_module.steady_cycles)  # never narrow: to the cap
+    assert runner.paired_streams(wide, narrow) == 6
     both = runner.run([wide, narrow], figures=())
     assert both[narrow].streams_simulated == both[wide].streams_simulated == 6
     assert [[m.stream_id for m in g] for g in both[narrow].measures] == [
         [m.stream_id for m in g] for g in both[wide].measures
     ]
     assert ratio.low < ratio.value < ratio.high
+
+
+def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more() -> None:
+    settings = replace(TINY, width=64, height=64, target_ci=1e-9, batch=2, max_streams=6)
+    wide, narrow = point("cornell", 8, "32x32"), point("cornell", 16, "32x32")
+    alone = Runner(replace(settings, target_ci=None), progress=False)  # both on their first 2
+    first_two = alone.ratio(wide, narrow, runner_module.steady_cycles)
+    runner = Runner(settings, progress=False)
+    assert runner.run([wide])[wide].streams_simulated == 6
+    # a target the ratio on the first 2 streams meets
+    runner.settings = replace(settings, target_ci=1.01 * first_two.relative_halfwidth)
+    ratio = runner.ratio(wide, narrow, runner_module.steady_cycles)
+    assert runner.paired_streams(wide, narrow) == 2
+    assert ratio == first_two
+    assert runner.run([narrow], figures=())[narrow].streams_simulated == 2
+    assert runner.run([wide], figures=())[wide].streams_simulated == 6  # its own figures: all
 
 
 def test_parse_tables() -> None:
