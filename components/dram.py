@@ -394,12 +394,10 @@ class DramEngine:
                 backlog.popleft()
                 channel.add(address, is_write, token)
             return
-        size = single.trans_queue_size
-        reads, writes = single.read_queue, single.write_buffer
-        add = single.add
+        accepts, add = single.can_accept, single.add
         while backlog:
             address, is_write, token = backlog[0]
-            if len(writes if is_write else reads) >= size:
+            if not accepts(is_write):
                 return
             backlog.popleft()
             add(address, is_write, token)

@@ -1207,3 +1207,21 @@ def test_bank_masks_match_the_queues() -> None:
                 counts[trans.bank] += 1
             assert channel.waiting_count[source] == counts
             assert channel.waiting_mask[source] == sum(1 << b for b, n in enumerate(counts) if n)
+
+
+def test_merged_reads_beyond_the_first_slots_are_each_answered_once() -> None:
+    """Reads of one address merge into the first (DRAMsim3); they take no queue room, so the
+    controller's transaction slots must grow past their first allocation (2 × 4 queued + 16 × 2
+    in the command queues here) and every read still gets its one answer, when the first's
+    data arrives."""
+    config = dram_config(cmd_queue_size=2, trans_queue_size=4, write_buf_size=3)
+    requests = [(0, addr(config, 0, 1, 5), False)] * 200 + [(1, addr(config, 1, 2, 7), True)]
+    done, engine = run_engine(config, requests)
+    channel = engine.channels[0]
+    assert len(channel.tokens) > 2 * 4 + channel.num_banks * 2  # the slots grew
+    assert {index: len(cycles) for index, cycles in done.items()} == dict.fromkeys(range(201), 1)
+    assert len({done[index][0] for index in range(200)}) == 1  # all with the first's data
+    counts = engine.result().counts
+    assert (counts.num_read_merges, counts.num_read_cmds, counts.num_reads_done) == (199, 1, 200)
+    assert channel.reads_waiting == 0
+    assert channel.outstanding == 1  # the write stays buffered, below the drain threshold
