@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -137,11 +137,11 @@ N_STATE = 18
 
 # `timing`: constants (cycles, and the controller's sizes).
 (
-    T_RD_TO_RD, T_RD_TO_WR, T_RD_TO_RD_OTHER, T_RD_TO_WR_OTHER, T_RD_TO_PRE,
-    T_WR_TO_RD, T_WR_TO_WR, T_WR_TO_RD_OTHER, T_WR_TO_WR_OTHER, T_WR_TO_PRE,
-    T_ACT_TO_ACT_SAME_BANK, T_ACT_TO_ACT, T_ACT_TO_COL, T_ACT_TO_PRE, T_PRE_TO_ACT,
-    T_REF_TO_ACT, T_FAW, T_READ_DELAY, T_REFRESH_INTERVAL,
-    T_RANKS, T_BANKS_PER_RANK, T_BANKS, T_CMD_QUEUE, T_TRANS_QUEUE, T_WRITE_BUF,
+    T_RD_TO_RD, T_RD_TO_WR, T_RD_TO_RD_OTHER, T_RD_TO_WR_OTHER, T_RD_TO_PRE, T_WR_TO_RD,
+    T_WR_TO_WR, T_WR_TO_RD_OTHER, T_WR_TO_WR_OTHER, T_WR_TO_PRE, T_ACT_TO_ACT_SAME_BANK,
+    T_ACT_TO_ACT, T_ACT_TO_COL, T_ACT_TO_PRE, T_PRE_TO_ACT, T_REF_TO_ACT, T_FAW, T_READ_DELAY,
+    T_REFRESH_INTERVAL, T_RANKS, T_BANKS_PER_RANK, T_BANKS, T_CMD_QUEUE, T_TRANS_QUEUE,
+    T_WRITE_BUF,
 ) = range(25)  # fmt: skip
 N_TIMING = 25
 
@@ -150,8 +150,8 @@ N_TIMING = 25
 # waiting for the bank in the read queue and in the write buffer; its cached candidates'
 # count (-1: stale).
 (
-    B_RD, B_WR, B_ACT, B_PRE, B_REF, B_ROW, B_HITS, B_QUEUE, B_WAITING_READS,
-    B_WAITING_WRITES, B_CANDIDATES,
+    B_RD, B_WR, B_ACT, B_PRE, B_REF, B_ROW, B_HITS, B_QUEUE, B_WAITING_READS, B_WAITING_WRITES,
+    B_CANDIDATES,
 ) = range(11)  # fmt: skip
 N_BANK = 11
 # `rank[field, rank]`: the earliest cycle of each command; its open banks, since when it has
@@ -177,29 +177,29 @@ N_COUNTS = len(fields(ChannelCounts))
 
 
 @njit(cache=True)
-def _emit(state: Any, done: Any, slot: int, cycle: int) -> None:
+def _emit(c: Arrays, slot: int, cycle: int) -> None:
     """Report that transaction `slot` completes at `cycle`."""
-    n = state[S_DONE]
-    done[n, 0] = slot
-    done[n, 1] = cycle
-    state[S_DONE] = n + 1
+    n = c.state[S_DONE]
+    c.done[n, 0] = slot
+    c.done[n, 1] = cycle
+    c.state[S_DONE] = n + 1
 
 
 @njit(cache=True)
-def _log(state: Any, log: Any, cycle: int, command: int, bank: int, row: int) -> None:
-    n = state[S_LOGGED]
+def _log(c: Arrays, cycle: int, command: int, index: int, row: int) -> None:
+    n = c.state[S_LOGGED]
     if n >= 0:
-        log[n, 0] = cycle
-        log[n, 1] = command
-        log[n, 2] = bank
-        log[n, 3] = row
-        state[S_LOGGED] = n + 1
+        c.log[n, 0] = cycle
+        c.log[n, 1] = command
+        c.log[n, 2] = index
+        c.log[n, 3] = row
+        c.state[S_LOGGED] = n + 1
 
 
 @njit(cache=True)
-def _release(state: Any, free: Any, slot: int) -> None:
-    free[state[S_FREE]] = slot
-    state[S_FREE] += 1
+def _release(c: Arrays, slot: int) -> None:
+    c.free[c.state[S_FREE]] = slot
+    c.state[S_FREE] += 1
 
 
 @njit(cache=True)
@@ -211,186 +211,127 @@ def _delete(row: Any, position: int, length: int) -> None:
 
 @njit(cache=True)
 def _add(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    queues: Any,
-    pool: Any,
-    free: Any,
-    commands: Any,
-    done: Any,
-    counts: Any,
-    address: int,
-    is_write: bool,
-    rank: int,
-    bank_index: int,
-    row: int,
-    column: int,
+    c: Any, address: int, is_write: bool, rank_index: int, bank_index: int, row: int, column: int
 ) -> int:
     """Accept a request at cycle state[S_CYCLE]; returns its slot (-1: its queue is full)."""
-    now = state[S_CYCLE]
+    now = c.state[S_CYCLE]
     source = 1 if is_write else 0
-    if state[S_READS + source] >= timing[T_TRANS_QUEUE]:
+    if c.state[S_READS + source] >= c.timing[T_TRANS_QUEUE]:
         return -1
-    state[S_FREE] -= 1
-    slot = free[state[S_FREE]]
-    p = pool[slot]
-    p[P_ADDRESS], p[P_WRITE], p[P_RANK], p[P_BANK] = address, source, rank, bank_index
+    c.state[S_FREE] -= 1
+    slot = c.free[c.state[S_FREE]]
+    p = c.pool[slot]
+    p[P_ADDRESS], p[P_WRITE], p[P_RANK], p[P_BANK] = address, source, rank_index, bank_index
     p[P_ROW], p[P_COLUMN], p[P_ADDED], p[P_NEXT] = row, column, now, -1
     if is_write:
-        counts[C_WRITES_DONE] += 1
-        _emit(state, done, slot, now + 1)
-        if _pending(state, bank, commands, queues, pool, 1, address, bank_index) >= 0:
-            counts[C_WRITE_MERGES] += 1
-            _release(state, free, slot)
+        c.counts[C_WRITES_DONE] += 1
+        _emit(c, slot, now + 1)
+        if _pending(c, 1, address, bank_index) >= 0:
+            c.counts[C_WRITE_MERGES] += 1
+            _release(c, slot)
         else:
-            _wait(state, bank, queues, 1, slot, bank_index)
+            _wait(c, 1, slot, bank_index)
     else:
-        if _pending(state, bank, commands, queues, pool, 1, address, bank_index) >= 0:
-            counts[C_WRITE_BUF_HITS] += 1
-            counts[C_READS_DONE] += 1
-            counts[C_READ_LATENCY] += 1
-            _emit(state, done, slot, now + 1)
-            _release(state, free, slot)
+        if _pending(c, 1, address, bank_index) >= 0:
+            c.counts[C_WRITE_BUF_HITS] += 1
+            c.counts[C_READS_DONE] += 1
+            c.counts[C_READ_LATENCY] += 1
+            _emit(c, slot, now + 1)
+            _release(c, slot)
             return slot
-        head = _pending(state, bank, commands, queues, pool, 0, address, bank_index)
+        head = _pending(c, 0, address, bank_index)
         if head < 0:
-            _wait(state, bank, queues, 0, slot, bank_index)
+            _wait(c, 0, slot, bank_index)
         else:
-            while pool[head, P_NEXT] >= 0:
-                head = pool[head, P_NEXT]
-            pool[head, P_NEXT] = slot
-            counts[C_READ_MERGES] += 1
-    state[S_MAY_MOVE] = 1
-    if state[S_WAKE] > now:
-        state[S_WAKE] = now
+            while c.pool[head, P_NEXT] >= 0:
+                head = c.pool[head, P_NEXT]
+            c.pool[head, P_NEXT] = slot
+            c.counts[C_READ_MERGES] += 1
+    c.state[S_MAY_MOVE] = 1
+    if c.state[S_WAKE] > now:
+        c.state[S_WAKE] = now
     return slot
 
 
 @njit(cache=True)
-def _wait(state: Any, bank: Any, queues: Any, source: int, slot: int, bank_index: int) -> None:
+def _wait(c: Arrays, source: int, slot: int, bank_index: int) -> None:
     """Append `slot` to the read queue (source 0) or the write buffer (1), counted in its bank."""
-    n = state[S_READS + source]
-    queues[source, n] = slot
-    state[S_READS + source] = n + 1
-    bank[B_WAITING_READS + source, bank_index] += 1
-    state[S_WAITING_READS + source] |= 1 << bank_index
+    n = c.state[S_READS + source]
+    c.queues[source, n] = slot
+    c.state[S_READS + source] = n + 1
+    c.bank[B_WAITING_READS + source, bank_index] += 1
+    c.state[S_WAITING_READS + source] |= 1 << bank_index
 
 
 @njit(cache=True)
-def _pending(
-    state: Any,
-    bank: Any,
-    commands: Any,
-    queues: Any,
-    pool: Any,
-    source: int,
-    address: int,
-    index: int,
-) -> int:
+def _pending(c: Arrays, source: int, address: int, index: int) -> int:
     """The queued read (source 0) or write (1) of `address`, whose bank is `index`, not yet
     commanded (-1: none): in the read queue or write buffer, or in the bank's command queue.
     (DRAMsim3's pending-read and pending-write maps: reads of one address merge into the
     first, writes into the one buffered.)"""
-    for i in range(state[S_READS + source]):
-        slot = queues[source, i]
-        if pool[slot, P_ADDRESS] == address:
+    for i in range(c.state[S_READS + source]):
+        slot = c.queues[source, i]
+        if c.pool[slot, P_ADDRESS] == address:
             return slot
-    for i in range(bank[B_QUEUE, index]):
-        slot = commands[index, i]
-        if pool[slot, P_WRITE] == source and pool[slot, P_ADDRESS] == address:
+    for i in range(c.bank[B_QUEUE, index]):
+        slot = c.commands[index, i]
+        if c.pool[slot, P_WRITE] == source and c.pool[slot, P_ADDRESS] == address:
             return slot
     return -1
 
 
 @njit(cache=True)
-def _advance(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    window: Any,
-    commands: Any,
-    candidates: Any,
-    queues: Any,
-    refreshes: Any,
-    pool: Any,
-    free: Any,
-    done: Any,
-    counts: Any,
-    log: Any,
-    until: int,
-) -> bool:
+def _advance(c: Arrays, until: int) -> bool:
     """Simulate the cycles before `until`; returns early (False) when `log` is nearly full."""
-    cycle = state[S_CYCLE]
-    wake = state[S_WAKE]
+    cycle = c.state[S_CYCLE]
+    wake = c.state[S_WAKE]
     while cycle < until:
         if cycle < wake:
             if wake >= until:
                 break
             cycle = wake
-        state[S_CYCLE] = cycle
-        wake = _tick(state, timing, bank, rank, window, commands, candidates, queues, refreshes,
-                     pool, free, done, counts, log, cycle)  # fmt: skip
+        c.state[S_CYCLE] = cycle
+        wake = _tick(c, cycle)
         cycle += 1
-        if state[S_LOGGED] >= LOG_SLOTS - 2:
-            state[S_CYCLE] = cycle
-            state[S_WAKE] = wake
+        if c.state[S_LOGGED] >= LOG_SLOTS - 2:
+            c.state[S_CYCLE] = cycle
+            c.state[S_WAKE] = wake
             return False
-    state[S_WAKE] = wake
-    if until > state[S_CYCLE]:
-        state[S_CYCLE] = until
+    c.state[S_WAKE] = wake
+    if until > c.state[S_CYCLE]:
+        c.state[S_CYCLE] = until
     return True
 
 
 @njit(cache=True)
-def _tick(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    window: Any,
-    commands: Any,
-    candidates: Any,
-    queues: Any,
-    refreshes: Any,
-    pool: Any,
-    free: Any,
-    done: Any,
-    counts: Any,
-    log: Any,
-    now: int,
-) -> int:
+def _tick(c: Arrays, now: int) -> int:
     """Simulate cycle `now`; return the next cycle at which anything can happen."""
     changed = False
-    if now >= state[S_NEXT_REFRESH]:
+    if now >= c.state[S_NEXT_REFRESH]:
         # Only reached exactly at the refresh cycle: wake never passes it.
-        n = state[S_REFRESHES_QUEUED]
+        n = c.state[S_REFRESHES_QUEUED]
         if n >= REFRESH_SLOTS:
             raise RuntimeError("DRAM refresh queue overflow")
-        refreshes[n] = state[S_NEXT_REFRESH_RANK]
-        state[S_REFRESHES_QUEUED] = n + 1
-        state[S_NEXT_REFRESH_RANK] = (state[S_NEXT_REFRESH_RANK] + 1) % timing[T_RANKS]
-        state[S_NEXT_REFRESH] += timing[T_REFRESH_INTERVAL]
+        c.refreshes[n] = c.state[S_NEXT_REFRESH_RANK]
+        c.state[S_REFRESHES_QUEUED] = n + 1
+        c.state[S_NEXT_REFRESH_RANK] = (c.state[S_NEXT_REFRESH_RANK] + 1) % c.timing[T_RANKS]
+        c.state[S_NEXT_REFRESH] += c.timing[T_REFRESH_INTERVAL]
         changed = True
-    earliest = state[S_NEXT_REFRESH]
+    earliest = c.state[S_NEXT_REFRESH]
     issued = False
-    if state[S_REFRESHES_QUEUED]:
-        found, when = _refresh_step(state, timing, bank, rank, refreshes, candidates, counts,
-                                    log, now)  # fmt: skip
+    if c.state[S_REFRESHES_QUEUED]:
+        found, when = _refresh_step(c, now)
         if found:
             issued = True
         elif when < earliest:
             earliest = when
     if not issued:
-        found, when = _issue_from_queues(state, timing, bank, rank, window, commands, candidates,
-                                         pool, free, done,
-                                         counts, log, now)  # fmt: skip
+        found, when = _issue_from_queues(c, now)
         if found:
             issued = True
         elif when < earliest:
             earliest = when
-    if _schedule_transaction(state, timing, bank, commands, queues, pool):
+    if _schedule_transaction(c):
         return now + 1
     if issued or changed:
         return now + 1
@@ -398,65 +339,52 @@ def _tick(
 
 
 @njit(cache=True)
-def _issue_from_queues(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    window: Any,
-    commands: Any,
-    candidates: Any,
-    pool: Any,
-    free: Any,
-    done: Any,
-    counts: Any,
-    log: Any,
-    now: int,
-) -> tuple[bool, int]:
-    """Issue the first ready command, round-robin over the per-bank queues (the Python
-    original's docstring: only a precharge for the head, the oldest row-hit read and the
-    oldest row-hit write that passes no older read of its column can be first ready; they
-    are cached per bank in `candidates` and rebuilt when the queue or the bank changes)."""
-    if not state[S_QUEUED]:
+def _issue_from_queues(c: Arrays, now: int) -> tuple[bool, int]:
+    """Issue the first ready command, round-robin over the per-bank queues.
+
+    In each queue, only three commands can be first to become ready: a precharge for the
+    head (when allowed), the oldest row-hit read and the oldest row-hit write that passes
+    no older read of its column (later hits of the same kind share their timing). These
+    candidates depend on the queue and its bank's state only, so they are cached per bank
+    and rebuilt when either changes.
+    """
+    if not c.state[S_QUEUED]:
         return False, NEVER
-    skip_rank = state[S_REFRESHING_RANK]
-    per_rank = timing[T_BANKS_PER_RANK]
-    banks = timing[T_BANKS]
-    start = state[S_QUEUE_INDEX]
+    skip_rank = c.state[S_REFRESHING_RANK]
+    per_rank = c.timing[T_BANKS_PER_RANK]
+    banks = c.timing[T_BANKS]
+    start = c.state[S_QUEUE_INDEX]
     earliest = NEVER
     for k in range(1, banks + 1):
         index = (start + k) % banks
-        if not bank[B_QUEUE, index]:
+        if not c.bank[B_QUEUE, index]:
             continue
         r = index // per_rank
         if r == skip_rank:
             continue
-        if bank[B_CANDIDATES, index] < 0:
-            _candidates(bank, commands, candidates, pool, index)
-        for c in range(bank[B_CANDIDATES, index]):
-            kind = candidates[index, c, 0]
-            position = candidates[index, c, 1]
+        if c.bank[B_CANDIDATES, index] < 0:
+            _candidates(c, index)
+        for choice in range(c.bank[B_CANDIDATES, index]):
+            kind = c.candidates[index, choice, 0]
+            position = c.candidates[index, choice, 1]
             if kind == RD:
-                ready = max(bank[B_RD, index], rank[R_RD, r])
+                ready = max(c.bank[B_RD, index], c.rank[R_RD, r])
             elif kind == WR:
-                ready = max(bank[B_WR, index], rank[R_WR, r])
+                ready = max(c.bank[B_WR, index], c.rank[R_WR, r])
             elif kind == PRE:
-                ready = bank[B_PRE, index]
+                ready = c.bank[B_PRE, index]
             else:
-                ready = max(bank[B_ACT, index], rank[R_ACT, r])
-                if rank[R_WINDOW, r] >= 4 and window[r, 0] > ready:
-                    ready = window[r, 0]
+                ready = max(c.bank[B_ACT, index], c.rank[R_ACT, r])
+                if c.rank[R_WINDOW, r] >= 4 and c.window[r, 0] > ready:
+                    ready = c.window[r, 0]
             if ready <= now:
-                state[S_QUEUE_INDEX] = index
+                c.state[S_QUEUE_INDEX] = index
                 if kind >= RD:  # RD or WR (candidates are never REF)
-                    _column(state, timing, bank, rank, commands, candidates, pool, free,
-                            done, counts, log, now, index, r,
-                            position)  # fmt: skip
+                    _column(c, now, index, r, position)
                 elif kind == PRE:
-                    _precharge(state, timing, bank, rank, counts, log, now, index, r)
+                    _precharge(c, now, index, r)
                 else:
-                    _activate(state, timing, bank, rank, window, counts, log, now, index, r,
-                              pool[commands[index, 0], P_ROW])  # fmt: skip
+                    _activate(c, now, index, r, c.pool[c.commands[index, 0], P_ROW])
                 return True, now
             if ready < earliest:
                 earliest = ready
@@ -464,123 +392,110 @@ def _issue_from_queues(
 
 
 @njit(cache=True)
-def _candidates(bank: Any, commands: Any, candidates: Any, pool: Any, index: int) -> None:
+def _candidates(c: Arrays, index: int) -> None:
     """Cache the (command, queue position) pairs that may issue next for bank `index`, in
     queue order (a precharge of the head first)."""
-    row = bank[B_ROW, index]
+    row = c.bank[B_ROW, index]
     if row < 0:  # closed: the oldest command gets the activation
-        candidates[index, 0, 0] = ACT
-        candidates[index, 0, 1] = 0
-        bank[B_CANDIDATES, index] = 1
+        c.candidates[index, 0, 0] = ACT
+        c.candidates[index, 0, 1] = 0
+        c.bank[B_CANDIDATES, index] = 1
         return
-    kinds = [0, 0]
-    positions = [0, 0]
-    found = 0
+    found = 0  # row hits, written from entry 1 (entry 0 is left for a precharge)
     have_read = have_write = hit_pending = False
-    length = bank[B_QUEUE, index]
+    length = c.bank[B_QUEUE, index]
     for position in range(length):
-        slot = commands[index, position]
-        if pool[slot, P_ROW] != row:
+        slot = c.commands[index, position]
+        if c.pool[slot, P_ROW] != row:
             continue
         hit_pending = True
-        if pool[slot, P_WRITE]:
-            if not have_write and not (
-                position and _read_before(commands, pool, index, position, slot)
-            ):
-                kinds[found] = WR
-                positions[found] = position
-                found += 1
+        kind = -1
+        if c.pool[slot, P_WRITE]:
+            if not have_write and not (position and _read_before(c, index, position, slot)):
+                kind = WR
                 have_write = True
         elif not have_read:
-            kinds[found] = RD
-            positions[found] = position
-            found += 1
+            kind = RD
             have_read = True
+        if kind >= 0:
+            found += 1
+            c.candidates[index, found, 0] = kind
+            c.candidates[index, found, 1] = position
         if have_read and have_write:
             break
-    n = 0
-    if pool[commands[index, 0], P_ROW] != row and (
-        not hit_pending or bank[B_HITS, index] >= ROW_HIT_CAP
+    n = found
+    if c.pool[c.commands[index, 0], P_ROW] != row and (
+        not hit_pending or c.bank[B_HITS, index] >= ROW_HIT_CAP
     ):
         # Row conflict at the head: precharge, unless a row hit is pending and the open
         # row has served fewer than ROW_HIT_CAP column commands (DRAMsim3).
-        candidates[index, 0, 0] = PRE
-        candidates[index, 0, 1] = 0
-        n = 1
-    for i in range(found):
-        candidates[index, n, 0] = kinds[i]
-        candidates[index, n, 1] = positions[i]
+        c.candidates[index, 0, 0] = PRE
+        c.candidates[index, 0, 1] = 0
         n += 1
-    bank[B_CANDIDATES, index] = n
+    else:
+        for i in range(found):
+            c.candidates[index, i, 0] = c.candidates[index, i + 1, 0]
+            c.candidates[index, i, 1] = c.candidates[index, i + 1, 1]
+    c.bank[B_CANDIDATES, index] = n
 
 
 @njit(cache=True)
-def _read_before(commands: Any, pool: Any, index: int, position: int, write: int) -> bool:
+def _read_before(c: Arrays, index: int, position: int, write: int) -> bool:
     """A write may not pass an older read of the same row and column (write after read)."""
     for i in range(position):
-        other = commands[index, i]
+        other = c.commands[index, i]
         if (
-            not pool[other, P_WRITE]
-            and pool[other, P_ROW] == pool[write, P_ROW]
-            and pool[other, P_COLUMN] == pool[write, P_COLUMN]
+            not c.pool[other, P_WRITE]
+            and c.pool[other, P_ROW] == c.pool[write, P_ROW]
+            and c.pool[other, P_COLUMN] == c.pool[write, P_COLUMN]
         ):
             return True
     return False
 
 
 @njit(cache=True)
-def _refresh_step(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    refreshes: Any,
-    candidates: Any,
-    counts: Any,
-    log: Any,
-    now: int,
-) -> tuple[bool, int]:
+def _refresh_step(c: Arrays, now: int) -> tuple[bool, int]:
     """Precharge the refreshing rank's open banks, then refresh it (DRAMsim3 FinishRefresh)."""
-    r = refreshes[0]
-    state[S_REFRESHING_RANK] = r
-    per_rank = timing[T_BANKS_PER_RANK]
+    r = c.refreshes[0]
+    c.state[S_REFRESHING_RANK] = r
+    per_rank = c.timing[T_BANKS_PER_RANK]
     first = r * per_rank
     ready_banks = 0
     earliest_pre = NEVER
     latest_ref = 0
-    rank_ref = rank[R_REF, r]
+    rank_ref = c.rank[R_REF, r]
     for index in range(first, first + per_rank):
-        if bank[B_ROW, index] >= 0:
-            ready = bank[B_PRE, index]
+        if c.bank[B_ROW, index] >= 0:
+            ready = c.bank[B_PRE, index]
             if ready <= now:
-                _precharge(state, timing, bank, rank, counts, log, now, index, r)
+                _precharge(c, now, index, r)
                 return True, now
             if ready < earliest_pre:
                 earliest_pre = ready
         else:
-            ready = max(bank[B_REF, index], rank_ref)
+            ready = max(c.bank[B_REF, index], rank_ref)
             if ready <= now:
                 ready_banks += 1
             elif ready > latest_ref:
                 latest_ref = ready
     if ready_banks == per_rank:
-        _refresh(state, timing, rank, refreshes, counts, log, now, r)
+        _refresh(c, now, r)
         return True, now
     return False, earliest_pre if earliest_pre < NEVER else latest_ref
 
 
 @njit(cache=True)
-def _rank_state_change(rank: Any, now: int, r: int, delta: int) -> None:
-    before = rank[R_OPEN, r]
+def _rank_state_change(c: Arrays, now: int, r: int, delta: int) -> None:
+    before = c.rank[R_OPEN, r]
     after = before + delta
-    rank[R_OPEN, r] = after
+    c.rank[R_OPEN, r] = after
     if (before == 0) != (after == 0):
-        span = now - rank[R_SINCE, r]
+        span = now - c.rank[R_SINCE, r]
         if before == 0:
-            rank[R_IDLE, r] += span
+            c.rank[R_IDLE, r] += span
         else:
-            rank[R_ACTIVE, r] += span
-        rank[R_SINCE, r] = now
+            c.rank[R_ACTIVE, r] += span
+        c.rank[R_SINCE, r] = now
 
 
 @njit(cache=True)
@@ -591,243 +506,223 @@ def _later(array: Any, field: int, index: int, cycle: int) -> None:
 
 
 @njit(cache=True)
-def _activate(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    window: Any,
-    counts: Any,
-    log: Any,
-    now: int,
-    index: int,
-    r: int,
-    row: int,
-) -> None:
-    bank[B_CANDIDATES, index] = -1
-    bank[B_ROW, index] = row
-    bank[B_HITS, index] = 0
-    _later(bank, B_ACT, index, now + timing[T_ACT_TO_ACT_SAME_BANK])
-    t = now + timing[T_ACT_TO_COL]
-    _later(bank, B_RD, index, t)
-    _later(bank, B_WR, index, t)
-    _later(bank, B_PRE, index, now + timing[T_ACT_TO_PRE])
-    _later(rank, R_ACT, r, now + timing[T_ACT_TO_ACT])
-    n = rank[R_WINDOW, r]
-    if n and now >= window[r, 0]:
-        _delete(window[r], 0, n)
+def _activate(c: Arrays, now: int, index: int, r: int, row: int) -> None:
+    c.bank[B_CANDIDATES, index] = -1
+    c.bank[B_ROW, index] = row
+    c.bank[B_HITS, index] = 0
+    _later(c.bank, B_ACT, index, now + c.timing[T_ACT_TO_ACT_SAME_BANK])
+    t = now + c.timing[T_ACT_TO_COL]
+    _later(c.bank, B_RD, index, t)
+    _later(c.bank, B_WR, index, t)
+    _later(c.bank, B_PRE, index, now + c.timing[T_ACT_TO_PRE])
+    _later(c.rank, R_ACT, r, now + c.timing[T_ACT_TO_ACT])
+    n = c.rank[R_WINDOW, r]
+    if n and now >= c.window[r, 0]:
+        _delete(c.window[r], 0, n)
         n -= 1
     if n >= WINDOW_SLOTS:
         raise RuntimeError("DRAM activation window overflow")
-    window[r, n] = now + timing[T_FAW]
-    rank[R_WINDOW, r] = n + 1
-    counts[C_ACT] += 1
-    _rank_state_change(rank, now, r, 1)
-    _log(state, log, now, ACT, index, row)
+    c.window[r, n] = now + c.timing[T_FAW]
+    c.rank[R_WINDOW, r] = n + 1
+    c.counts[C_ACT] += 1
+    _rank_state_change(c, now, r, 1)
+    _log(c, now, ACT, index, row)
 
 
 @njit(cache=True)
-def _precharge(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    counts: Any,
-    log: Any,
-    now: int,
-    index: int,
-    r: int,
-) -> None:
-    _log(state, log, now, PRE, index, bank[B_ROW, index])
-    bank[B_CANDIDATES, index] = -1
-    bank[B_ROW, index] = -1
-    bank[B_HITS, index] = 0
-    t = now + timing[T_PRE_TO_ACT]
-    _later(bank, B_ACT, index, t)
-    _later(bank, B_REF, index, t)
-    counts[C_PRE] += 1
-    _rank_state_change(rank, now, r, -1)
+def _precharge(c: Arrays, now: int, index: int, r: int) -> None:
+    _log(c, now, PRE, index, c.bank[B_ROW, index])
+    c.bank[B_CANDIDATES, index] = -1
+    c.bank[B_ROW, index] = -1
+    c.bank[B_HITS, index] = 0
+    t = now + c.timing[T_PRE_TO_ACT]
+    _later(c.bank, B_ACT, index, t)
+    _later(c.bank, B_REF, index, t)
+    c.counts[C_PRE] += 1
+    _rank_state_change(c, now, r, -1)
 
 
 @njit(cache=True)
-def _refresh(
-    state: Any, timing: Any, rank: Any, refreshes: Any, counts: Any, log: Any, now: int, r: int
-) -> None:
-    t = now + timing[T_REF_TO_ACT]
-    _later(rank, R_ACT, r, t)
-    _later(rank, R_REF, r, t)
-    _delete(refreshes, 0, state[S_REFRESHES_QUEUED])
-    state[S_REFRESHES_QUEUED] -= 1
-    state[S_REFRESHING_RANK] = -1
-    counts[C_REF] += 1
-    _log(state, log, now, REF, r * timing[T_BANKS_PER_RANK], -1)
+def _refresh(c: Arrays, now: int, r: int) -> None:
+    t = now + c.timing[T_REF_TO_ACT]
+    _later(c.rank, R_ACT, r, t)
+    _later(c.rank, R_REF, r, t)
+    _delete(c.refreshes, 0, c.state[S_REFRESHES_QUEUED])
+    c.state[S_REFRESHES_QUEUED] -= 1
+    c.state[S_REFRESHING_RANK] = -1
+    c.counts[C_REF] += 1
+    _log(c, now, REF, r * c.timing[T_BANKS_PER_RANK], -1)
 
 
 @njit(cache=True)
-def _column(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    rank: Any,
-    commands: Any,
-    candidates: Any,
-    pool: Any,
-    free: Any,
-    done: Any,
-    counts: Any,
-    log: Any,
-    now: int,
-    index: int,
-    r: int,
-    position: int,
-) -> None:
-    slot = commands[index, position]
-    _delete(commands[index], position, bank[B_QUEUE, index])
-    bank[B_QUEUE, index] -= 1
-    state[S_QUEUED] -= 1
-    state[S_FULL_MASK] &= ~(1 << index)
-    bank[B_CANDIDATES, index] = -1
-    state[S_MAY_MOVE] = 1
-    hit = bank[B_HITS, index] != 0
-    bank[B_HITS, index] += 1
-    if pool[slot, P_WRITE]:
-        counts[C_WRITE_CMDS] += 1
+def _column(c: Arrays, now: int, index: int, r: int, position: int) -> None:
+    slot = c.commands[index, position]
+    _delete(c.commands[index], position, c.bank[B_QUEUE, index])
+    c.bank[B_QUEUE, index] -= 1
+    c.state[S_QUEUED] -= 1
+    c.state[S_FULL_MASK] &= ~(1 << index)
+    c.bank[B_CANDIDATES, index] = -1
+    c.state[S_MAY_MOVE] = 1
+    hit = c.bank[B_HITS, index] != 0
+    c.bank[B_HITS, index] += 1
+    if c.pool[slot, P_WRITE]:
+        c.counts[C_WRITE_CMDS] += 1
         if hit:
-            counts[C_WRITE_ROW_HITS] += 1
-        _later(bank, B_PRE, index, now + timing[T_WR_TO_PRE])
-        same_rd, same_wr = timing[T_WR_TO_RD], timing[T_WR_TO_WR]
-        other_rd, other_wr = timing[T_WR_TO_RD_OTHER], timing[T_WR_TO_WR_OTHER]
-        _log(state, log, now, WR, index, pool[slot, P_ROW])
-        _release(state, free, slot)  # answered when it was accepted
+            c.counts[C_WRITE_ROW_HITS] += 1
+        _later(c.bank, B_PRE, index, now + c.timing[T_WR_TO_PRE])
+        same_rd, same_wr = c.timing[T_WR_TO_RD], c.timing[T_WR_TO_WR]
+        other_rd, other_wr = c.timing[T_WR_TO_RD_OTHER], c.timing[T_WR_TO_WR_OTHER]
+        _log(c, now, WR, index, c.pool[slot, P_ROW])
+        _release(c, slot)  # answered when it was accepted
     else:
-        counts[C_READ_CMDS] += 1
+        c.counts[C_READ_CMDS] += 1
         if hit:
-            counts[C_READ_ROW_HITS] += 1
-        _later(bank, B_PRE, index, now + timing[T_RD_TO_PRE])
-        same_rd, same_wr = timing[T_RD_TO_RD], timing[T_RD_TO_WR]
-        other_rd, other_wr = timing[T_RD_TO_RD_OTHER], timing[T_RD_TO_WR_OTHER]
-        finished = now + timing[T_READ_DELAY]
+            c.counts[C_READ_ROW_HITS] += 1
+        _later(c.bank, B_PRE, index, now + c.timing[T_RD_TO_PRE])
+        same_rd, same_wr = c.timing[T_RD_TO_RD], c.timing[T_RD_TO_WR]
+        other_rd, other_wr = c.timing[T_RD_TO_RD_OTHER], c.timing[T_RD_TO_WR_OTHER]
+        finished = now + c.timing[T_READ_DELAY]
         read = slot  # the first of the reads of its address (the others merged into it)
         while read >= 0:
-            counts[C_READS_DONE] += 1
-            counts[C_READ_LATENCY] += finished - pool[read, P_ADDED]
-            _emit(state, done, read, finished)
-            following = pool[read, P_NEXT]
-            _release(state, free, read)
+            c.counts[C_READS_DONE] += 1
+            c.counts[C_READ_LATENCY] += finished - c.pool[read, P_ADDED]
+            _emit(c, read, finished)
+            following = c.pool[read, P_NEXT]
+            _release(c, read)
             read = following
-        _log(state, log, now, RD, index, pool[slot, P_ROW])
-    for other in range(timing[T_RANKS]):
+        _log(c, now, RD, index, c.pool[slot, P_ROW])
+    for other in range(c.timing[T_RANKS]):
         if other == r:
-            _later(rank, R_RD, other, now + same_rd)
-            _later(rank, R_WR, other, now + same_wr)
+            _later(c.rank, R_RD, other, now + same_rd)
+            _later(c.rank, R_WR, other, now + same_wr)
         else:
-            _later(rank, R_RD, other, now + other_rd)
-            _later(rank, R_WR, other, now + other_wr)
+            _later(c.rank, R_RD, other, now + other_rd)
+            _later(c.rank, R_WR, other, now + other_wr)
 
 
 @njit(cache=True)
-def _schedule_transaction(
-    state: Any, timing: Any, bank: Any, commands: Any, queues: Any, pool: Any
-) -> bool:
+def _schedule_transaction(c: Arrays) -> bool:
     """Move one transaction into its bank's command queue (DRAMsim3 ScheduleTransaction).
 
     Returns whether the controller's state changed (a move, or a drain stopped). Skipped
     while nothing has changed since it last found no move (S_MAY_MOVE).
     """
-    if not state[S_MAY_MOVE]:
+    if not c.state[S_MAY_MOVE]:
         return False
-    writes = state[S_WRITES]
-    draining_before = state[S_DRAINING]
-    if state[S_DRAINING] == 0 and (
-        writes >= timing[T_TRANS_QUEUE] or (state[S_READS] == 0 and writes >= timing[T_WRITE_BUF])
+    writes = c.state[S_WRITES]
+    draining_before = c.state[S_DRAINING]
+    if c.state[S_DRAINING] == 0 and (
+        writes >= c.timing[T_TRANS_QUEUE]
+        or (c.state[S_READS] == 0 and writes >= c.timing[T_WRITE_BUF])
     ):
-        state[S_DRAINING] = writes
-    source = 1 if state[S_DRAINING] > 0 else 0
-    if not state[S_WAITING_READS + source] & ~state[S_FULL_MASK]:
+        c.state[S_DRAINING] = writes
+    source = 1 if c.state[S_DRAINING] > 0 else 0
+    if not c.state[S_WAITING_READS + source] & ~c.state[S_FULL_MASK]:
         # Every transaction waiting there is for a full command queue.
-        state[S_MAY_MOVE] = 0
+        c.state[S_MAY_MOVE] = 0
         return False
-    size = timing[T_CMD_QUEUE]
-    for position in range(state[S_READS + source]):
-        slot = queues[source, position]
-        index = pool[slot, P_BANK]
-        if bank[B_QUEUE, index] < size:
+    size = c.timing[T_CMD_QUEUE]
+    for position in range(c.state[S_READS + source]):
+        slot = c.queues[source, position]
+        index = c.pool[slot, P_BANK]
+        if c.bank[B_QUEUE, index] < size:
             if source:
-                address = pool[slot, P_ADDRESS]
-                if _pending(state, bank, commands, queues, pool, 0, address, index) >= 0:
-                    state[S_DRAINING] = 0  # a read of this address must go first
-                    for i in range(state[S_READS]):
-                        if pool[queues[0, i], P_ADDRESS] == address:
+                address = c.pool[slot, P_ADDRESS]
+                if _pending(c, 0, address, index) >= 0:
+                    c.state[S_DRAINING] = 0  # a read of this address must go first
+                    for i in range(c.state[S_READS]):
+                        if c.pool[c.queues[0, i], P_ADDRESS] == address:
                             # DRAMsim3 would pick the full write buffer again every cycle and
                             # never move that read (a livelock); move a read instead.
-                            moved = _move_first(state, timing, bank, commands, queues, pool)
+                            moved = _move_first(c)
                             return moved or draining_before > 0
                     # Stopping a drain that was under way changes the next cycle's choice.
                     return draining_before > 0
-                state[S_DRAINING] -= 1
-            _enqueue(state, timing, bank, commands, queues, pool, source, position)
+                c.state[S_DRAINING] -= 1
+            _enqueue(c, source, position)
             return True
-    state[S_MAY_MOVE] = 0
+    c.state[S_MAY_MOVE] = 0
     return False
 
 
 @njit(cache=True)
-def _move_first(state: Any, timing: Any, bank: Any, commands: Any, queues: Any, pool: Any) -> bool:
+def _move_first(c: Arrays) -> bool:
     """Move the oldest read whose command queue has room."""
-    for position in range(state[S_READS]):
-        if bank[B_QUEUE, pool[queues[0, position], P_BANK]] < timing[T_CMD_QUEUE]:
-            _enqueue(state, timing, bank, commands, queues, pool, 0, position)
+    for position in range(c.state[S_READS]):
+        if c.bank[B_QUEUE, c.pool[c.queues[0, position], P_BANK]] < c.timing[T_CMD_QUEUE]:
+            _enqueue(c, 0, position)
             return True
     return False
 
 
 @njit(cache=True)
-def _enqueue(
-    state: Any,
-    timing: Any,
-    bank: Any,
-    commands: Any,
-    queues: Any,
-    pool: Any,
-    source: int,
-    position: int,
-) -> None:
+def _enqueue(c: Arrays, source: int, position: int) -> None:
     """Move the transaction at `position` of the read queue (source 0) or the write buffer
     (1) to the end of its bank's command queue (which has room)."""
-    slot = queues[source, position]
-    _delete(queues[source], position, state[S_READS + source])
-    state[S_READS + source] -= 1
-    index = pool[slot, P_BANK]
+    slot = c.queues[source, position]
+    _delete(c.queues[source], position, c.state[S_READS + source])
+    c.state[S_READS + source] -= 1
+    index = c.pool[slot, P_BANK]
     bit = 1 << index
-    bank[B_WAITING_READS + source, index] -= 1
-    if not bank[B_WAITING_READS + source, index]:
-        state[S_WAITING_READS + source] &= ~bit
-    n = bank[B_QUEUE, index]
-    commands[index, n] = slot
-    bank[B_QUEUE, index] = n + 1
-    state[S_QUEUED] += 1
-    if n + 1 >= timing[T_CMD_QUEUE]:
-        state[S_FULL_MASK] |= bit
-    bank[B_CANDIDATES, index] = -1
+    c.bank[B_WAITING_READS + source, index] -= 1
+    if not c.bank[B_WAITING_READS + source, index]:
+        c.state[S_WAITING_READS + source] &= ~bit
+    n = c.bank[B_QUEUE, index]
+    c.commands[index, n] = slot
+    c.bank[B_QUEUE, index] = n + 1
+    c.state[S_QUEUED] += 1
+    if n + 1 >= c.timing[T_CMD_QUEUE]:
+        c.state[S_FULL_MASK] |= bit
+    c.bank[B_CANDIDATES, index] = -1
 
 
 # `layout`: where each array starts in the controller's one block of memory (`mem`), and
 # how many transaction slots it has. One block, so that a compiled call takes two arrays.
 (
-    L_STATE, L_TIMING, L_COUNTS, L_BANK, L_RANK, L_WINDOW, L_COMMANDS, L_CANDIDATES,
-    L_QUEUES, L_REFRESHES, L_LOG, L_POOL, L_FREE, L_DONE, L_END, L_SLOTS,
+    L_STATE, L_TIMING, L_COUNTS, L_BANK, L_RANK, L_WINDOW, L_COMMANDS, L_CANDIDATES, L_QUEUES,
+    L_REFRESHES, L_LOG, L_POOL, L_FREE, L_DONE, L_END, L_SLOTS,
 ) = range(16)  # fmt: skip
 N_LAYOUT = 16
+
+
+class Arrays(NamedTuple):
+    """A controller's arrays, as the compiled functions take them (shapes above)."""
+
+    state: Any
+    timing: Any
+    counts: Any
+    bank: Any
+    rank: Any
+    window: Any
+    commands: Any
+    candidates: Any
+    queues: Any
+    refreshes: Any
+    log: Any
+    pool: Any
+    free: Any
+    done: Any
 
 
 def _layout(timing: Any, slots: int) -> Any:
     """The `layout` of a controller with `timing`'s sizes and `slots` transaction slots."""
     nb, ranks = int(timing[T_BANKS]), int(timing[T_RANKS])
     sizes = [
-        N_STATE, N_TIMING, N_COUNTS, N_BANK * nb, N_RANK * ranks, ranks * WINDOW_SLOTS,
-        nb * int(timing[T_CMD_QUEUE]), nb * 3 * 2, 2 * int(timing[T_TRANS_QUEUE]),
-        REFRESH_SLOTS, LOG_SLOTS * 4, slots * N_POOL, slots, slots * 2,
-    ]  # fmt: skip
+        N_STATE,
+        N_TIMING,
+        N_COUNTS,
+        N_BANK * nb,
+        N_RANK * ranks,
+        ranks * WINDOW_SLOTS,
+        nb * int(timing[T_CMD_QUEUE]),
+        nb * 3 * 2,
+        2 * int(timing[T_TRANS_QUEUE]),
+        REFRESH_SLOTS,
+        LOG_SLOTS * 4,
+        slots * N_POOL,
+        slots,
+        slots * 2,
+    ]
     layout = np.zeros(N_LAYOUT, np.int64)
     layout[1 : L_END + 1] = np.cumsum(sizes)
     layout[L_SLOTS] = slots
@@ -835,12 +730,11 @@ def _layout(timing: Any, slots: int) -> Any:
 
 
 @njit(cache=True)
-def _views(mem: Any, layout: Any) -> tuple[Any, ...]:
-    """(state, timing, counts, bank, rank, window, commands, candidates, queues, refreshes,
-    log, pool, free, done): views of `mem` (shapes in the comments above)."""
+def _views(mem: Any, layout: Any) -> Arrays:
+    """The controller's `Arrays`: views of `mem` (shapes in the comments above)."""
     timing = mem[layout[L_TIMING] : layout[L_COUNTS]]
     nb, ranks, slots = timing[T_BANKS], timing[T_RANKS], layout[L_SLOTS]
-    return (
+    return Arrays(
         mem[layout[L_STATE] : layout[L_TIMING]],
         timing,
         mem[layout[L_COUNTS] : layout[L_BANK]],
@@ -862,38 +756,18 @@ def _views(mem: Any, layout: Any) -> tuple[Any, ...]:
 def _run(mem: Any, layout: Any, until: int) -> int:
     """Simulate the cycles before `until`. Returns the completions to report, or -1 if it
     stopped early for `log` to be read (call again)."""
-    state, timing, counts, bank, rank, window, commands, candidates, queues, refreshes, log, \
-        pool, free, done = _views(mem, layout)  # fmt: skip
-    if not _advance(state, timing, bank, rank, window, commands, candidates, queues, refreshes,
-                    pool, free, done, counts, log, until):  # fmt: skip
+    c = _views(mem, layout)
+    if not _advance(c, until):
         return -1
-    return state[S_DONE]
+    return c.state[S_DONE]
 
 
 @njit(cache=True)
 def _accept(
-    mem: Any,
-    layout: Any,
-    address: int,
-    is_write: bool,
-    rank_index: int,
-    bank_index: int,
-    row: Any,
-    column: int,
+    mem: Any, layout: Any, address: int, is_write: bool, rank: int, bank: int, row: int, column: int
 ) -> int:
     """Accept a request (`_add`); returns its slot, -1 if its queue is full."""
-    views = _views(mem, layout)
-    state, timing, counts, bank, commands, queues = (
-        views[0],
-        views[1],
-        views[2],
-        views[3],
-        views[6],
-        views[8],
-    )
-    pool, free, done = views[11], views[12], views[13]
-    return _add(state, timing, bank, queues, pool, free, commands, done, counts, address,
-                is_write, rank_index, bank_index, row, column)  # fmt: skip
+    return _add(_views(mem, layout), address, is_write, rank, bank, row, column)
 
 
 @njit(cache=True)
@@ -922,23 +796,9 @@ class ChannelController:
     properties below read it back as Python objects.
     """
 
-    # The memory block, its layout and its views (`_views`), set by `_allocate`.
-    mem: Any
+    mem: Any  # the memory block (`_layout`)
     layout: Any
-    state: Any
-    timing: Any
-    counts_array: Any
-    bank: Any
-    rank: Any
-    window: Any
-    commands: Any
-    candidates: Any
-    queues: Any
-    refreshes: Any
-    log: Any
-    pool: Any
-    free: Any
-    done: Any
+    arrays: Arrays  # its views
 
     def __init__(
         self, config: DramConfig, mapping: AddressMapping, on_complete: CompletionCallback
@@ -990,7 +850,7 @@ class ChannelController:
         self._command_log: list[tuple[int, int, int, int]] | None = None
         # Transaction slots: those in the queues, plus reads merged into one of them.
         self._allocate(timing, 2 * c.trans_queue_size + nb * c.cmd_queue_size)
-        state, bank = self.state, self.bank
+        state, bank = self.arrays.state, self.arrays.bank
         state[S_NEXT_REFRESH] = timing[T_REFRESH_INTERVAL]
         state[S_REFRESHING_RANK] = -1
         state[S_MAY_MOVE] = 1
@@ -998,7 +858,7 @@ class ChannelController:
         bank[B_ROW] = -1
         bank[B_CANDIDATES] = -1
         state[S_FREE] = len(self.tokens)
-        self.free[:] = np.arange(len(self.tokens) - 1, -1, -1)
+        self.arrays.free[:] = np.arange(len(self.tokens) - 1, -1, -1)
 
     def _allocate(self, timing: Any, slots: int) -> None:
         """A memory block for `slots` transaction slots, holding what the old one held (the
@@ -1016,34 +876,36 @@ class ChannelController:
             mem[layout[L_TIMING] : layout[L_COUNTS]] = timing
         self.tokens += [None] * (slots - len(self.tokens))
         self.mem, self.layout = mem, layout
-        (
-            self.state, self.timing, self.counts_array, self.bank, self.rank, self.window,
-            self.commands, self.candidates, self.queues, self.refreshes, self.log, self.pool,
-            self.free, self.done,
-        ) = _views(mem, layout)  # fmt: skip
+        self.arrays = _views(mem, layout)
 
     def _grow(self) -> None:
         """Double the transaction slots."""
         old = len(self.tokens)
-        self._allocate(self.timing, 2 * old)
-        free = int(self.state[S_FREE])
-        self.free[free : free + old] = np.arange(2 * old - 1, old - 1, -1)
-        self.state[S_FREE] = free + old
+        self._allocate(self.arrays.timing, 2 * old)
+        free = int(self.arrays.state[S_FREE])
+        self.arrays.free[free : free + old] = np.arange(2 * old - 1, old - 1, -1)
+        self.arrays.state[S_FREE] = free + old
 
     # ----------------------------------------------------------------- requests in
     def can_accept(self, is_write: bool) -> bool:
         """Whether a request would be accepted now (DRAMsim3 WillAcceptTransaction)."""
-        return bool(self.state[S_WRITES if is_write else S_READS] < self.trans_queue_size)
+        return bool(self.arrays.state[S_WRITES if is_write else S_READS] < self.trans_queue_size)
 
     def add(self, address: int, is_write: bool, token: Any) -> None:
         """Accept a request at cycle `self.cycle` (call `can_accept` first)."""
-        if not self.state[S_FREE]:
+        if not self.arrays.state[S_FREE]:
             self._grow()
         _, rank, bank, row, column = self.mapping.decode(address)
         slot = _accept(
-            self.mem, self.layout, address, is_write, rank, rank * self.banks_per_rank + bank,
-            row, column,
-        )  # fmt: skip
+            self.mem,
+            self.layout,
+            address,
+            is_write,
+            rank,
+            rank * self.banks_per_rank + bank,
+            row,
+            column,
+        )
         if slot < 0:
             queue = "write buffer" if is_write else "read queue"
             raise RuntimeError(f"DRAM {queue} full: call can_accept before add")
@@ -1052,16 +914,16 @@ class ChannelController:
 
     def _report(self) -> None:
         """Hand the completions (and logged commands) the compiled code noted to Python."""
-        state = self.state
+        state = self.arrays.state
         if state[S_DONE]:
-            done = self.done[: state[S_DONE]].tolist()
+            done = self.arrays.done[: state[S_DONE]].tolist()
             state[S_DONE] = 0
             tokens = self.tokens
             for slot, cycle in done:
                 self.on_complete(tokens[slot], cycle)
         if state[S_LOGGED] > 0:
             assert self._command_log is not None
-            self._command_log += [tuple(row) for row in self.log[: state[S_LOGGED]].tolist()]
+            self._command_log += [tuple(row) for row in self.arrays.log[: state[S_LOGGED]].tolist()]
             state[S_LOGGED] = 0
 
     # ----------------------------------------------------------------- time
@@ -1078,12 +940,12 @@ class ChannelController:
     @property
     def cycle(self) -> int:
         """The next cycle to simulate."""
-        return int(self.state[S_CYCLE])
+        return int(self.arrays.state[S_CYCLE])
 
     @property
     def wake(self) -> int:
         """No command can issue and no transaction can move before this cycle."""
-        return int(self.state[S_WAKE])
+        return int(self.arrays.state[S_WAKE])
 
     def next_activity_for_requests(self) -> int:
         """The earliest cycle at which a queued request may progress; NEVER if none can.
@@ -1096,44 +958,56 @@ class ChannelController:
 
     # ----------------------------------------------------------------- reading the state
     def _transaction(self, slot: int) -> Transaction:
-        address, write, rank, bank, row, column, added, _ = self.pool[slot].tolist()
+        address, write, rank, bank, row, column, added, _ = self.arrays.pool[slot].tolist()
         return Transaction(address, bool(write), rank, bank, row, column, added, self.tokens[slot])
+
+    def _waiting(self, source: int) -> list[Transaction]:
+        slots = self.arrays.queues[source, : self.arrays.state[S_READS + source]]
+        return [self._transaction(s) for s in slots.tolist()]
 
     @property
     def read_queue(self) -> list[Transaction]:
-        return [self._transaction(s) for s in self.queues[0, : self.state[S_READS]].tolist()]
+        """The transactions waiting for a command queue, oldest first: reads."""
+        return self._waiting(0)
 
     @property
     def write_buffer(self) -> list[Transaction]:
-        return [self._transaction(s) for s in self.queues[1, : self.state[S_WRITES]].tolist()]
+        """... writes."""
+        return self._waiting(1)
 
     @property
     def cmd_queues(self) -> list[list[Transaction]]:
         """Per bank, its command queue (oldest first)."""
         return [
-            [self._transaction(s) for s in self.commands[b, : self.bank[B_QUEUE, b]].tolist()]
+            [
+                self._transaction(s)
+                for s in self.arrays.commands[b, : self.arrays.bank[B_QUEUE, b]].tolist()
+            ]
             for b in range(self.num_banks)
         ]
 
     @property
     def queued(self) -> int:
         """Transactions in the command queues, all banks."""
-        return int(self.state[S_QUEUED])
+        return int(self.arrays.state[S_QUEUED])
 
     @property
     def full_mask(self) -> int:
         """Bit mask of the banks whose command queue is full."""
-        return int(self.state[S_FULL_MASK])
+        return int(self.arrays.state[S_FULL_MASK])
 
     @property
     def waiting_mask(self) -> list[int]:
         """Per source (0: read queue, 1: write buffer), the banks with a transaction there."""
-        return [int(self.state[S_WAITING_READS]), int(self.state[S_WAITING_WRITES])]
+        return [int(self.arrays.state[S_WAITING_READS]), int(self.arrays.state[S_WAITING_WRITES])]
 
     @property
     def waiting_count(self) -> list[list[int]]:
         """Per source, the transactions waiting there for each bank."""
-        return [self.bank[B_WAITING_READS].tolist(), self.bank[B_WAITING_WRITES].tolist()]
+        return [
+            self.arrays.bank[B_WAITING_READS].tolist(),
+            self.arrays.bank[B_WAITING_WRITES].tolist(),
+        ]
 
     @property
     def command_log(self) -> list[tuple[int, int, int, int]] | None:
@@ -1144,25 +1018,27 @@ class ChannelController:
     @command_log.setter
     def command_log(self, log: list[tuple[int, int, int, int]] | None) -> None:
         self._command_log = log
-        self.state[S_LOGGED] = -1 if log is None else 0
+        self.arrays.state[S_LOGGED] = -1 if log is None else 0
 
     @property
     def counts(self) -> ChannelCounts:
         """What the channel did so far."""
-        return ChannelCounts(*self.counts_array.tolist())
+        return ChannelCounts(*self.arrays.counts.tolist())
 
     @property
     def outstanding(self) -> int:
         """Requests accepted whose DRAM command has not issued yet (reads and writes)."""
-        return int(self.state[S_READS] + self.state[S_WRITES] + self.state[S_QUEUED])
+        return int(
+            self.arrays.state[S_READS] + self.arrays.state[S_WRITES] + self.arrays.state[S_QUEUED]
+        )
 
     @property
     def reads_waiting(self) -> int:
         """Reads accepted and not yet answered (their READ command has not issued)."""
-        pool = self.pool
-        heads = self.queues[0, : self.state[S_READS]].tolist()
+        pool = self.arrays.pool
+        heads = self.arrays.queues[0, : self.arrays.state[S_READS]].tolist()
         for b in range(self.num_banks):
-            queue = self.commands[b, : self.bank[B_QUEUE, b]].tolist()
+            queue = self.arrays.commands[b, : self.arrays.bank[B_QUEUE, b]].tolist()
             heads += [s for s in queue if not pool[s, P_WRITE]]
         count = 0
         for s in heads:  # each with the reads merged into it
@@ -1174,7 +1050,7 @@ class ChannelController:
     # ----------------------------------------------------------------- end
     def standby_cycles(self, end: int) -> tuple[int, int]:
         """(rank-cycles with some bank open, rank-cycles all precharged) before cycle `end`."""
-        rank = self.rank
+        rank = self.arrays.rank
         active = int(rank[R_ACTIVE].sum())
         idle = int(rank[R_IDLE].sum())
         for r in range(self.ranks):
