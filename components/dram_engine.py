@@ -26,8 +26,7 @@ one block of integer arrays (a transaction is a row of `pool`; DRAMsim3's pendin
 pending-write maps are found by scanning the bank's queues, where they can only be), stepped by
 numba-compiled functions: `ChannelController` calls them and reports completions and logged
 commands back to Python after each call. It replaced a pure-Python controller that gave the
-same command sequence, completion cycles and counts on random request streams, and cost
-about a third of fast mode's time.
+same command sequence, completion cycles and counts on random request streams.
 """
 
 from __future__ import annotations
