@@ -384,23 +384,14 @@ class DramEngine:
     def admit(self, backlog: deque[tuple[int, bool, Any]]) -> None:
         """Add requests (address, is_write, token) from the front of `backlog`, in order,
         while the controller accepts them; the accepted ones leave the deque."""
-        single = self._single
-        if single is None:
-            while backlog:
-                address, is_write, token = backlog[0]
-                channel = self.channel_of(address)
-                if not channel.can_accept(is_write):
-                    return
-                backlog.popleft()
-                channel.add(address, is_write, token)
-            return
-        accepts, add = single.can_accept, single.add
+        channel_of = self.channel_of
         while backlog:
             address, is_write, token = backlog[0]
-            if not accepts(is_write):
+            channel = channel_of(address)
+            if not channel.can_accept(is_write):
                 return
             backlog.popleft()
-            add(address, is_write, token)
+            channel.add(address, is_write, token)
 
     def next_activity(self) -> int:
         """Earliest cycle at which a queued request may make progress (NEVER if none can)."""
@@ -711,14 +702,9 @@ class Dram(Block):
             self._admit(now)
 
     def _admit(self, now: int) -> None:
-        engine = self.engine
-        backlog = self._backlog
-        while backlog:
-            address, is_write, pending = backlog[0]
-            if not engine.can_accept(address, is_write):
-                return
-            backlog.popleft()
-            engine.add(address, is_write, pending)
+        self.engine.admit(self._backlog)
+        if self._backlog:
+            return
         self.admission_wait.value += now - self._backlog_since
         if self._room is not None:
             room, self._room = self._room, None
