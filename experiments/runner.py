@@ -79,6 +79,7 @@ class Settings:
     strata: int = 2  # contiguous tile groups (both phases)
     streams: int = 8  # streams simulated per population before the first look
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
+    # 4, not 8: a point that needs a few more streams overshoots by less (half as much).
     batch: int = 4  # streams a point (or a ratio's pair) adds while too wide
     max_streams: int = 24  # simulated per population
     # Whole streams: windows cost 1/3.5 as much, but their sampling noise on secondary-ray
