@@ -20,6 +20,7 @@ from typing import Any, Literal, cast
 from simpy.events import Event
 
 from components.dram_engine import (
+    MAX_BANKS,
     NEVER,
     AddressMapping,
     ChannelController,
@@ -139,6 +140,13 @@ class DramConfig(Config):
             raise ConfigError(None, "tRCD", "must exceed AL")
         if self.refresh and (self.tREFI // self.ranks) <= self.tRFC:
             raise ConfigError(None, "tREFI", "tREFI / ranks must exceed tRFC")
+        if self.ranks * self.banks > MAX_BANKS:
+            raise ConfigError(
+                None,
+                "banks",
+                f"ranks x banks must be at most {MAX_BANKS} per channel (the controller keeps "
+                f"per-bank bit masks in 64-bit words), got {self.ranks} x {self.banks}",
+            )
 
     # ---------------------------------------------------------------- derived quantities
     @property
@@ -357,7 +365,11 @@ class DramEngine:
             ChannelController(config, self.mapping, on_complete) for _ in range(config.channels)
         ]
         self._single = self.channels[0] if config.channels == 1 else None
-        self.cycle = 0
+
+    @property
+    def cycle(self) -> int:
+        """The next DRAM cycle to simulate (every channel is at it)."""
+        return self.channels[0].cycle
 
     def channel_of(self, address: int) -> ChannelController:
         if self._single is not None:
@@ -373,7 +385,6 @@ class DramEngine:
         else:
             for channel in self.channels:
                 channel.advance(until)
-        self.cycle = until
 
     def can_accept(self, address: int, is_write: bool) -> bool:
         return self.channel_of(address).can_accept(is_write)

@@ -43,6 +43,8 @@ if TYPE_CHECKING:
 
 #: A cycle later than any simulation reaches (used as "never").
 NEVER = 1 << 62
+#: Banks per channel (all ranks) at most: the controller keeps per-bank bit masks in int64.
+MAX_BANKS = 62
 
 #: DRAMsim3 lets a precharge preempt pending row hits once the open row has served this
 #: many column commands (``ArbitratePrecharge``: ``RowHitCount >= 4``), to bound starvation.
@@ -160,9 +162,10 @@ R_RD, R_WR, R_ACT, R_REF, R_OPEN, R_SINCE, R_ACTIVE, R_IDLE, R_WINDOW = range(9)
 N_RANK = 9
 #: An activation window holds at most four activations (a fifth waits for the first to end).
 WINDOW_SLOTS = 4
-# `pool[slot, field]`: one transaction. P_NEXT chains the reads of one address (-1: last).
-P_ADDRESS, P_WRITE, P_RANK, P_BANK, P_ROW, P_COLUMN, P_ADDED, P_NEXT = range(8)
-N_POOL = 8
+# `pool[slot, field]`: one transaction. P_NEXT chains the reads of one address (-1: last);
+# P_TOKEN is the caller's integer token (-1 for `ChannelController.add`, which keeps tokens).
+P_ADDRESS, P_WRITE, P_RANK, P_BANK, P_ROW, P_COLUMN, P_ADDED, P_NEXT, P_TOKEN = range(9)
+N_POOL = 9
 # `counts`: ChannelCounts' fields, in its order.
 (
     C_READS_DONE, C_WRITES_DONE, C_READ_LATENCY, C_READ_CMDS, C_WRITE_CMDS, C_READ_ROW_HITS,
@@ -210,9 +213,17 @@ def _delete(row: Any, position: int, length: int) -> None:
 
 @njit(cache=True)
 def _add(
-    c: Any, address: int, is_write: bool, rank_index: int, bank_index: int, row: int, column: int
+    c: Any,
+    address: int,
+    is_write: bool,
+    rank_index: int,
+    bank_index: int,
+    row: int,
+    column: int,
+    token: int,
 ) -> int:
-    """Accept a request at cycle state[S_CYCLE]; returns its slot (-1: its queue is full)."""
+    """Accept a request at cycle state[S_CYCLE] (a free slot must exist); returns its slot
+    (-1: its queue is full)."""
     now = c.state[S_CYCLE]
     source = 1 if is_write else 0
     if c.state[S_READS + source] >= c.timing[T_TRANS_QUEUE]:
@@ -221,7 +232,7 @@ def _add(
     slot = c.free[c.state[S_FREE]]
     p = c.pool[slot]
     p[P_ADDRESS], p[P_WRITE], p[P_RANK], p[P_BANK] = address, source, rank_index, bank_index
-    p[P_ROW], p[P_COLUMN], p[P_ADDED], p[P_NEXT] = row, column, now, -1
+    p[P_ROW], p[P_COLUMN], p[P_ADDED], p[P_NEXT], p[P_TOKEN] = row, column, now, -1, token
     if is_write:
         c.counts[C_WRITES_DONE] += 1
         _emit(c, slot, now + 1)
@@ -766,14 +777,19 @@ def _accept(
     mem: Any, layout: Any, address: int, is_write: bool, rank: int, bank: int, row: int, column: int
 ) -> int:
     """Accept a request (`_add`); returns its slot, -1 if its queue is full."""
-    return _add(_views(mem, layout), address, is_write, rank, bank, row, column)
+    return _add(_views(mem, layout), address, is_write, rank, bank, row, column, -1)
 
 
 @njit(cache=True)
 def _next_activity(mem: Any, layout: Any) -> int:
     """The earliest cycle at which a queued request may progress; NEVER if none can."""
-    state = mem[layout[L_STATE] : layout[L_TIMING]]
     timing = mem[layout[L_TIMING] : layout[L_COUNTS]]
+    return next_activity(mem[layout[L_STATE] : layout[L_TIMING]], timing)
+
+
+@njit(cache=True)
+def next_activity(state: Any, timing: Any) -> int:
+    """`_next_activity` of a controller's `state` and `timing` arrays."""
     if not (state[S_READS] or state[S_QUEUED]):
         buffered = state[S_WRITES]
         if not buffered or (
@@ -809,8 +825,8 @@ class ChannelController:
         self.ranks = c.ranks
         self.banks_per_rank = c.banks
         nb = c.ranks * c.banks
-        if nb > 62:
-            raise ValueError(f"at most 62 banks per channel (bit masks), got {nb}")
+        if nb > MAX_BANKS:  # DramConfig.validate says so first, naming the field
+            raise ValueError(f"at most {MAX_BANKS} banks per channel (bit masks), got {nb}")
         self.num_banks = nb
         self.trans_queue_size = c.trans_queue_size
         burst = c.burst_cycles
@@ -877,13 +893,15 @@ class ChannelController:
         self.mem, self.layout = mem, layout
         self.arrays = _views(mem, layout)
 
-    def _grow(self) -> None:
-        """Double the transaction slots."""
-        old = len(self.tokens)
-        self._allocate(self.arrays.timing, 2 * old)
-        free = int(self.arrays.state[S_FREE])
-        self.arrays.free[free : free + old] = np.arange(2 * old - 1, old - 1, -1)
-        self.arrays.state[S_FREE] = free + old
+    def reserve(self, slots: int) -> None:
+        """Make at least `slots` transaction slots free (doubling them as often as needed):
+        compiled callers that add requests themselves call this first."""
+        while self.arrays.state[S_FREE] < slots:
+            old = len(self.tokens)
+            self._allocate(self.arrays.timing, 2 * old)
+            free = int(self.arrays.state[S_FREE])
+            self.arrays.free[free : free + old] = np.arange(2 * old - 1, old - 1, -1)
+            self.arrays.state[S_FREE] = free + old
 
     # ----------------------------------------------------------------- requests in
     def can_accept(self, is_write: bool) -> bool:
@@ -892,8 +910,7 @@ class ChannelController:
 
     def add(self, address: int, is_write: bool, token: Any) -> None:
         """Accept a request at cycle `self.cycle` (call `can_accept` first)."""
-        if not self.arrays.state[S_FREE]:
-            self._grow()
+        self.reserve(1)
         _, rank, bank, row, column = self.mapping.decode(address)
         slot = _accept(
             self.mem,
@@ -957,7 +974,7 @@ class ChannelController:
 
     # ----------------------------------------------------------------- reading the state
     def _transaction(self, slot: int) -> Transaction:
-        address, write, rank, bank, row, column, added, _ = self.arrays.pool[slot].tolist()
+        address, write, rank, bank, row, column, added = self.arrays.pool[slot, :P_NEXT].tolist()
         return Transaction(address, bool(write), rank, bank, row, column, added, self.tokens[slot])
 
     def _waiting(self, source: int) -> list[Transaction]:

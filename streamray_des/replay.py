@@ -20,9 +20,9 @@ Stream control then, per stream (double-buffered, buffer ``index mod 2`` active)
 Two implementations of the one protocol, with the same link latencies (`LINKS`):
 - `ReplayStreamControl`, a SimPy block (detailed mode, with the SimPy blocks);
 - `FastStreamControl`, plus `FastCompute` (kernel control and filter engine at one event per
-  SIMD group, the timing rules of `components.kernel_control.request_timing`) and `FastDram`
-  (the DRAM block's clocking over the same `DramEngine`): logics on a
-  `components.ray_buffer.FastEngine`, together with the memory side's own fast logics.
+  SIMD group, the timing rules of `components.kernel_control.request_timing`) and
+  `components.fast_dram.FastDram` (the DRAM block's clocking over the same `DramEngine`):
+  logics on a `components.ray_buffer.FastEngine`, together with the memory side's own fast logics.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import numpy as np
 from simpy.events import Event
 
 from components.afu import ActiveBuffer, AfuRequest
-from components.dram import DramClocks, DramConfig, DramRequest, DramResponse, make_engine
+from components.dram import DramRequest, DramResponse
 from components.fast_pricing import CAUSE_NAMES, StepGathers
 from components.filter_accelerator import (
     ADDRESS_KINDS,
@@ -447,113 +447,6 @@ class DramPort(Block):
 
 
 # =============================================================================== fast
-class FastDram:
-    """The DRAM block's clocking rules over a `DramEngine`, as a `FastEngine` logic.
-
-    `submit(cycle, request, reply)` is a request reaching the DRAM at core cycle `cycle`; the
-    answer is delivered to logic `reply` ``LINKS.from_dram`` cycles after it is done.
-    """
-
-    def __init__(self, config: DramConfig, core_mhz: float) -> None:
-        self.config = config
-        self.clocks = DramClocks(core_mhz, config.tck_ns)
-        self.engine = make_engine(config, self._burst_done)
-        self.burst_bytes = config.request_bytes
-        self._backlog: deque[tuple[int, bool, list[Any]]] = deque()
-        self._drive_at = NEVER
-        self.now = 0
-        self.counts = {"reads": 0, "writes": 0, "bursts": 0, "read_latency_cycles": 0}
-
-    # FastEngine hooks (set by FastEngine.add)
-    at: Any
-    emit: Any
-    fast_engine: Any
-
-    def key_of(self, msg: Any) -> Any:
-        return (0,)
-
-    def submit(self, cycle: int, request: DramRequest, reply: Any) -> None:
-        self.fast_engine.push(cycle, self, ("request", request, reply), (1, cycle))
-
-    def handle(self, batch: list[tuple[Any, Any]]) -> None:
-        now = self.fast_engine.now
-        self.now = now
-        for _key, item in batch:
-            if item[0] == "request":
-                self._submit(now, item[1], item[2])
-            elif item[0] == "drive":
-                if now != self._drive_at:
-                    continue
-                self._drive_at = NEVER
-                self._catch_up(now)
-            else:  # "answer"
-                _, response, reply = item
-                self.fast_engine.push(now + LINKS.from_dram, reply, response)
-        self._plan(now)
-
-    def _submit(self, now: int, request: DramRequest, reply: Any) -> None:
-        size = self.burst_bytes
-        first = request.address - request.address % size
-        bursts = -(-(request.address + request.length_bytes - first) // size)
-        pending = [request, reply, now, bursts, 0]
-        self._catch_up(now)
-        for index in range(bursts):
-            self._backlog.append((first + index * size, request.is_write, pending))
-        self._admit()
-
-    def _catch_up(self, now: int) -> None:
-        target = self.clocks.dram_cycle_at(now)
-        if target > self.engine.cycle:
-            self.engine.advance(target)
-        if self._backlog:
-            self._admit()
-
-    def _admit(self) -> None:
-        self.engine.admit(self._backlog)
-
-    def _plan(self, now: int) -> None:
-        """Drive the engine at its next activity: at once while no other batch is pending
-        before it (nothing can reach the DRAM in between: the drive's event would be the
-        next to run), else by a ``drive`` event."""
-        while True:
-            at = self.clocks.drive_cycle(self.engine, now)
-            if at >= self._drive_at:  # NEVER included: nothing to drive
-                return
-            if at < self.fast_engine.next_pending():
-                now = self.now = at
-                self._drive_at = NEVER  # as if a drive at `at` had run (a later one is stale)
-                self._catch_up(at)
-                continue
-            self._drive_at = at
-            self.fast_engine.push(at, self, ("drive",), (0, at))
-            return
-
-    def _burst_done(self, pending: list[Any], done_dram: int) -> None:
-        pending[4] = max(pending[4], done_dram)
-        pending[3] -= 1
-        if pending[3]:
-            return
-        request, reply, arrived = pending[0], pending[1], pending[2]
-        done = max(self.clocks.core_cycle_at(pending[4]), self.now)
-        latency = done - arrived
-        self.counts["bursts"] += -(
-            -(request.address % self.burst_bytes + request.length_bytes) // self.burst_bytes
-        )
-        if request.is_write:
-            self.counts["writes"] += 1
-        else:
-            self.counts["reads"] += 1
-            self.counts["read_latency_cycles"] += latency
-        response = DramResponse(
-            request.tag, request.address, request.is_write, done, latency, request.length_bytes
-        )
-        self.fast_engine.push(done, self, ("answer", response, reply), (2, done))
-
-    def result(self, core_cycle: int) -> Any:
-        target = self.clocks.dram_cycle_at(core_cycle)
-        return self.engine.result(target if target > self.engine.cycle else None)
-
-
 BUSY = Cause.BUSY.value
 PARTITION_WORK = Cause.PARTITION.value
 KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value

@@ -32,6 +32,7 @@ import pandas as pd
 
 from components.afu import AddressFetchUnit, AfuConfig, FastAfu
 from components.dram import Dram, DramConfig
+from components.fast_dram import FastDram
 from components.fast_pricing import GroupPricer
 from components.filter_accelerator import FilterEngine
 from components.interconnect import FastInterconnect, Interconnect, InterconnectConfig
@@ -47,7 +48,6 @@ from streamray_des.replay import (
     LINKS,
     ControlLog,
     FastCompute,
-    FastDram,
     FastStreamControl,
     ReplayStreamControl,
     StreamJob,
@@ -284,7 +284,7 @@ def run_fast(
     """Build the same machine from the blocks' fast logics on one `FastEngine`, and run it."""
     configs = block_configs(arch)
     engine = FastEngine()
-    dram = FastDram(configs.dram, configs.clock_mhz)
+    dram = FastDram(configs.dram, configs.clock_mhz, LINKS.from_dram)
     engine.add(dram, "dram")
     dram.fast_engine = engine
     queue = WorkQueue(jobs)

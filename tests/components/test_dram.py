@@ -136,6 +136,7 @@ def test_address_mapping_round_trips(
         ({"tREFI": 300}, "tREFI"),
         ({"columns": 4}, "columns"),
         ({"tRCD": "11"}, "tRCD"),
+        ({"ranks": 8, "banks": 8}, "banks"),
     ],
 )
 def test_bad_configuration_names_the_field(changes: dict[str, Any], field: str) -> None:

@@ -1,0 +1,420 @@
+"""The fast path's DRAM block: the DRAM's clocking rules over a `DramEngine`, as a `FastEngine`
+logic (what `components.dram.Dram` does with SimPy, without it).
+
+A request reaching the DRAM at core cycle t is split into the 64-byte bursts it covers; the
+bursts wait in an admission backlog (in order) until the controller accepts them, at the first
+DRAM edge at or after t. The request is answered, ``answer_latency`` cycles after the core edge
+that follows its last burst's completion, with one `DramResponse`. Between requests the engine
+is driven at its own next activity: at once while no other batch can run before it, else by a
+``drive`` event.
+
+Two implementations of these rules, which give the same answers at the same cycles:
+
+* for one channel of the detailed engine (the default machine), the backlog, the bursts'
+  bookkeeping, the clock crossing and the drive loop are numba-compiled functions working on
+  the channel controller's own arrays (`components.dram_engine`), one call per batch;
+* for any other DRAM (several channels, fixed latency) the same rules in Python over the
+  engine's `admit` / `advance` / `next_activity` protocol. It is also the reference the
+  compiled one is tested against (tests/components/test_fast_dram.py).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from components.dram import (
+    DramClocks,
+    DramConfig,
+    DramEngine,
+    DramRequest,
+    DramResponse,
+    make_engine,
+)
+from components.dram_engine import (
+    NEVER,
+    P_TOKEN,
+    S_CYCLE,
+    S_DONE,
+    S_READS,
+    T_TRANS_QUEUE,
+    _add,
+    _advance,
+    _views,
+    next_activity,
+)
+
+# `front`: the compiled front end's scalars, then the address decoding (offset bits, and a
+# position and mask per field: rank, bank, row, column).
+(
+    F_NUM,  # DRAM cycles per core cycle = F_NUM / F_DEN
+    F_DEN,
+    F_NOW,  # the core cycle of the batch being handled (or of the inline drive)
+    F_DRIVE_AT,  # the core cycle of the drive event pending (NEVER: none)
+    F_EARLIEST,  # the earliest answer not yet handed to Python (NEVER: none)
+    F_HEAD,  # backlog ring: its first entry and its length
+    F_COUNT,
+    F_ANSWERS,  # answers in `answers` not yet handed to Python
+    F_BURST_BYTES,
+    F_ANSWER_LATENCY,  # core cycles from an answer's done cycle to its delivery
+    F_BANKS_PER_RANK,
+    F_OFFSET_BITS,
+    F_RANK_AT, F_RANK_MASK, F_BANK_AT, F_BANK_MASK, F_ROW_AT, F_ROW_MASK, F_COLUMN_AT,
+    F_COLUMN_MASK,
+) = range(20)  # fmt: skip
+N_FRONT = 20
+
+
+# ============================================================================ compiled rules
+@njit(cache=True)
+def _dram_cycle_at(f: Any, core_cycle: int) -> int:
+    """`DramClocks.dram_cycle_at`."""
+    return -((-core_cycle * f[F_NUM]) // f[F_DEN])
+
+
+@njit(cache=True)
+def _core_cycle_at(f: Any, dram_cycle: int) -> int:
+    """`DramClocks.core_cycle_at`."""
+    return -((-dram_cycle * f[F_DEN]) // f[F_NUM])
+
+
+@njit(cache=True)
+def _burst_done(f: Any, requests: Any, answers: Any, request: int, done_dram: int) -> None:
+    """One burst of `request` (row of `requests`: bursts left, latest completion in DRAM
+    cycles) completes at `done_dram`; the last one answers it (a row of `answers`)."""
+    if done_dram > requests[request, 1]:
+        requests[request, 1] = done_dram
+    requests[request, 0] -= 1
+    if requests[request, 0]:
+        return
+    done = max(_core_cycle_at(f, requests[request, 1]), f[F_NOW])
+    n = f[F_ANSWERS]
+    answers[n, 0] = request
+    answers[n, 1] = done
+    f[F_ANSWERS] = n + 1
+    if done + f[F_ANSWER_LATENCY] < f[F_EARLIEST]:
+        f[F_EARLIEST] = done + f[F_ANSWER_LATENCY]
+
+
+@njit(cache=True)
+def _report(c: Any, f: Any, requests: Any, answers: Any) -> None:
+    """The controller's completions, burst by burst, in the order it noted them."""
+    for i in range(c.state[S_DONE]):
+        _burst_done(f, requests, answers, c.pool[c.done[i, 0], P_TOKEN], c.done[i, 1])
+    c.state[S_DONE] = 0
+
+
+@njit(cache=True)
+def _admit(c: Any, f: Any, backlog: Any, requests: Any, answers: Any) -> None:
+    """`DramEngine.admit`: bursts from the front of the backlog while the controller takes them."""
+    size = backlog.shape[0]
+    while f[F_COUNT]:
+        head = f[F_HEAD]
+        address, is_write = backlog[head, 0], backlog[head, 1]
+        if c.state[S_READS + is_write] >= c.timing[T_TRANS_QUEUE]:
+            return
+        f[F_HEAD] = (head + 1) % size
+        f[F_COUNT] -= 1
+        block = address >> f[F_OFFSET_BITS]
+        rank = (block >> f[F_RANK_AT]) & f[F_RANK_MASK]
+        bank = (block >> f[F_BANK_AT]) & f[F_BANK_MASK]
+        row = (block >> f[F_ROW_AT]) & f[F_ROW_MASK]
+        column = (block >> f[F_COLUMN_AT]) & f[F_COLUMN_MASK]
+        bank_index = rank * f[F_BANKS_PER_RANK] + bank
+        _add(c, address, is_write != 0, rank, bank_index, row, column, backlog[head, 2])
+        _report(c, f, requests, answers)
+
+
+@njit(cache=True)
+def _catch_up(c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: int) -> None:
+    """Simulate the DRAM up to core cycle `now`'s edge, then admit what it takes."""
+    target = _dram_cycle_at(f, now)
+    if target > c.state[S_CYCLE]:
+        _advance(c, target)  # no command log: never stops early
+        _report(c, f, requests, answers)
+    if f[F_COUNT]:
+        _admit(c, f, backlog, requests, answers)
+
+
+@njit(cache=True)
+def _submit(
+    c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: int, request: Any
+) -> None:
+    """A request (`incoming` row: its `requests` row, address, length in bytes, is_write)
+    reaches the DRAM at core cycle `now`: its bursts join the backlog."""
+    row, address, length, is_write = request[0], request[1], request[2], request[3]
+    size = f[F_BURST_BYTES]
+    first = address - address % size
+    bursts = -(-(address + length - first) // size)
+    requests[row, 0] = bursts
+    requests[row, 1] = 0
+    _catch_up(c, f, backlog, requests, answers, now)
+    ring = backlog.shape[0]
+    for index in range(bursts):
+        at = (f[F_HEAD] + f[F_COUNT]) % ring
+        backlog[at, 0] = first + index * size
+        backlog[at, 1] = is_write
+        backlog[at, 2] = row
+        f[F_COUNT] += 1
+    _admit(c, f, backlog, requests, answers)
+
+
+@njit(cache=True)
+def front_handle(
+    mem: Any,
+    layout: Any,
+    f: Any,
+    backlog: Any,
+    requests: Any,
+    answers: Any,
+    incoming: Any,
+    arrivals: int,
+    now: int,
+    drive: bool,
+    limit: int,
+) -> int:
+    """`FastDram.handle` of a batch at core cycle `now`: a drive event if `drive` (stale
+    unless it is the one pending), then the first `arrivals` rows of `incoming` (requests),
+    then the drive loop (`_plan`): drive the engine at its next activity at once while that
+    comes before `limit` (the next batch pending elsewhere) and before every answer produced
+    (their deliveries are events too), else by a drive event, whose cycle is returned (NEVER:
+    no new event). The caller made room: backlog, free transaction slots, answers."""
+    c = _views(mem, layout)
+    f[F_NOW] = now
+    if drive and now == f[F_DRIVE_AT]:
+        f[F_DRIVE_AT] = NEVER
+        _catch_up(c, f, backlog, requests, answers, now)
+    for i in range(arrivals):
+        _submit(c, f, backlog, requests, answers, now, incoming[i])
+    while True:
+        wake = next_activity(c.state, c.timing)
+        if wake >= NEVER:
+            return NEVER
+        # DramClocks.drive_cycle: the first core edge after `wake`, and after `now`
+        at = max((wake * f[F_DEN]) // f[F_NUM] + 1, now + 1)
+        if at >= f[F_DRIVE_AT]:
+            return NEVER
+        if at < limit and at < f[F_EARLIEST]:
+            now = at
+            f[F_NOW] = at
+            f[F_DRIVE_AT] = NEVER
+            _catch_up(c, f, backlog, requests, answers, at)
+            continue
+        f[F_DRIVE_AT] = at
+        return at
+
+
+# ================================================================================ the logic
+class FastDram:
+    """The DRAM block as a `FastEngine` logic (module docstring).
+
+    `submit(cycle, request, reply)` is a request reaching the DRAM at core cycle `cycle`; the
+    answer is delivered to logic `reply` `answer_latency` cycles after it is done.
+    """
+
+    def __init__(self, config: DramConfig, core_mhz: float, answer_latency: int) -> None:
+        self.config = config
+        self.clocks = DramClocks(core_mhz, config.tck_ns)
+        self.answer_latency = answer_latency
+        self.burst_bytes = config.request_bytes
+        self.now = 0
+        self.counts = {"reads": 0, "writes": 0, "bursts": 0, "read_latency_cycles": 0}
+        self.engine = make_engine(config, self._burst_done)
+        compiled = isinstance(self.engine, DramEngine) and config.channels == 1
+        self.front = _CompiledFront(self) if compiled else None
+        self._backlog: deque[tuple[int, bool, list[Any]]] = deque()
+        self._drive_at = NEVER
+
+    # FastEngine hooks (set by FastEngine.add)
+    at: Any
+    emit: Any
+    fast_engine: Any
+
+    def key_of(self, msg: Any) -> Any:
+        return (0,)
+
+    def submit(self, cycle: int, request: DramRequest, reply: Any) -> None:
+        self.fast_engine.push(cycle, self, ("request", request, reply), (1, cycle))
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        """One batch, in key order: drive events, then requests."""
+        now = self.fast_engine.now
+        if self.front is not None:
+            self.front.handle(now, batch, self.fast_engine.next_pending())
+            return
+        self.now = now
+        for _key, item in batch:
+            if item[0] == "request":
+                self._submit(now, item[1], item[2])
+            elif now == self._drive_at:  # a drive event, not stale
+                self._drive_at = NEVER
+                self._catch_up(now)
+        self._plan(now)
+
+    def answer(self, request: DramRequest, reply: Any, arrived: int, done: int) -> None:
+        """Answer `request` (it reached the DRAM at core cycle `arrived`), done at core cycle
+        `done`: count it, and deliver its response."""
+        latency = done - arrived
+        size = self.burst_bytes
+        self.counts["bursts"] += -(-(request.address % size + request.length_bytes) // size)
+        if request.is_write:
+            self.counts["writes"] += 1
+        else:
+            self.counts["reads"] += 1
+            self.counts["read_latency_cycles"] += latency
+        response = DramResponse(
+            request.tag, request.address, request.is_write, done, latency, request.length_bytes
+        )
+        self.fast_engine.push(done + self.answer_latency, reply, response)
+
+    def push_drive(self, at: int) -> None:
+        """A drive event at core cycle `at`."""
+        self.fast_engine.push(at, self, ("drive",), (0, at))
+
+    def result(self, core_cycle: int) -> Any:
+        target = self.clocks.dram_cycle_at(core_cycle)
+        return self.engine.result(target if target > self.engine.cycle else None)
+
+    # -- the rules in Python (any engine)
+    def _submit(self, now: int, request: DramRequest, reply: Any) -> None:
+        size = self.burst_bytes
+        first = request.address - request.address % size
+        bursts = -(-(request.address + request.length_bytes - first) // size)
+        pending = [request, reply, now, bursts, 0]
+        self._catch_up(now)
+        for index in range(bursts):
+            self._backlog.append((first + index * size, request.is_write, pending))
+        self.engine.admit(self._backlog)
+
+    def _catch_up(self, now: int) -> None:
+        target = self.clocks.dram_cycle_at(now)
+        if target > self.engine.cycle:
+            self.engine.advance(target)
+        if self._backlog:
+            self.engine.admit(self._backlog)
+
+    def _plan(self, now: int) -> None:
+        """Drive the engine at its next activity: at once while no other batch is pending
+        before it (nothing can reach the DRAM in between: the drive's event would be the
+        next to run), else by a ``drive`` event."""
+        while True:
+            at = self.clocks.drive_cycle(self.engine, now)
+            if at >= self._drive_at:  # NEVER included: nothing to drive
+                return
+            if at < self.fast_engine.next_pending():
+                now = self.now = at
+                self._drive_at = NEVER  # as if a drive at `at` had run (a later one is stale)
+                self._catch_up(at)
+                continue
+            self._drive_at = at
+            self.push_drive(at)
+            return
+
+    def _burst_done(self, pending: list[Any], done_dram: int) -> None:
+        pending[4] = max(pending[4], done_dram)
+        pending[3] -= 1
+        if not pending[3]:
+            done = max(self.clocks.core_cycle_at(pending[4]), self.now)
+            self.answer(pending[0], pending[1], pending[2], done)
+
+
+class _CompiledFront:
+    """`FastDram`'s rules for one detailed channel: one compiled call (`front_handle`) per
+    batch, on the channel controller's arrays and these.
+
+    A request is a row of `requests` (bursts left, latest burst completion); Python keeps
+    each row's request, reply and arrival cycle in `waiting`. The answers a call produces wait
+    in `answers` and are handed to `FastDram.answer` after it, in order (each is delivered at
+    or after the batch's cycle, so nothing can run before it is sent; `front_handle` does not
+    drive past the earliest)."""
+
+    def __init__(self, dram: FastDram) -> None:
+        assert isinstance(dram.engine, DramEngine)
+        self.dram = dram
+        self.channel = dram.engine.channels[0]
+        mapping = dram.engine.mapping
+        f = self.f = np.zeros(N_FRONT, np.int64)
+        f[F_NUM], f[F_DEN] = dram.clocks._num, dram.clocks._den
+        f[F_DRIVE_AT] = f[F_EARLIEST] = NEVER
+        f[F_BURST_BYTES] = dram.burst_bytes
+        f[F_ANSWER_LATENCY] = dram.answer_latency
+        f[F_BANKS_PER_RANK] = dram.config.banks
+        f[F_OFFSET_BITS] = mapping.offset_bits
+        fields = ((F_RANK_AT, "ra"), (F_BANK_AT, "ba"), (F_ROW_AT, "ro"), (F_COLUMN_AT, "co"))
+        for at, name in fields:
+            f[at] = mapping.positions[name]
+            f[at + 1] = (1 << mapping.widths[name]) - 1
+        self.backlog = np.zeros((256, 3), np.int64)
+        self.requests = np.zeros((256, 2), np.int64)
+        self.answers = np.zeros((256, 2), np.int64)
+        self.incoming = np.zeros((16, 4), np.int64)
+        self.waiting: list[tuple[DramRequest, Any, int] | None] = [None] * 256
+        self.free = list(range(255, -1, -1))
+
+    def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
+        f, size = self.f, self.dram.burst_bytes
+        drive = False
+        arrivals = bursts = 0
+        for _key, item in batch:
+            if item[0] != "request":
+                drive = True
+                continue
+            request = item[1]
+            if arrivals == len(self.incoming):
+                self.incoming = np.concatenate([self.incoming, self.incoming])
+            self.incoming[arrivals] = (
+                self._row(request, item[2], now),
+                request.address,
+                request.length_bytes,
+                request.is_write,
+            )
+            arrivals += 1
+            bursts += -(-(request.address % size + request.length_bytes) // size)
+        self._room(int(f[F_COUNT]) + bursts)
+        channel = self.channel
+        at = front_handle(
+            channel.mem, channel.layout, f, self.backlog, self.requests, self.answers,
+            self.incoming, arrivals, now, drive, limit,
+        )  # fmt: skip
+        if f[F_ANSWERS]:
+            waiting, free, answer = self.waiting, self.free, self.dram.answer
+            for row, done in self.answers[: f[F_ANSWERS]].tolist():
+                request, reply, arrived = waiting[row]  # type: ignore[misc]
+                waiting[row] = None
+                free.append(row)
+                answer(request, reply, arrived, done)
+            f[F_ANSWERS] = 0
+            f[F_EARLIEST] = NEVER
+        if at < NEVER:
+            self.dram.push_drive(at)
+
+    def _row(self, request: DramRequest, reply: Any, now: int) -> int:
+        """A `requests` row for a request arriving at `now` (the tables doubled if full)."""
+        if not self.free:
+            old = len(self.waiting)
+            self.requests = np.concatenate([self.requests, np.zeros_like(self.requests)])
+            self.answers = np.concatenate([self.answers, np.zeros_like(self.answers)])
+            self.waiting += [None] * old
+            self.free = list(range(2 * old - 1, old - 1, -1))
+        row = self.free.pop()
+        self.waiting[row] = (request, reply, now)
+        return row
+
+    def _room(self, entries: int) -> None:
+        """Room for `entries` in the backlog, and as many free transaction slots (a call may
+        admit each of them)."""
+        backlog = self.backlog
+        if entries > len(backlog):
+            size = len(backlog)
+            while size < entries:
+                size *= 2
+            f = self.f
+            order = (int(f[F_HEAD]) + np.arange(int(f[F_COUNT]))) % len(backlog)
+            grown = np.zeros((size, 3), np.int64)
+            grown[: len(order)] = backlog[order]
+            self.backlog = grown
+            f[F_HEAD] = 0
+        self.channel.reserve(entries)

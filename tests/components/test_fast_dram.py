@@ -1,0 +1,115 @@
+"""The fast path's DRAM block: its compiled front end (one detailed channel) against the same
+rules in Python, on closed-loop random request streams; each request answered once."""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import pytest
+
+from components.dram import DramRequest, DramResponse, dram_config
+from components.fast_dram import FastDram
+from components.ray_buffer import FastEngine
+
+#: A few rows and columns, so that row hits, conflicts, merges and write-buffer hits occur.
+SMALL = {"rows": 16, "columns": 64}
+
+
+class Requester:
+    """Sends requests to the DRAM and answers some answers with more (a closed loop, so that
+    the DRAM is driven both inline and by its drive events); records every answer."""
+
+    def __init__(self, dram: FastDram, seed: int, count: int) -> None:
+        self.dram = dram
+        self.rng = random.Random(seed)
+        self.left = count
+        self.tag = 0
+        self.answers: list[tuple[int, Any, int, int]] = []
+
+    now_cycle: Any  # FastEngine hook
+
+    def key_of(self, msg: Any) -> Any:
+        return (msg.tag,)
+
+    def send(self, cycle: int) -> None:
+        if not self.left:
+            return
+        self.left -= 1
+        self.tag += 1
+        rng = self.rng
+        address = rng.randrange(0, 1 << 17, 32)
+        length = rng.choice((32, 64, 96, 128))
+        self.dram.submit(cycle, DramRequest(address, rng.random() < 0.3, length, self.tag), self)
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        now = self.now_cycle()
+        for _key, response in batch:
+            assert isinstance(response, DramResponse)
+            self.answers.append((now, response.tag, response.done_cycle, response.latency_cycles))
+            for _ in range(self.rng.choice((0, 1, 1, 2))):
+                self.send(now + self.rng.choice((1, 1, 2, 5, 40)))
+
+
+def run(config: Any, compiled: bool, seed: int, count: int = 400) -> tuple[Any, ...]:
+    engine = FastEngine()
+    dram = FastDram(config, 500.0, 1)
+    if not compiled:
+        dram.front = None
+    assert (dram.front is not None) == compiled
+    engine.add(dram, "dram")
+    dram.fast_engine = engine
+    requester = Requester(dram, seed, count)
+    engine.add(requester, "requester")
+    rng = random.Random(seed + 1)
+    for _ in range(40):  # a burst at the start, then the loop
+        requester.send(rng.randrange(1, 200))
+    end = engine.run()
+    result = dram.result(end + 1)
+    return requester.answers, dict(dram.counts), result.counts, result.cycles, requester.tag
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {},
+        {"trans_queue_size": 4, "write_buf_size": 4, "cmd_queue_size": 2},
+        {"refresh": False, "ranks": 1},
+        {"tREFI": 1000},
+    ],
+    ids=["default", "small-queues", "no-refresh", "frequent-refresh"],
+)
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_compiled_front_answers_as_the_python_rules(values: dict[str, Any], seed: int) -> None:
+    config = dram_config(**SMALL, **values)
+    compiled = run(config, True, seed)
+    python = run(config, False, seed)
+    assert compiled == python
+    answers, counts, _, _, sent = compiled
+    tags = [tag for _, tag, _, _ in answers]
+    assert sorted(tags) == list(range(1, sent + 1))  # every request answered exactly once
+    assert counts["reads"] + counts["writes"] == sent
+    for delivered, _, done, latency in answers:
+        assert delivered == done + 1 and latency >= 1
+
+
+def test_the_backlog_and_the_tables_grow_past_their_first_sizes() -> None:
+    """Hundreds of requests at one cycle: more bursts than the backlog's first 256 entries,
+    more outstanding requests than the first 256 rows, all answered as in Python."""
+    config = dram_config(**SMALL, trans_queue_size=4)
+    results = []
+    for compiled in (True, False):
+        engine = FastEngine()
+        dram = FastDram(config, 500.0, 1)
+        if not compiled:
+            dram.front = None
+        engine.add(dram, "dram")
+        dram.fast_engine = engine
+        requester = Requester(dram, 7, 0)
+        engine.add(requester, "requester")
+        for tag in range(600):
+            dram.submit(3, DramRequest(tag * 64 % (1 << 16), tag % 5 == 0, 128, tag), requester)
+        engine.run()
+        results.append(requester.answers)
+    assert results[0] == results[1]
+    assert sorted(tag for _, tag, _, _ in results[0]) == list(range(600))
