@@ -382,7 +382,7 @@ class _CompiledFront:
         if f[F_ANSWERS]:
             waiting, free, answer = self.waiting, self.free, self.dram.answer
             for row, done in self.answers[: f[F_ANSWERS]].tolist():
-                request, reply, arrived = waiting[row]  # type: ignore[misc]
+                request, reply, arrived = waiting[row]
                 waiting[row] = None
                 free.append(row)
                 answer(request, reply, arrived, done)
