@@ -39,6 +39,7 @@ from components.dram_engine import (
     P_TOKEN,
     S_CYCLE,
     S_DONE,
+    S_FREE,
     S_READS,
     T_TRANS_QUEUE,
     _add,
@@ -141,14 +142,21 @@ def _catch_up(c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: in
 
 @njit(cache=True)
 def _submit(
-    c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: int, request: Any
+    c: Any,
+    f: Any,
+    backlog: Any,
+    requests: Any,
+    answers: Any,
+    now: int,
+    row: int,
+    address: int,
+    bursts: int,
+    is_write: bool,
 ) -> None:
-    """A request (`incoming` row: its `requests` row, address, length in bytes, is_write)
-    reaches the DRAM at core cycle `now`: its bursts join the backlog."""
-    row, address, length, is_write = request[0], request[1], request[2], request[3]
+    """A request (row `row` of `requests`) of `bursts` bursts from the one holding byte
+    `address` reaches the DRAM at core cycle `now`: its bursts join the backlog."""
     size = f[F_BURST_BYTES]
     first = address - address % size
-    bursts = -(-(address + length - first) // size)
     requests[row, 0] = bursts
     requests[row, 1] = 0
     _catch_up(c, f, backlog, requests, answers, now)
@@ -162,6 +170,10 @@ def _submit(
     _admit(c, f, backlog, requests, answers)
 
 
+#: `front_handle`'s answer when the backlog or the free transaction slots are too few.
+NO_ROOM = -1
+
+
 @njit(cache=True)
 def front_handle(
     mem: Any,
@@ -170,25 +182,34 @@ def front_handle(
     backlog: Any,
     requests: Any,
     answers: Any,
-    incoming: Any,
-    arrivals: int,
     now: int,
     drive: bool,
+    row: int,
+    address: int,
+    bursts: int,
+    is_write: bool,
+    plan: bool,
     limit: int,
 ) -> int:
-    """`FastDram.handle` of a batch at core cycle `now`: a drive event if `drive` (stale
-    unless it is the one pending), then the first `arrivals` rows of `incoming` (requests),
-    then the drive loop (`_plan`): drive the engine at its next activity at once while that
-    comes before `limit` (the next batch pending elsewhere) and before every answer produced
-    (their deliveries are events too), else by a drive event, whose cycle is returned (NEVER:
-    no new event). The caller made room: backlog, free transaction slots, answers."""
+    """Part of `FastDram.handle` of a batch at core cycle `now`: a drive event if `drive`
+    (stale unless it is the one pending), then a request if `row` >= 0 (`_submit`), then if
+    `plan` the drive loop (`FastDram._plan`): drive the engine at its next activity at once
+    while that comes before `limit` (the next batch pending elsewhere) and before every
+    answer's delivery (an event too), else by a drive event, whose cycle is returned (NEVER:
+    no new event). Returns NO_ROOM, having changed nothing, if the backlog or the free
+    transaction slots could not take every burst it may admit."""
     c = _views(mem, layout)
+    needed = f[F_COUNT] + bursts
+    if needed > backlog.shape[0] or needed > c.state[S_FREE]:
+        return NO_ROOM
     f[F_NOW] = now
     if drive and now == f[F_DRIVE_AT]:
         f[F_DRIVE_AT] = NEVER
         _catch_up(c, f, backlog, requests, answers, now)
-    for i in range(arrivals):
-        _submit(c, f, backlog, requests, answers, now, incoming[i])
+    if row >= 0:
+        _submit(c, f, backlog, requests, answers, now, row, address, bursts, is_write)
+    if not plan:
+        return NEVER
     while True:
         wake = next_activity(c.state, c.timing)
         if wake >= NEVER:
@@ -350,35 +371,48 @@ class _CompiledFront:
         self.backlog = np.zeros((256, 3), np.int64)
         self.requests = np.zeros((256, 2), np.int64)
         self.answers = np.zeros((256, 2), np.int64)
-        self.incoming = np.zeros((16, 4), np.int64)
         self.waiting: list[tuple[DramRequest, Any, int] | None] = [None] * 256
         self.free = list(range(255, -1, -1))
 
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
-        f, size = self.f, self.dram.burst_bytes
-        drive = False
-        arrivals = bursts = 0
-        for _key, item in batch:
-            if item[0] != "request":
-                drive = True
-                continue
-            request = item[1]
-            if arrivals == len(self.incoming):
-                self.incoming = np.concatenate([self.incoming, self.incoming])
-            self.incoming[arrivals] = (
-                self._row(request, item[2], now),
-                request.address,
-                request.length_bytes,
-                request.is_write,
-            )
-            arrivals += 1
-            bursts += -(-(request.address % size + request.length_bytes) // size)
-        self._room(int(f[F_COUNT]) + bursts)
-        channel = self.channel
-        at = front_handle(
-            channel.mem, channel.layout, f, self.backlog, self.requests, self.answers,
-            self.incoming, arrivals, now, drive, limit,
-        )  # fmt: skip
+        arrivals = [(item[1], item[2]) for _, item in batch if item[0] == "request"]
+        drive = len(arrivals) < len(batch)  # drive events sort first
+        if not arrivals:
+            self._call(now, drive, None, None, True, limit)
+        last = len(arrivals) - 1
+        for i, (request, reply) in enumerate(arrivals):
+            self._call(now, drive and not i, request, reply, i == last, limit)
+
+    def _call(
+        self,
+        now: int,
+        drive: bool,
+        request: DramRequest | None,
+        reply: Any,
+        plan: bool,
+        limit: int,
+    ) -> None:
+        """`front_handle` (with room made for it), then if `plan` the answers handed over."""
+        row = bursts = address = 0
+        is_write = False
+        if request is None:
+            row = -1
+        else:
+            size = self.dram.burst_bytes
+            address, is_write = request.address, request.is_write
+            bursts = -(-(address % size + request.length_bytes) // size)
+            row = self._row(request, reply, now)
+        f, channel = self.f, self.channel
+        while True:
+            at = front_handle(
+                channel.mem, channel.layout, f, self.backlog, self.requests, self.answers,
+                now, drive, row, address, bursts, is_write, plan, limit,
+            )  # fmt: skip
+            if at != NO_ROOM:
+                break
+            self._room(int(f[F_COUNT]) + bursts)
+        if not plan:
+            return
         if f[F_ANSWERS]:
             waiting, free, answer = self.waiting, self.free, self.dram.answer
             for row, done in self.answers[: f[F_ANSWERS]].tolist():

@@ -546,9 +546,16 @@ def useful_lane_cycles(phases: Iterable[PhasePlan]) -> int:
 
 
 def plan_request(
-    request: KernelRequest, micro: KernelMicroCode, params: ComputeParams
+    request: KernelRequest,
+    micro: KernelMicroCode,
+    params: ComputeParams,
+    phases: dict[Any, PhasePlan] | None = None,
 ) -> list[PhasePlan]:
-    """The `GroupIssue`s one request needs, phase by phase (empty for a step of no elements)."""
+    """The `GroupIssue`s one request needs, phase by phase (empty for a step of no elements).
+
+    `phases`: a cache of this kernel's phase plans (one dict per micro-code and params),
+    reused across requests: a phase is a function of its group count (the partition, of the
+    mask), but for the step id its issues carry, which is then another request's."""
     mask = request_mask(request)
     n_lanes = params.simd_width
     n_elements, n_active = request.n_elements, request.n_active
@@ -562,11 +569,20 @@ def plan_request(
             if fuse:  # the partition ran inside the fused phase; only its spill remains
                 last = plans[-1]
                 plans[-1] = replace(last, spill=_spill_issue(request.step, mask, params))
-            else:
+            elif phases is None:
                 plans.append(_partition_plan(request.step, mask, micro, params))
+            else:
+                plan = phases.get(mask)
+                if plan is None:
+                    plan = phases[mask] = _partition_plan(request.step, mask, micro, params)
+                plans.append(plan)
             continue
         count = {"step": n_lanes, "input": n_elements, "active": n_active}[code.applies_to]
         if count == 0:
+            continue
+        key = (code.phase, count)
+        if phases is not None and not fuse and key in phases:  # a fused phase: mask's too
+            plans.append(phases[key])
             continue
         groups = 1 if code.applies_to == "step" else math.ceil(count / n_lanes)
         sizes = [n_lanes] if code.applies_to == "step" else _group_sizes(count, n_lanes)
@@ -624,6 +640,8 @@ def plan_request(
                 )
             )
         plans.append(PhasePlan(code.phase, tuple(issues)))
+        if phases is not None and not fuse:
+            phases[key] = plans[-1]
     return plans
 
 

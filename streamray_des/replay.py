@@ -64,7 +64,7 @@ from workloads.recorder import KERNEL_NAMES as KERNELS
 
 NEVER = 1 << 62
 #: Plans kernel control keeps (by kernel and verdicts) before it starts afresh.
-PLAN_CACHE_SIZE = 4096
+PLAN_CACHE_SIZE = 16384
 #: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
 LANE_RESULT_BYTES = 16
 
@@ -452,17 +452,16 @@ PARTITION_WORK = Cause.PARTITION.value
 KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value
 
 
-class _CompiledPlan:
-    """A request's `PhasePlan`s as `FastCompute` runs them: per phase the groups as tuples
-    (group, elements, needs operands, initiation interval, cycles to its end, address group
-    (-1: none), address elements, address offsets, the issue) and the spill pass's cycles;
-    and the counts one run of it adds, whatever the timing (applied ``uses`` times)."""
+class _CompiledPhase:
+    """A `PhasePlan` as `FastCompute` runs it: its groups as tuples (group, elements, needs
+    operands, initiation interval, cycles to its end, address group (-1: none), address
+    elements, address offsets, the issue) and the spill pass's cycles; and the counts one run
+    of it adds, whatever the timing."""
 
-    __slots__ = ("by_cause", "counts", "lanes", "phases", "rf", "tallies", "uses")
+    __slots__ = ("by_cause", "counts", "groups", "lanes", "plan", "rf", "spill", "tallies")
 
-    def __init__(self, plans: list[Any], compute: FastCompute) -> None:
-        self.uses = 0
-        self.phases: list[tuple[list[tuple[Any, ...]], int]] = []
+    def __init__(self, plan: Any, compute: FastCompute) -> None:
+        self.plan = plan  # kept: phases are memoised by identity
         by_cause: dict[str, int] = {}
         counts = {"groups_issued": 0, "microcode_reads": 0}
         tallies: dict[tuple[int, int], int] = {}  # (id(tally), size) -> ops
@@ -481,55 +480,58 @@ class _CompiledPlan:
                 tallies[key] = tallies.get(key, 0) + count
                 tally_of[key[0]] = by_size
 
-        for plan in plans:
-            groups = []
-            for issue in plan.groups:
-                counts["groups_issued"] += 1
-                counts["microcode_reads"] += issue.initiation_interval
-                add(issue.work, issue.initiation_interval - issue.partition_slots)
-                add(PARTITION_WORK, issue.partition_slots)
-                lane_ops, address_ops = compute._split_ops(issue.ops)
-                tally(lane_ops, issue.elements)
-                rf[0][issue.elements] += issue.rf_reads
-                rf[1][issue.elements] += issue.rf_writes
-                if issue.mask:
-                    rf[0][issue.elements] += compute.record_words
-                    rf[1][issue.elements] += compute.record_words
-                    for lane, verdict in enumerate(issue.mask):
-                        moves[0 if verdict else 1][lane] += 1
-                address_group = -1
-                if issue.address_group >= 0 and issue.address_elements:
-                    address_group = issue.address_group
-                    tally(address_ops, issue.address_elements)
-                groups.append(
-                    (
-                        issue.group,
-                        issue.elements,
-                        issue.needs_operands,
-                        issue.initiation_interval,
-                        max(issue.latency_cycles, issue.initiation_interval),
-                        address_group,
-                        issue.address_elements,
-                        issue.address_offsets,
-                        issue,
-                    )
+        groups = []
+        for issue in plan.groups:
+            counts["groups_issued"] += 1
+            counts["microcode_reads"] += issue.initiation_interval
+            add(issue.work, issue.initiation_interval - issue.partition_slots)
+            add(PARTITION_WORK, issue.partition_slots)
+            lane_ops, address_ops = compute._split_ops(issue.ops)
+            tally(lane_ops, issue.elements)
+            rf[0][issue.elements] += issue.rf_reads
+            rf[1][issue.elements] += issue.rf_writes
+            if issue.mask:
+                rf[0][issue.elements] += compute.record_words
+                rf[1][issue.elements] += compute.record_words
+                for lane, verdict in enumerate(issue.mask):
+                    moves[0 if verdict else 1][lane] += 1
+            address_group = -1
+            if issue.address_group >= 0 and issue.address_elements:
+                address_group = issue.address_group
+                tally(address_ops, issue.address_elements)
+            groups.append(
+                (
+                    issue.group,
+                    issue.elements,
+                    issue.needs_operands,
+                    issue.initiation_interval,
+                    max(issue.latency_cycles, issue.initiation_interval),
+                    address_group,
+                    issue.address_elements,
+                    issue.address_offsets,
+                    issue,
                 )
-            spill_cycles = 0
-            if plan.spill is not None:
-                spill = plan.spill
-                add(spill.work, spill.initiation_interval)
-                for lane, records in enumerate(spill.spill):
-                    lanes["spill_records"][lane] += records
-                    lanes["spill_bank_accesses"][lane] += records * compute.spill_accesses
-                counts["groups_issued"] += 1
-                counts["microcode_reads"] += spill.initiation_interval
-                spill_cycles = spill.initiation_interval
-            self.phases.append((groups, spill_cycles))
+            )
+        self.groups = groups
+        self.spill = 0
+        if plan.spill is not None:
+            spill = plan.spill
+            add(spill.work, spill.initiation_interval)
+            for lane, records in enumerate(spill.spill):
+                lanes["spill_records"][lane] += records
+                lanes["spill_bank_accesses"][lane] += records * compute.spill_accesses
+            counts["groups_issued"] += 1
+            counts["microcode_reads"] += spill.initiation_interval
+            self.spill = spill.initiation_interval
         lanes["moves_active"], lanes["moves_inactive"] = moves
         self.by_cause = list(by_cause.items())
         self.counts = list(counts.items())
         self.tallies = [(tally_of[key[0]], key[1], n) for key, n in tallies.items()]
-        self.rf = rf
+        self.rf = [
+            (size, reads, writes)
+            for size, (reads, writes) in enumerate(zip(*rf, strict=True))
+            if reads or writes
+        ]
         self.lanes = [(k, v) for k, v in lanes.items() if any(v)]
 
     def apply(self, compute: FastCompute, uses: int) -> None:
@@ -540,16 +542,32 @@ class _CompiledPlan:
             compute.counts[name] += value * uses
         for by_size, size, count in self.tallies:
             by_size[size] += count * uses
-        for target, extra in zip(
-            (compute.rf_by_size["rf_reads"], compute.rf_by_size["rf_writes"]), self.rf, strict=True
-        ):
-            for size, value in enumerate(extra):
-                if value:
-                    target[size] += value * uses
+        reads, writes = compute.rf_by_size["rf_reads"], compute.rf_by_size["rf_writes"]
+        for size, read, write in self.rf:
+            reads[size] += read * uses
+            writes[size] += write * uses
         for name, per_lane in self.lanes:
             target = compute.lane_counts[name]
             for lane, value in enumerate(per_lane):
                 target[lane] += value * uses
+
+
+class _CompiledPlan:
+    """A request's phases (`_CompiledPhase`, shared by the plans that have them), as the pairs
+    (groups, spill cycles) `FastCompute` runs, and how often it ran since it was last
+    settled."""
+
+    __slots__ = ("compiled", "phases", "uses")
+
+    def __init__(self, compiled: list[_CompiledPhase]) -> None:
+        self.uses = 0
+        self.compiled = compiled
+        self.phases = [(phase.groups, phase.spill) for phase in compiled]
+
+    def apply(self, compute: FastCompute, uses: int) -> None:
+        """Add `uses` runs' counts to `compute`'s."""
+        for phase in self.compiled:
+            phase.apply(compute, uses)
 
 
 class FastCompute:
@@ -579,6 +597,9 @@ class FastCompute:
         self.pricer: Any = None  # the memory side's `GroupPricer` (set when it is built)
         self._ops_split: dict[int, tuple[Any, list[Any], list[Any]]] = {}
         self._plans: dict[Any, _CompiledPlan] = {}
+        #: per kernel, `plan_request`'s phase cache; per phase plan (by identity), compiled
+        self._phase_plans: dict[str, dict[Any, Any]] = {}
+        self._compiled_phases: dict[int, _CompiledPhase] = {}
         self.plans: Any = None
         self.phase_end = -1
         self.sync_cycles = params.control.barrier_sync_cycles
@@ -717,8 +738,17 @@ class FastCompute:
             if len(self._plans) >= PLAN_CACHE_SIZE:
                 self.settle()
                 self._plans.clear()
-            plans = plan_request(request, self.microcode[request.kernel], self.params)
-            plan = self._plans[key] = _CompiledPlan(plans, self)
+                self._phase_plans.clear()
+                self._compiled_phases.clear()
+            phases = self._phase_plans.setdefault(request.kernel, {})
+            compiled = self._compiled_phases
+            parts = []
+            for phase in plan_request(request, self.microcode[request.kernel], self.params, phases):
+                part = compiled.get(id(phase))
+                if part is None:
+                    part = compiled[id(phase)] = _CompiledPhase(phase, self)
+                parts.append(part)
+            plan = self._plans[key] = _CompiledPlan(parts)
         plan.uses += 1
         return plan
 
