@@ -323,9 +323,9 @@ class FastEngine:
         self._routes_of.setdefault(src, {})[port] = (dst, latency_cycles, function)
 
     def push(self, cycle: int, logic: Any, item: Any, key: Any = None) -> None:
-        """Deliver `item` to `logic` in the batch of `cycle` (sort key: `key` or its key_of)."""
-        if key is None:
-            key = logic.key_of(item)
+        """Deliver `item` to `logic` in the batch of `cycle` (sort key: `key`, else its
+        ``key_of(item)``, asked only if the batch holds more than one item: a logic's key of
+        an item must not change while the item waits)."""
         by_logic = self._pending.get(cycle)
         if by_logic is None:
             by_logic = self._pending[cycle] = {}
@@ -365,9 +365,12 @@ class FastEngine:
             self.now = cycle
             rank = min(by_logic)
             batch = by_logic.pop(rank)
+            logic = logics[rank]
             if len(batch) > 1:
+                key_of = logic.key_of
+                batch = [(key_of(item) if key is None else key, item) for key, item in batch]
                 batch.sort(key=_batch_key)
-            logics[rank].handle(batch)
+            logic.handle(batch)
         return self.now
 
 
