@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 
 sys.path.insert(0, str(Path(__file__).parent))
 from hypothesis import strategies as st
@@ -333,8 +333,10 @@ def test_corrupt_replayed_stream_is_named() -> None:
         decode_stream(_join(data, header, blobs))
 
 
-def _disciplined(seed: int, generations: int, rays: int) -> StreamSteps:
-    """A random stream made by the tracer's discipline (random masks, random leaves)."""
+def _disciplined(seed: int, generations: int, rays: int, cut: int = 400) -> StreamSteps:
+    """A random stream made by the tracer's discipline (random masks, random leaves); past
+    `cut` steps every traversal step keeps no ray, so that each traversal still ends with an
+    empty stack, as the tracer's do."""
     rng = np.random.default_rng(seed)
     columns: dict[str, list[int]] = {k: [] for k in ("generation", "stage", "kernel", "object_id")}
     ids: list[int] = []
@@ -355,9 +357,11 @@ def _disciplined(seed: int, generations: int, rays: int) -> StreamSteps:
         order = np.arange(n, dtype=np.int32)
         stack = [(0, n)]
         node = 0
-        while stack and len(offsets) < 400:
+        while stack:
             begin, count = stack.pop()
             mask = rng.random(count) < 0.6
+            if len(offsets) > cut:  # past the size wanted: no ray survives, the stack drains
+                mask[:] = False
             step(g, 0, node, order[begin : begin + count].copy(), mask)
             taken = order[begin : begin + count]
             order[begin : begin + count] = np.concatenate([taken[mask], taken[~mask]])
@@ -369,8 +373,6 @@ def _disciplined(seed: int, generations: int, rays: int) -> StreamSteps:
                     step(g, 1, 1000 + node + t, order[begin : begin + kept].copy(), hits)
             elif kept:
                 stack += [(begin, kept), (begin, kept)]
-        if stack:  # cut short: the generation ends with its traversal
-            break
         order = np.arange(n, dtype=np.int32)
         begin, count = 0, n
         for kernel in (2, 3, 4, 5, 6):
@@ -386,8 +388,36 @@ def _disciplined(seed: int, generations: int, rays: int) -> StreamSteps:
     return StreamSteps(seed, **columns, ray_offsets=offsets, ray_ids=ids, active=active)  # type: ignore[arg-type]
 
 
+def test_a_stream_cut_short_in_a_traversal_is_stored_derived_and_decodes() -> None:
+    """The replay needs each traversal to end with its stack empty: a stream cut after its
+    root box test (whose survivors pushed two children) is stored by the version-1 ray-id
+    encoding instead, and still decodes identically. (The hypothesis example that found
+    this: a generator that cut streams at 400 steps mid-traversal.)"""
+    whole = _disciplined(3, 1, 40)
+    assert whole.kernel[0] == 0 and whole.kernel[1] == 0  # the root pushed its children
+    cut = 2
+    ends = int(whole.ray_offsets[cut])
+    steps = StreamSteps(
+        whole.stream_id,
+        generation=whole.generation[:cut],
+        stage=whole.stage[:cut],
+        kernel=whole.kernel[:cut],
+        object_id=whole.object_id[:cut],
+        ray_offsets=whole.ray_offsets[: cut + 1],
+        ray_ids=whole.ray_ids[:ends],
+        active=whole.active[:ends],
+    )
+    encodings = {c["name"]: c["encoding"] for c in _header(encode_stream(steps))["columns"]}
+    assert encodings["ray_ids"] == "derived"
+    assert decode_stream(encode_stream(steps)).equals(steps)
+    assert {c["name"]: c["encoding"] for c in _header(encode_stream(whole))["columns"]}[
+        "ray_ids"
+    ] == "replayed"
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 70))
+@example(43, 2, 43)  # reaches the 400-step cut inside its second traversal
 def test_disciplined_streams_replay_exactly(seed: int, generations: int, rays: int) -> None:
     """Any stream the discipline makes is stored by replay and decodes identically."""
     steps = _disciplined(seed, generations, rays)
