@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from experiments.grid import STAGE_LETTERS
-from experiments.output import ExperimentResult, experiment_main, save_figure
+from experiments.output import ExperimentResult, ci_text, experiment_main, save_figure
 from experiments.runner import Runner, point
 
 SIMD_WIDTHS: tuple[int, ...] = (4, 8, 12, 16, 24, 32)
@@ -22,12 +22,21 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     rows = []
     for (scene, n), p in points.items():
         est = estimates[p]
-        row: dict[str, object] = {"scene": scene, "N": n, "fps": est.fps.value}
+        fps = est.fps
+        row: dict[str, object] = {
+            "scene": scene,
+            "N": n,
+            "fps": fps.value,
+            "fps 95% CI": ci_text(fps.low, fps.high, 3),
+        }
         oracle = runner.oracle(p)
         for stage, letter in STAGE_LETTERS.items():
-            row[f"{letter} %"] = 100 * est.utilization[stage].value
+            u = est.utilization[stage]
+            row[f"{letter} %"] = 100 * u.value
+            row[f"{letter} ±"] = 100 * (u.high - u.low) / 2
             row[f"{letter} oracle %"] = 100 * oracle[stage]
-        row["fps × N⁻¹ (per lane)"] = est.fps.value / n
+        row["fps × N⁻¹ (per lane)"] = fps.value / n
+        row["streams"] = est.streams_simulated
         rows.append(row)
     table = pd.DataFrame(rows)
     result = ExperimentResult("simd_sweep", "SIMD-width sweep (64x64 streams)")

@@ -201,6 +201,8 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     assert one.loc["full", "area model"] == pytest.approx(3.0)
     sweep = pd.read_csv(tmp_path / "simd_sweep.csv")
     assert sorted(sweep["N"]) == [4, 8, 12, 16, 24, 32]
+    assert (sweep["streams"] >= 1).all() and (sweep["I ±"] >= 0).all()
+    assert "fps 95% CI" in sweep.columns
 
 
 @pytest.mark.slow
