@@ -69,6 +69,11 @@ from components.dram_engine import (
 N_FRONT = 20
 
 
+def bursts_covering(address: int, length_bytes: int, burst_bytes: int) -> int:
+    """How many `burst_bytes` bursts the bytes [address, address + length_bytes) touch."""
+    return -(-(address % burst_bytes + length_bytes) // burst_bytes)
+
+
 # ============================================================================ compiled rules
 @njit(cache=True)
 def _dram_cycle_at(f: Any, core_cycle: int) -> int:
@@ -279,8 +284,9 @@ class FastDram:
         """Answer `request` (it reached the DRAM at core cycle `arrived`), done at core cycle
         `done`: count it, and deliver its response."""
         latency = done - arrived
-        size = self.burst_bytes
-        self.counts["bursts"] += -(-(request.address % size + request.length_bytes) // size)
+        self.counts["bursts"] += bursts_covering(
+            request.address, request.length_bytes, self.burst_bytes
+        )
         if request.is_write:
             self.counts["writes"] += 1
         else:
@@ -303,7 +309,7 @@ class FastDram:
     def _submit(self, now: int, request: DramRequest, reply: Any) -> None:
         size = self.burst_bytes
         first = request.address - request.address % size
-        bursts = -(-(request.address + request.length_bytes - first) // size)
+        bursts = bursts_covering(request.address, request.length_bytes, size)
         pending = [request, reply, now, bursts, 0]
         self._catch_up(now)
         for index in range(bursts):
@@ -398,9 +404,8 @@ class _CompiledFront:
         if request is None:
             row = -1
         else:
-            size = self.dram.burst_bytes
             address, is_write = request.address, request.is_write
-            bursts = -(-(address % size + request.length_bytes) // size)
+            bursts = bursts_covering(address, request.length_bytes, self.dram.burst_bytes)
             row = self._row(request, reply, now)
         f, channel = self.f, self.channel
         while True:
