@@ -4,6 +4,7 @@ agreement of the detailed SimPy path with the transaction-level path."""
 from __future__ import annotations
 
 import random
+from dataclasses import replace
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -410,6 +411,37 @@ def request_lists(draw):
     order = draw(st.permutations(range(count)))
     arrivals = sorted(draw(st.lists(st.integers(0, 200), min_size=count, max_size=count)))
     return [(arrivals[i], requests[order[i]]) for i in range(count)]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    timed=request_lists(),
+    simd_width=st.integers(1, 6),
+    partition_schedule=st.sampled_from(["phase", "fused"]),
+)
+def test_plans_from_the_phase_cache_are_the_plans_made_afresh(
+    timed, simd_width, partition_schedule
+):
+    """`plan_request` with a phase cache (the fast path's, one dict per kernel) gives every
+    request the plan it would get without one, but for the step ids its issues carry."""
+    params = ComputeParams(
+        simd_width=simd_width,
+        units=UNITS,
+        control=KernelControlConfig(partition_schedule=partition_schedule),
+    )
+    microcode = store(KERNELS)
+    caches: dict[str, dict] = {}
+
+    def unstamped(plans):
+        return [
+            (p.phase, [replace(g, step=0) for g in p.groups], p.spill and replace(p.spill, step=0))
+            for p in plans
+        ]
+
+    for _, request in timed + timed:  # each request again, from a cache that holds its phases
+        kernel = microcode[request.kernel]
+        cached = plan_request(request, kernel, params, caches.setdefault(request.kernel, {}))
+        assert unstamped(cached) == unstamped(plan_request(request, kernel, params))
 
 
 @settings(max_examples=80, deadline=None, derandomize=True)
