@@ -1,13 +1,15 @@
 """Simulation speed: SIMD-group operations per wall second, fast and detailed, on conf streams.
 
     .venv/bin/python benchmarks/simulate.py [--simd 16] [--stream 64x64] [--steps 3000]
-                                            [--profile]
+                                            [--profile] [--logics]
 
 Traces one conf stream (a 64x64 frame at 1 spp = one 64x64 stream), replays its first
 `--steps` filter steps in both modes on one N = 16 core, and prints, per mode: SIMD groups
 issued by kernel control per wall second, and element messages (every message crossing a link,
 detailed mode) per wall second. In the same run it prints SimPy's raw rate on this machine as
 the ceiling: a loop of ``yield env.timeout(1)``, and a Store ping-pong between two processes.
+`--logics` adds a fast run that times each fast-path logic's batches (its share of the wall
+time; the rest is the engine's own events).
 Targets (issue 7): fast >= 100k group ops/s; detailed >= 1/10 of the ping-pong rate in element
 messages/s. `--profile` prints cProfile's top entries for each mode. A short fast run before
 the timed ones loads the fast path's numba functions (a one-off per process).
@@ -23,6 +25,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import simpy
 
@@ -66,6 +69,43 @@ def simpy_ping_pong(count: int) -> float:
     return count / (time.perf_counter() - start)
 
 
+def logic_shares(arch: Any, job: Any) -> None:
+    """Print the wall time each fast-path logic spends handling its batches, in one fast run."""
+    from components.ray_buffer import FastEngine
+
+    spent: dict[str, float] = {}
+    batches: dict[str, int] = {}
+    add = FastEngine.add
+
+    def timed_add(engine: Any, logic: Any, name: str) -> Any:
+        added = add(engine, logic, name)
+        handle = logic.handle
+
+        def timed(batch: Any) -> None:
+            start = time.perf_counter()
+            handle(batch)
+            spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
+            batches[name] = batches.get(name, 0) + 1
+
+        logic.handle = timed
+        return added
+
+    setattr(FastEngine, "add", timed_add)  # noqa: B010 (a method, patched for this run)
+    try:
+        start = time.perf_counter()
+        run_machine(arch, [job], "fast")
+        wall = time.perf_counter() - start
+    finally:
+        setattr(FastEngine, "add", add)  # noqa: B010
+    for name, seconds in sorted(spent.items(), key=lambda item: -item[1]):
+        print(
+            f"  {name:<16} {seconds:6.2f} s {100 * seconds / wall:5.1f}%  "
+            f"{batches[name]:>8,} batches {1e6 * seconds / batches[name]:7.1f} us/batch"
+        )
+    rest = wall - sum(spent.values())
+    print(f"  {'(engine, rest)':<16} {rest:6.2f} s {100 * rest / wall:5.1f}%")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="conf")
@@ -73,6 +113,7 @@ def main() -> None:
     parser.add_argument("--stream", default="64x64")
     parser.add_argument("--steps", type=int, default=3000, help="filter steps replayed")
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--logics", action="store_true", help="time each fast-path logic")
     args = parser.parse_args()
     width, height = (int(v) for v in args.stream.split("x"))
 
@@ -119,6 +160,8 @@ def main() -> None:
             text = io.StringIO()
             pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(12)
             print("\n".join(text.getvalue().splitlines()[:30]))
+        if mode == "fast" and args.logics:
+            logic_shares(arch, job)
 
 
 if __name__ == "__main__":
