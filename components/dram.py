@@ -521,6 +521,11 @@ class DramClocks:
         return max(self.core_cycle_after(wake), now + 1)
 
 
+def bursts_covering(address: int, length_bytes: int, burst_bytes: int) -> int:
+    """How many `burst_bytes` bursts the bytes [address, address + length_bytes) touch."""
+    return -(-(address % burst_bytes + length_bytes) // burst_bytes)
+
+
 # =============================================================================== the block
 @message
 class DramRequest(Message):
@@ -678,7 +683,7 @@ class Dram(Block):
         event = Event(self.env)
         size = self.burst_bytes
         first = request.address - request.address % size
-        bursts = -(-(request.address + request.length_bytes - first) // size)
+        bursts = bursts_covering(request.address, request.length_bytes, size)
         pending = _Pending(request, event, now, bursts, via_port)
         self.answers.register(request, request.tag if request.tag is not None else id(event))
         if not self.outstanding.value:
@@ -747,8 +752,8 @@ class Dram(Block):
             done = now
         request = pending.request
         latency = done - pending.arrived
-        self.bursts.value += -(
-            -(request.address % self.burst_bytes + request.length_bytes) // self.burst_bytes
+        self.bursts.value += bursts_covering(
+            request.address, request.length_bytes, self.burst_bytes
         )
         if request.is_write:
             self.writes.value += 1
@@ -812,6 +817,7 @@ __all__ = [
     "DramResponse",
     "DramResult",
     "FixedLatencyDram",
+    "bursts_covering",
     "dram_preset",
     "make_engine",
 ]

@@ -32,6 +32,7 @@ from components.dram import (
     DramEngine,
     DramRequest,
     DramResponse,
+    bursts_covering,
     make_engine,
 )
 from components.dram_engine import (
@@ -40,8 +41,6 @@ from components.dram_engine import (
     S_CYCLE,
     S_DONE,
     S_FREE,
-    S_READS,
-    T_TRANS_QUEUE,
     _add,
     _advance,
     _views,
@@ -69,11 +68,6 @@ from components.dram_engine import (
 N_FRONT = 20
 
 
-def bursts_covering(address: int, length_bytes: int, burst_bytes: int) -> int:
-    """How many `burst_bytes` bursts the bytes [address, address + length_bytes) touch."""
-    return -(-(address % burst_bytes + length_bytes) // burst_bytes)
-
-
 # ============================================================================ compiled rules
 @njit(cache=True)
 def _dram_cycle_at(f: Any, core_cycle: int) -> int:
@@ -85,6 +79,12 @@ def _dram_cycle_at(f: Any, core_cycle: int) -> int:
 def _core_cycle_at(f: Any, dram_cycle: int) -> int:
     """`DramClocks.core_cycle_at`."""
     return -((-dram_cycle * f[F_DEN]) // f[F_NUM])
+
+
+@njit(cache=True)
+def _core_cycle_after(f: Any, dram_cycle: int) -> int:
+    """`DramClocks.core_cycle_after`."""
+    return (dram_cycle * f[F_DEN]) // f[F_NUM] + 1
 
 
 @njit(cache=True)
@@ -119,18 +119,19 @@ def _admit(c: Any, f: Any, backlog: Any, requests: Any, answers: Any) -> None:
     size = backlog.shape[0]
     while f[F_COUNT]:
         head = f[F_HEAD]
-        address, is_write = backlog[head, 0], backlog[head, 1]
-        if c.state[S_READS + is_write] >= c.timing[T_TRANS_QUEUE]:
-            return
-        f[F_HEAD] = (head + 1) % size
-        f[F_COUNT] -= 1
+        address = backlog[head, 0]
+        # AddressMapping.decode (one channel)
         block = address >> f[F_OFFSET_BITS]
         rank = (block >> f[F_RANK_AT]) & f[F_RANK_MASK]
         bank = (block >> f[F_BANK_AT]) & f[F_BANK_MASK]
         row = (block >> f[F_ROW_AT]) & f[F_ROW_MASK]
         column = (block >> f[F_COLUMN_AT]) & f[F_COLUMN_MASK]
         bank_index = rank * f[F_BANKS_PER_RANK] + bank
-        _add(c, address, is_write != 0, rank, bank_index, row, column, backlog[head, 2])
+        is_write = backlog[head, 1] != 0
+        if _add(c, address, is_write, rank, bank_index, row, column, backlog[head, 2]) < 0:
+            return  # its queue is full (_add changed nothing)
+        f[F_HEAD] = (head + 1) % size
+        f[F_COUNT] -= 1
         _report(c, f, requests, answers)
 
 
@@ -220,7 +221,7 @@ def front_handle(
         if wake >= NEVER:
             return NEVER
         # DramClocks.drive_cycle: the first core edge after `wake`, and after `now`
-        at = max((wake * f[F_DEN]) // f[F_NUM] + 1, now + 1)
+        at = max(_core_cycle_after(f, wake), now + 1)
         if at >= f[F_DRIVE_AT]:
             return NEVER
         if at < limit and at < f[F_EARLIEST]:
