@@ -63,7 +63,9 @@ from workloads.ray_layout import KERNEL_RAY_ACCESS, AddressMap, field_bytes
 from workloads.recorder import KERNEL_NAMES as KERNELS
 
 NEVER = 1 << 62
-#: Plans kernel control keeps (by kernel and verdicts) before it starts afresh.
+#: Plans kernel control keeps (by kernel and verdicts) before it starts afresh: a conf 64x64
+#: stream has ~5,000 distinct masks, so at 4,096 the cache cleared inside a stream and rebuilt
+#: its common plans.
 PLAN_CACHE_SIZE = 16384
 #: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
 LANE_RESULT_BYTES = 16
