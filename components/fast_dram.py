@@ -283,7 +283,9 @@ class FastDram:
 
     def answer(self, request: DramRequest, reply: Any, arrived: int, done: int) -> None:
         """Answer `request` (it reached the DRAM at core cycle `arrived`), done at core cycle
-        `done`: count it, and deliver its response."""
+        `done`: count it, and deliver its response to the requester ``answer_latency`` later,
+        straight (not by an event of the DRAM's own at `done`: the requesters sort responses by
+        their unique tags, so when the push happens does not change their batches)."""
         latency = done - arrived
         self.counts["bursts"] += bursts_covering(
             request.address, request.length_bytes, self.burst_bytes
