@@ -534,15 +534,20 @@ def request_mask(request: KernelRequest) -> tuple[bool, ...]:
     return (True,) * active + (False,) * (n - active)
 
 
-def useful_lane_cycles(phases: Iterable[PhasePlan]) -> int:
-    """Lane-cycles of a plan's busy groups that do real work: Σ elements × (initiation
-    interval − partition slots) (the stall-adjusted utilisation's numerator)."""
-    return sum(
-        g.elements * (g.initiation_interval - g.partition_slots)
-        for phase in phases
-        for g in phase.groups
-        if g.work == Cause.BUSY.value
-    )
+def useful_lane_cycles(phases: Iterable[PhasePlan], n_elements: int) -> int:
+    """Lane-cycles of a plan's busy groups that do real work on the step's `n_elements` rays:
+    Σ lanes holding a ray × (initiation interval − partition slots), the stall-adjusted
+    utilisation's numerator. A step-wide phase (``setup``) issues one group on all N lanes,
+    but only min(n_elements, N) of them hold a ray: the paper counts a lane without a ray as
+    underused, whatever it broadcasts."""
+    total = 0
+    for phase in phases:
+        step_wide = PHASE_APPLIES_TO[phase.phase] == "step"
+        for g in phase.groups:
+            if g.work == Cause.BUSY.value:
+                lanes = min(g.elements, n_elements) if step_wide else g.elements
+                total += lanes * (g.initiation_interval - g.partition_slots)
+    return total
 
 
 def plan_request(

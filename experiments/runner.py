@@ -71,9 +71,12 @@ class Settings:
     width: int = 1024  # pixels
     height: int = 1024  # pixels
     spp: int = 64  # samples per pixel
-    # 2,048 traced streams put the first phase's share of a ±3% interval near ±1.5% at the
-    # ±30% stream-to-stream spread of 32x32 streams, for about a minute of tracing.
-    first_phase: int = 2048  # streams traced per population for the auxiliary figures
+    # Once the auxiliary figures predict a stage's offered lane-cycles within ~0.5%, the
+    # first phase's own sampling is what is left of a utilisation interval: 24 rtrt 64x64
+    # streams at N = 8 gave intersection ±2.8% with 2,048 traced (a stream's intersection
+    # utilisation ranges 7–42%), all of it the first phase's. 4,096 shrink that by 1/√2.2
+    # for ~40 s more tracing per population (~100 streams/s on two workers).
+    first_phase: int = 4096  # streams traced per population for the auxiliary figures
     # Two strata: with two simulated streams per stratum (8 in 4), Satterthwaite's degrees
     # of freedom fell to about 1.5 and Student's t to about 6.
     strata: int = 2  # contiguous tile groups (both phases)
@@ -81,7 +84,10 @@ class Settings:
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
     # 4, not 8: a point that needs a few more streams overshoots by less (half as much).
     batch: int = 4  # streams a point (or a ratio's pair) adds while too wide
-    max_streams: int = 24  # simulated per population
+    # 32: at 24, kala's 64x64 shading at N = 32 stayed at ±3.4% (its held cycles vary 6% per
+    # stream around the best fit found); the better auxiliary figures let most points stop
+    # at 8-12, which pays for it.
+    max_streams: int = 32  # simulated per population
     # Whole streams: windows cost 1/3.5 as much, but their sampling noise on secondary-ray
     # figures (23–35% per conf stream) would swamp the auxiliary figures' gain.
     windows: WindowPlan | None = None  # None: simulate whole streams

@@ -9,11 +9,12 @@ cycles / Σ their work) × the first phase's work, far tighter than from cycles 
 A stream is first reduced to its `StepProfile`: its distinct (kernel, stage, secondary,
 rays in, rays active) steps and how many of each. A machine's `CostModel` gives, per kernel,
 
-- **useful lane-cycles** of a step = u0 + u_in · n_in + u_active · n_active, the figure
-  `frame_estimate.measure_stream` takes from kernel control's plan for secondary rays. With
-  the ray engine's AGUs (`integer_units=ray_engine`, the paper machine) it is exactly linear
-  in the counts (every busy group's elements × its initiation interval, a phase's groups
-  holding n_in, n_active or N elements): a stream's useful lane-cycles are known exactly
+- **useful lane-cycles** of a step = u_setup · min(n_in, N) + u_in · n_in + u_active ·
+  n_active, the figure `frame_estimate.measure_stream` takes from kernel control's plan for
+  secondary rays. With the ray engine's AGUs (`integer_units=ray_engine`, the paper machine)
+  it is exact (every busy group's lanes holding a ray × its initiation interval, a phase's
+  groups holding n_in or n_active rays, the setup group's min(n_in, N) of its N lanes):
+  a stream's useful lane-cycles are known exactly
   from its profile. With the filter engine's, the lanes' address prologue is sized by the
   first group, so steps smaller than N are only modelled;
 - **issue cycles** of a step ≈ f + g · ⌈n_in / N⌉ + h · ⌈n_active / N⌉ (the partition's and
@@ -115,7 +116,7 @@ class CostModel:
     """Per-kernel cost coefficients (rows in `KERNEL_NAMES` order) at `lanes` SIMD lanes."""
 
     lanes: int
-    useful: np.ndarray  # [kernel, (per step, per ray in, per active ray)] lane-cycles
+    useful: np.ndarray  # [kernel, (per ray lane of setup, per ray in, per active ray)] lane-cycles
     issue: np.ndarray  # [kernel, (per step, per group in, per active group)] cycles
     span: np.ndarray  # [kernel, (per step, per group in, per active group, if any active)]
 
@@ -136,7 +137,7 @@ def _cost_model(params: ComputeParams) -> CostModel:
         phases = plan_request(kernel_request(step), microcode[kernel], params)
         issue = sum(g.initiation_interval for phase in phases for g in phase.groups)
         drains = sum(max(g.latency_cycles for g in p.groups) for p in phases if p.groups)
-        return useful_lane_cycles(phases), issue, issue + drains
+        return useful_lane_cycles(phases, n_in), issue, issue + drains
 
     useful = np.zeros((len(KERNEL_NAMES), 3))
     issue = np.zeros((len(KERNEL_NAMES), 3))
@@ -147,7 +148,7 @@ def _cost_model(params: ComputeParams) -> CostModel:
             plan(kernel, 2 * lanes, 2 * lanes),
         )  # fmt: skip
         per_ray = (w2 - w1) / lanes
-        useful[k] = (w1 - per_ray * lanes, per_ray, (w3 - w1) / lanes)
+        useful[k] = ((w1 - per_ray * lanes) / lanes, per_ray, (w3 - w1) / lanes)
         per_group = c2 - c1
         issue[k] = (c1 - per_group, per_group, c3 - c1)
         per_group, per_active = s2 - s1, (s4 - s3) - (s2 - s1)
@@ -162,7 +163,7 @@ def step_costs(profile: StepProfile, model: CostModel) -> tuple[np.ndarray, np.n
     n_in, n_active = profile.n_in, profile.n_active
     groups, active_groups = -(-n_in // lanes), -(-n_active // lanes)
     u, c, s = model.useful, model.issue, model.span
-    useful = u[k, 0] + u[k, 1] * n_in + u[k, 2] * n_active
+    useful = u[k, 0] * np.minimum(n_in, lanes) + u[k, 1] * n_in + u[k, 2] * n_active
     issue = c[k, 0] + c[k, 1] * groups + c[k, 2] * active_groups
     span = s[k, 0] + s[k, 1] * groups + s[k, 2] * active_groups + s[k, 3] * (n_active > 0)
     empty = n_in == 0

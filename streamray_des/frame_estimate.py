@@ -43,7 +43,11 @@ the ratio estimator (Σ y / Σ x) · X̂₁), with Cochran's two-phase variance
 V = Σ_h N_h² [(1/n1_h − 1/N_h) s²_y + (1/n2_h − 1/n1_h) g² s²_e] on the residuals
 e = y − B·x (`two_phase_total`; g = X̂₁/X̂₂, the g-weight). A stream's steady cycles are
 within about 2–3% of proportional to its work (its y/x varies that little where y varies
-20–30%), so the frame's interval shrinks about tenfold at the same simulation cost. The
+20–30%), so the frame's interval shrinks about tenfold at the same simulation cost. A
+stage's offered lane-cycles are regressed on two figures (its work and its useful
+lane-cycles), since a step's held cycles are not proportional to its issue cycles. The
+first phase's s²_y is estimated with the predicted part's spread taken from every
+first-phase unit (`_linearised_variance`). The
 steady energy is estimated in two parts (`_steady_energy`): the time-driven part follows the
 cycles' auxiliary, the dynamic part the issue cycles. Utilisation is the ratio of two such
 totals; its numerator (useful lane-cycles) is exact on every first-phase stream.
@@ -75,6 +79,7 @@ from streamray_des.errors import BadInputError
 from streamray_des.params import apply_overrides
 from streamray_des.replay import (
     LINKS,
+    StepJob,
     StreamJob,
     kernel_request,
     recording_tracer,
@@ -172,7 +177,7 @@ def two_phase_variance(
     first: Sequence[int],
     sizes: Sequence[int],
     fpc: bool = True,
-    residual_scale: float = 1.0,
+    predicted: Sequence[tuple[float, float]] | None = None,
 ) -> tuple[float, float]:
     """(V, df) of a (linearised) two-phase stratified estimator.
 
@@ -183,13 +188,18 @@ def two_phase_variance(
 
         V = Σ_h N_h² [ (1/n1_h − 1/N_h) s²(z)_h + (1/n2_h − 1/n1_h) s²(d)_h ]
 
-    (`fpc=False` drops the 1/N_h; s²(d) is multiplied by `residual_scale`, the correction
-    for fitted coefficients). With n1_h = n2_h it is the stratified estimator's
-    variance. df: Satterthwaite's, each stratum's term with n2_h − 1 degrees of freedom.
-    V is NaN when a stratum that needs a variance has fewer than two second-phase values."""
+    (`fpc=False` drops the 1/N_h). With n1_h = n2_h it is the stratified estimator's
+    variance.
+
+    `predicted`, per stratum (s²₁(ẑ), s²₂(ẑ)): the spread of z's predicted part over the
+    first and the second phase's units. S²(z) is then estimated as s²(z) − s²₂(ẑ) + s²₁(ẑ)
+    (≥ 0; `_linearised_variance` says why). df: Satterthwaite's, each stratum's term with
+    n2_h − 1 degrees of freedom (with `predicted`, the part of its first-phase term that
+    s²₁(ẑ) gives, n1_h − 1). V is NaN when a stratum that needs a variance has fewer than
+    two second-phase values."""
     variance = 0.0
     df_denominator = 0.0
-    for z, d, n1, size in zip(spread, residuals, first, sizes, strict=True):
+    for h, (z, d, n1, size) in enumerate(zip(spread, residuals, first, sizes, strict=True)):
         n = len(z)
         phase_one = 1 / n1 - (1 / size if fpc else 0.0) if n1 else 0.0
         phase_two = 1 / n - 1 / n1 if n and n1 else 0.0
@@ -197,12 +207,22 @@ def two_phase_variance(
             continue
         if n < 2:
             return math.nan, math.nan
+        s2_z = s2_first = float(np.var(z, ddof=1))
+        split = predicted is not None and n1 > n  # phase 1 knows more units than phase 2
+        if split:
+            first_spread, second_spread = predicted[h]  # type: ignore[index]
+            s2_z = max(s2_z - second_spread + first_spread, 0.0)
+            s2_first = min(first_spread, s2_z)
         term = size**2 * (
-            max(phase_one, 0.0) * float(np.var(z, ddof=1))
-            + max(phase_two, 0.0) * residual_scale * float(np.var(d, ddof=1))
+            max(phase_one, 0.0) * s2_z
+            + max(phase_two, 0.0) * float(np.var(d, ddof=1))
         )
         variance += term
-        df_denominator += term**2 / (n - 1)
+        if not split:
+            df_denominator += term**2 / (n - 1)
+        else:  # the first phase's part, on n1 units; the rest, on n
+            known = size**2 * max(phase_one, 0.0) * s2_first
+            df_denominator += known**2 / max(n1 - 1, 1) + (term - known) ** 2 / (n - 1)
     df = variance**2 / df_denominator if df_denominator > 0 else math.inf
     return variance, df
 
@@ -222,8 +242,8 @@ def two_phase_total(
     the second phase (weights N_h / n_h over the size x₀: with one auxiliary,
     B = Σ_h N_h ȳ_h / Σ_h N_h x̄_h, the ratio estimator), and
     Ŷ = Σ_h N_h ȳ_h + B · (X̂₁ − X̂₂), X̂ the first and second phases' expanded totals of x.
-    The residuals y − B·x give the second phase's variance term (scaled by
-    (n − 1)/(n − p) for the p fitted coefficients). Without a usable auxiliary (x = 0)
+    The residuals y − B·x, over 1 − leverage, give the second phase's variance term
+    (`_linearised_variance`). Without a usable auxiliary (x = 0)
     B = 0: the direct stratified estimate."""
     fitted = _regress(values, aux, first_aux, sizes)
     variance, df = _linearised_variance([(1.0, (values, aux, first_aux), fitted)], sizes, fpc)
@@ -232,12 +252,13 @@ def two_phase_total(
 
 @dataclass(frozen=True)
 class _Regression:
-    """One total's fit (`two_phase_total`): Ŷ, B, and the g-weight X̂₁/X̂₂ of the size figure
-    (1 without a fit)."""
+    """One total's fit (`two_phase_total`): Ŷ, B, the g-weight X̂₁/X̂₂ of the size figure
+    (1 without a fit), and per stratum each second-phase unit's leverage h_ii in the fit."""
 
     total: float
     fit: np.ndarray
     g: float
+    leverage: tuple[np.ndarray, ...] = ()
 
 
 def _regress(
@@ -254,18 +275,28 @@ def _regress(
     width = next((m.shape[1] for m in x2 + x1 if m.size), 1)
     normal = np.zeros((width, width))
     right = np.zeros(width)
+    weights = []
     for y, x, size in zip(values, x2, sizes, strict=True):
-        if not len(y):
-            continue
         unit_size = np.where(x[:, 0] > 0, x[:, 0], 1.0)
-        weight = size / len(y) / unit_size
-        normal += (x * weight[:, None]).T @ x
-        right += (x * weight[:, None]).T @ np.asarray(y, np.float64)
+        weights.append(size / max(len(y), 1) / unit_size)
+        if len(y):
+            normal += (x * weights[-1][:, None]).T @ x
+            right += (x * weights[-1][:, None]).T @ np.asarray(y, np.float64)
     fit = np.linalg.lstsq(normal, right, rcond=None)[0] if normal.any() else np.zeros(width)
     first_total, second_total = _expanded_rows(x1, sizes, width), _expanded_rows(x2, sizes, width)
     total = _expanded(values, sizes) + float(fit @ (first_total - second_total))
     g = first_total[0] / second_total[0] if fit.any() and second_total[0] > 0 else 1.0
-    return _Regression(total, fit, float(g))
+    inverse = np.linalg.pinv(normal) if fit.any() else np.zeros((width, width))
+    leverage = tuple(
+        np.clip(w * np.einsum("ij,jk,ik->i", x, inverse, x), 0.0, MAX_LEVERAGE)
+        for x, w in zip(x2, weights, strict=True)
+    )
+    return _Regression(total, fit, float(g), leverage)
+
+
+#: Leverage above which a unit's residual is not inflated further (h → 1: the unit alone
+#: fixes a coefficient, and its residual → 0 with it).
+MAX_LEVERAGE = 0.99
 
 
 def _matrix(rows: Sequence[Any]) -> np.ndarray:
@@ -338,27 +369,46 @@ def _linearised_variance(
     terms: Sequence[tuple[float, Columns, _Regression]], sizes: Sequence[int], fpc: bool
 ) -> tuple[float, float]:
     """(V, df) of Σ_j c_j Ŷ_j for terms (c_j, columns_j, fit_j): z = Σ c_j y_j and
-    d = Σ c_j g_j (y_j − B_j·x_j) per unit, where g_j = X̂₁/X̂₂ of the term's size figure
-    (the g-weight: the sample's residuals at the first phase's size). s²(d) is scaled by
-    (n − 1)/(n − p + terms − 1) for the p coefficients fitted (1 for one each)."""
+    d = Σ c_j g_j (y_j − B_j·x_j) / (1 − h_j) per unit, where g_j = X̂₁/X̂₂ of the term's
+    size figure (the g-weight: the sample's residuals at the first phase's size) and h_j the
+    unit's leverage in the term's fit. Dividing by 1 − h (HC3, close to the jackknife) makes
+    each residual the unit's error as if it had been left out of the fit: a fit on two
+    auxiliary figures from 8 streams otherwise leaves residuals too small (on a 64-stream
+    cornell census at N = 12, 8 streams drawn 300 times: coverage of the 95% utilisation
+    intervals T/I/S 89/90/83% with the (n − 1)/(n − p) scale it replaces, 96/95/91% with
+    HC3).
+
+    The first phase's term needs S²(z), the spread of z over the whole stratum. Its
+    predicted part ẑ = Σ c_j B_j·x_j is known on every first-phase unit, so S²(z) is
+    estimated as s²₂(z) − s²₂(ẑ) + s²₁(ẑ) (phase 2's spread of z, with its predicted part's
+    spread taken from phase 1's n1 units instead of phase 2's few; ≥ 0): the same figure in
+    expectation, but far steadier when z is mostly predicted (a dozen simulated streams
+    guess the spread of a stage's per-stream utilisation poorly; a thousand traced ones
+    give it)."""
     spread: list[list[float]] = []
     residuals: list[list[float]] = []
+    predicted: list[tuple[float, float]] = []
     for h in range(len(sizes)):
         z = d = np.zeros(len(terms[0][1][0][h]))
-        for coefficient, (values, aux, _), fitted in terms:
+        z2 = np.zeros(len(z))  # ẑ on the second phase's units
+        z1 = np.zeros(len(terms[0][1][2][h]))  # ẑ on the first phase's units
+        for coefficient, (values, aux, first_aux), fitted in terms:
             y = np.asarray(values[h], np.float64)
             z = z + coefficient * y
             if len(y):
-                d = d + coefficient * fitted.g * (y - _matrix(aux[h]) @ fitted.fit)
+                fit = _matrix(aux[h]) @ fitted.fit
+                d = d + coefficient * fitted.g * (y - fit) / (1.0 - fitted.leverage[h])
+                z2 = z2 + coefficient * fit
+                if len(first_aux[h]):
+                    z1 = z1 + coefficient * (_matrix(first_aux[h]) @ fitted.fit)
         spread.append(z.tolist())
         residuals.append(d.tolist())
+        if len(z) > 1 and len(z1) > 1:
+            predicted.append((float(np.var(z1, ddof=1)), float(np.var(z2, ddof=1))))
+        else:
+            predicted.append((0.0, 0.0))
     first = [len(x) for x in terms[0][1][2]]
-    coefficients = sum(int(np.count_nonzero(t.fit)) for _, _, t in terms)
-    count = sum(len(z) for z in spread)
-    scale = (
-        (count - 1) / (count - coefficients + len(terms) - 1) if count > coefficients >= 1 else 1.0
-    )
-    return two_phase_variance(spread, residuals, first, sizes, fpc, scale)
+    return two_phase_variance(spread, residuals, first, sizes, fpc, predicted)
 
 
 def interval(total: float, variance: float, df: float, scale: float = 1.0) -> Interval:
@@ -524,17 +574,13 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     causes[swap] = causes.get(swap, 0.0) + float(log.swap_wait)
     accounted = busy + sum(causes.values())
     causes[Cause.IDLE.value] = causes.get(Cause.IDLE.value, 0) + steady - accounted
-    params = compute_params(one)
-    microcode = microcode_for(params)
-    useful = dict.fromkeys(STAGES, 0.0)
+    lanes = one.core.simd_width
     offered = dict.fromkeys(STAGES, 0.0)
     for step, sent, received in log.steps:
         if step.generation < FIRST_SECONDARY_GENERATION:
             continue
         held = (received - LINKS.kernel_to_control) - (sent + LINKS.control_to_kernel)
-        phases = plan_request(kernel_request(step), microcode[step.kernel], params)
-        useful[STAGES[step.stage]] += useful_lane_cycles(phases)
-        offered[STAGES[step.stage]] += params.simd_width * held
+        offered[STAGES[step.stage]] += lanes * held
     kinds = (*COMPUTE_KINDS, "load", "store", "scatter_gather")
     ops = {k: _counter(run, f".ops_{k}") for k in kinds}
     ops["partition"] = _counter(run, ".ops_partition")
@@ -550,7 +596,7 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         fill_energy_pj=full_energy - steady_energy,
         busy_cycles=busy,
         stall_cycles={k: float(v) for k, v in causes.items()},
-        useful=useful,
+        useful=secondary_useful(job.steps, one),
         offered=offered,
         op_counts=ops,
         buffer_hits=hits,
@@ -561,6 +607,22 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         dram_refresh_pj=refresh,
         steady_leakage_pj=steady_leakage,
     )
+
+
+def secondary_useful(steps: Iterable[StepJob], arch: Any) -> dict[str, float]:
+    """Useful lane-cycles of `steps`' secondary-ray steps per stage on `arch`, from kernel
+    control's plans (`useful_lane_cycles`): known without simulating."""
+    params = compute_params(arch)
+    microcode = microcode_for(params)
+    caches: dict[str, dict[Any, Any]] = {}
+    useful = dict.fromkeys(STAGES, 0.0)
+    for step in steps:
+        if step.generation < FIRST_SECONDARY_GENERATION:
+            continue
+        cache = caches.setdefault(step.kernel, {})
+        phases = plan_request(kernel_request(step), microcode[step.kernel], params, cache)
+        useful[STAGES[step.stage]] += useful_lane_cycles(phases, len(step.ray_ids))
+    return useful
 
 
 def _refresh_pj(arch: Any) -> float:
@@ -652,12 +714,14 @@ def kernel_issue_costs(lanes: int) -> dict[str, tuple[int, int]]:
 class StreamWindows:
     """The pieces a windowed measurement of one stream simulates: `fill` (the stream with no
     steps: its fill and its rays) and, per drawn window, (weight, warm-up only, warm-up +
-    window), where weight is the number of windows the drawn one stands for."""
+    window), where weight is the number of windows the drawn one stands for; `steps`, all
+    the stream's steps (for its exact useful lane-cycles)."""
 
     stream_id: int
     step_count: int
     fill: StreamJob
     windows: tuple[tuple[float, StreamJob, StreamJob], ...]
+    steps: tuple[StepJob, ...] = ()
 
 
 def window_edges(step_work: Sequence[int], work: int) -> list[int]:
@@ -741,7 +805,8 @@ def cut_windows(
         warm = replace(job, rays=0, steps=job.steps[lo:start])
         both = replace(job, rays=0, steps=job.steps[lo:end])
         pieces.append((float(weight), warm, both))
-    return StreamWindows(job.stream_id, len(job.steps), replace(job, steps=()), tuple(pieces))
+    fill = replace(job, steps=())
+    return StreamWindows(job.stream_id, len(job.steps), fill, tuple(pieces), tuple(job.steps))
 
 
 def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) -> StreamMeasure:
@@ -764,7 +829,10 @@ def measure_windows(
     item: StreamJob | StreamWindows, arch: Any, mode: str = "fast"
 ) -> StreamMeasure:
     """A stream's additive figures from its drawn windows (`WindowPlan`): the fill run plus
-    Σ weight × (warm-up + window − warm-up); a whole `StreamJob` is measured whole."""
+    Σ weight × (warm-up + window − warm-up), but for the useful lane-cycles, which are the
+    whole stream's exact ones (`secondary_useful`: no simulation needed, and far steadier
+    than the windows' estimate where step sizes vary); a whole `StreamJob` is measured
+    whole."""
     if isinstance(item, StreamJob):
         return measure_stream(item, arch, mode)
     terms = [(1.0, measure_stream(item.fill, arch, mode))]
@@ -777,7 +845,9 @@ def measure_windows(
                 ),
             )
         )
-    return _weighted_sum(terms, windowed=True)  # fmt: skip
+    estimate = _weighted_sum(terms, windowed=True)
+    one = apply_overrides(arch, ["core.cores=1"])
+    return replace(estimate, useful=secondary_useful(item.steps, one))
 
 
 def _window_marginal(both: StreamMeasure, warm: StreamMeasure, arch: Any) -> StreamMeasure:
@@ -946,8 +1016,8 @@ class FrameEstimate:
         if self.first_phase_streams > self.streams_simulated:
             return (
                 f"two-phase: {self.first_phase_streams} streams traced, "
-                f"{self.streams_simulated} of them simulated; every total is the combined "
-                "ratio estimate on its auxiliary figure (work, issue cycles, exact useful "
+                f"{self.streams_simulated} of them simulated; every total is the regression "
+                "estimate on its auxiliary figures (work, issue cycles, exact useful "
                 "lane-cycles, ...: streamray_des.auxiliary) with Cochran's two-phase "
                 "variance; utilisation: ratio of two such totals; Student t (Satterthwaite df)"
             )
@@ -1039,7 +1109,13 @@ AUXILIARY_OF: dict[str, tuple[str, ...]] = {
     "rays": ("rays",),
     "primary_rays": ("primary_rays",),
     **{f"useful.{s}": (f"useful.{s}",) for s in STAGES},
-    **{f"offered.{s}": (f"offered.{s}",) for s in STAGES},
+    # A step's held cycles are not proportional to its issue cycles (a fixed cost per step,
+    # a cost per ray): regressed on the useful lane-cycles too, a stage's offered lane-cycles
+    # varied 0.6% per stream around the fit where they varied 4.8% around the ratio (rtrt
+    # intersection, 24 64x64 streams at N = 8), and 2.9% where 6.2% (conf shading, N = 16).
+    # Adding the steps as a third figure gained little more and overfitted 8 streams (on
+    # 64-stream censuses of four scenes, 8 drawn 300 times).
+    **{f"offered.{s}": (f"offered.{s}", f"useful.{s}") for s in STAGES},
 }
 DEFAULT_AUXILIARY: tuple[str, ...] = ("work",)
 

@@ -146,7 +146,7 @@ def stage_lane_cycles(run: MachineRun) -> pd.DataFrame:
             held = (received - LINKS.kernel_to_control) - (sent + LINKS.control_to_kernel)
             phases = plan_request(kernel_request(step), microcode[step.kernel], params)
             groups = sum(len(phase.groups) for phase in phases)
-            useful = useful_lane_cycles(phases)
+            useful = useful_lane_cycles(phases, len(step.ray_ids))
             classes = ["all"]
             if step.generation >= FIRST_SECONDARY_GENERATION:
                 classes.append("secondary")

@@ -20,6 +20,7 @@ from components.kernel_control import (
     build_compute_side,
     plan_request,
     request_timing,
+    useful_lane_cycles,
 )
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
 from components.messages import (
@@ -110,6 +111,27 @@ def test_three_groups_ii2_latency5_then_partition_worked_by_hand():
     ]
     fast = request_timing(KernelRequest(7, "k", 12, 12), microcode["k"], params)
     assert fast.done == 20 and fast.phase_end == {"test": 11, "partition": 20}
+
+
+def test_useful_lane_cycles_count_only_lanes_holding_a_ray_worked_by_hand():
+    # setup: one add (II 1) on one group of all 4 lanes; test: II 2 per group of the rays in;
+    # shade: one multiply (II 1) per group of the active rays; the partition is not useful.
+    params = ComputeParams(simd_width=4, units=UNITS)
+    setup = [DagNode(20, "add_sub", (), "setup")]
+    microcode = store({"k": {"only": setup + TEST_II2_L5 + SHADE_MUL}})
+
+    def plan(n, active):
+        phases = plan_request(KernelRequest(0, "k", n, active), microcode["k"], params)
+        return phases, [(p.phase, [(g.elements, g.initiation_interval) for g in p.groups])
+                        for p in phases]  # fmt: skip
+
+    phases, shape = plan(3, 2)
+    assert shape == [("setup", [(4, 1)]), ("test", [(3, 2)]), ("partition", [(3, 2)]),
+                     ("shade", [(2, 1)])]  # fmt: skip
+    # setup's group issues on 4 lanes but 3 hold a ray: 3·1 + 3·2 + 2·1
+    assert useful_lane_cycles(phases, 3) == 3 + 6 + 2
+    phases, _ = plan(6, 6)  # 6 rays fill setup's 4 lanes; test groups of 4 and 2
+    assert useful_lane_cycles(phases, 6) == 4 + (4 + 2) * 2 + (4 + 2) * 1
 
 
 def test_fused_partition_worked_by_hand():

@@ -31,7 +31,8 @@ def _planned(arch: object, kernel: str, mask: tuple[bool, ...]) -> tuple[int, in
         for g in phase.groups:
             issue += g.initiation_interval
             if g.work == Cause.BUSY.value:
-                useful += g.elements * (g.initiation_interval - g.partition_slots)
+                rays = min(g.elements, len(mask)) if phase.phase == "setup" else g.elements
+                useful += rays * (g.initiation_interval - g.partition_slots)
     return useful, issue
 
 

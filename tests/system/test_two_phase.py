@@ -103,3 +103,23 @@ def test_two_phase_ratio_covers_the_known_utilisation() -> None:
         widths.append(est.relative_halfwidth)
     assert 0.91 <= covered / draws <= 0.985
     assert float(np.median(widths)) < 0.1  # per-unit utilisation varies ±30%: far wider alone
+
+
+def test_first_phase_term_takes_the_predicted_spread_from_every_first_phase_unit() -> None:
+    """offered = 2 x exactly: no second-phase residual, so the whole variance is the first
+    phase's, N²(1/n1 − 1/N) s²(z) with z = u − θ·offered over all n1 first-phase units (not
+    the 3 simulated), at n1 − 1 degrees of freedom."""
+    x = [3.0, 5.0, 4.0, 8.0, 6.0, 2.0]  # first phase: 6 of N = 10
+    u = [1.0, 4.0, 1.5, 2.0, 5.0, 0.5]  # useful, known on every first-phase unit
+    simulated = [0, 1, 3]
+    size = 10
+    top = ([[u[i] for i in simulated]], [[u[i] for i in simulated]], [u])
+    bottom = ([[2 * x[i] for i in simulated]], [[x[i] for i in simulated]], [x])
+    est = two_phase_ratio(top, bottom, [size])
+    total_u, total_o = size * np.mean(u), size * 2 * np.mean(x)
+    theta = total_u / total_o
+    z = np.array(u) - theta * 2 * np.array(x)
+    variance = size**2 * (1 / 6 - 1 / size) * z.var(ddof=1)
+    t_975_df5 = 2.570582
+    assert est.value == pytest.approx(theta, rel=1e-12)
+    assert est.high - est.value == pytest.approx(t_975_df5 * variance**0.5 / total_o, rel=1e-5)
