@@ -214,8 +214,7 @@ def two_phase_variance(
             s2_z = max(s2_z - second_spread + first_spread, 0.0)
             s2_first = min(first_spread, s2_z)
         term = size**2 * (
-            max(phase_one, 0.0) * s2_z
-            + max(phase_two, 0.0) * float(np.var(d, ddof=1))
+            max(phase_one, 0.0) * s2_z + max(phase_two, 0.0) * float(np.var(d, ddof=1))
         )
         variance += term
         if not split:
@@ -248,6 +247,11 @@ def two_phase_total(
     fitted = _regress(values, aux, first_aux, sizes)
     variance, df = _linearised_variance([(1.0, (values, aux, first_aux), fitted)], sizes, fpc)
     return fitted.total, variance, df, fitted.fit
+
+
+#: Leverage above which a unit's residual is not inflated further (h → 1: the unit alone
+#: fixes a coefficient, and its residual → 0 with it).
+MAX_LEVERAGE = 0.99
 
 
 @dataclass(frozen=True)
@@ -292,11 +296,6 @@ def _regress(
         for x, w in zip(x2, weights, strict=True)
     )
     return _Regression(total, fit, float(g), leverage)
-
-
-#: Leverage above which a unit's residual is not inflated further (h → 1: the unit alone
-#: fixes a coefficient, and its residual → 0 with it).
-MAX_LEVERAGE = 0.99
 
 
 def _matrix(rows: Sequence[Any]) -> np.ndarray:
