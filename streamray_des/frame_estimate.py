@@ -75,13 +75,13 @@ import numpy as np
 
 from components.energy import energy_by_block, energy_inputs
 from components.kernel_control import plan_request, useful_lane_cycles
+from components.messages import MaskedKernelRequest
 from streamray_des.errors import BadInputError
 from streamray_des.params import apply_overrides
 from streamray_des.replay import (
     LINKS,
     StepJob,
     StreamJob,
-    kernel_request,
     recording_tracer,
     stream_job,
 )
@@ -610,18 +610,31 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
 
 def secondary_useful(steps: Iterable[StepJob], arch: Any) -> dict[str, float]:
     """Useful lane-cycles of `steps`' secondary-ray steps per stage on `arch`, from kernel
-    control's plans (`useful_lane_cycles`): known without simulating."""
+    control's plans (`useful_lane_cycles`): known without simulating. A step's figure
+    depends on its kernel, rays in and rays active (the partition is not useful work), and
+    on its mask only when the partition is fused into the test phase (`_step_useful`)."""
     params = compute_params(arch)
-    microcode = microcode_for(params)
-    caches: dict[str, dict[Any, Any]] = {}
+    fused = params.control.partition_schedule == "fused"
+    known: dict[tuple[Any, ...], int] = {}
     useful = dict.fromkeys(STAGES, 0.0)
     for step in steps:
         if step.generation < FIRST_SECONDARY_GENERATION:
             continue
-        cache = caches.setdefault(step.kernel, {})
-        phases = plan_request(kernel_request(step), microcode[step.kernel], params, cache)
-        useful[STAGES[step.stage]] += useful_lane_cycles(phases, len(step.ray_ids))
+        key = (step.kernel, len(step.ray_ids), step.mask.count(True), step.mask if fused else ())
+        lanes = known.get(key)
+        if lanes is None:
+            lanes = known[key] = _step_useful(params, *key)
+        useful[STAGES[step.stage]] += lanes
     return useful
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _step_useful(params: Any, kernel: str, n_in: int, active: int, mask: tuple[bool, ...]) -> int:
+    """`useful_lane_cycles` of one step of `kernel` with `n_in` rays, `active` of them kept
+    by verdicts `mask` (() : the first `active`), kept across one machine's streams."""
+    request = MaskedKernelRequest(0, kernel, n_in, active, mask)
+    phases = plan_request(request, microcode_for(params)[kernel], params)
+    return useful_lane_cycles(phases, n_in)
 
 
 def _refresh_pj(arch: Any) -> float:

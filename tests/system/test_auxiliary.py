@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.kernel_control import plan_request
+from components.kernel_control import plan_request, useful_lane_cycles
 from streamray_des.auxiliary import (
     STAGES,
     StepProfile,
@@ -15,11 +15,12 @@ from streamray_des.auxiliary import (
     step_profile,
 )
 from streamray_des.config import load_config
-from streamray_des.frame_estimate import kernel_issue_costs, measure_stream
+from streamray_des.frame_estimate import kernel_issue_costs, measure_stream, secondary_useful
 from streamray_des.replay import StepJob, kernel_request, stream_job, traced_workload
 from streamray_des.system import compute_params, microcode_for
 from streamray_des.trace import Cause
 from workloads.recorder import KERNEL_NAMES
+from workloads.workload_format import FIRST_SECONDARY_GENERATION
 
 
 def _planned(arch: object, kernel: str, mask: tuple[bool, ...]) -> tuple[int, int]:
@@ -113,3 +114,25 @@ def test_auxiliary_useful_equals_the_simulated_streams_useful() -> None:
         if measured.offered[stage]:
             assert 0.3 < aux[f"offered.{stage}"] / measured.offered[stage] < 3
     assert 0.3 < aux["work"] / measured.steady_cycles < 3
+
+
+@pytest.mark.parametrize("schedule", ["phase", "fused"])
+def test_secondary_useful_is_the_sum_of_fresh_plans(schedule: str) -> None:
+    """Its memo (by kernel, rays in and active, and the mask when fused) changes nothing."""
+    arch = load_config(overrides=["simd_width=8", f"kernel_control.partition_schedule={schedule}"])
+    rng = np.random.default_rng(3)
+    steps = []
+    for i in range(200):
+        n_in = int(rng.integers(0, 30))
+        mask = tuple(bool(v) for v in rng.random(n_in) < 0.5)
+        kernel = KERNEL_NAMES[int(rng.integers(len(KERNEL_NAMES)))]
+        steps.append(StepJob(i, kernel, int(rng.integers(3)), int(rng.integers(3)),
+                             tuple(range(n_in)), mask, 16))  # fmt: skip
+    params = compute_params(arch)
+    expected = dict.fromkeys(STAGES, 0.0)
+    for step in steps:
+        if step.generation >= FIRST_SECONDARY_GENERATION:
+            phases = plan_request(kernel_request(step), microcode_for(params)[step.kernel], params)
+            expected[STAGES[step.stage]] += useful_lane_cycles(phases, len(step.ray_ids))
+    assert secondary_useful(steps, arch) == expected
+    assert all(v > 0 for v in expected.values())
