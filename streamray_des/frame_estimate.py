@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 
 from components.energy import energy_by_block, energy_inputs
-from components.kernel_control import plan_request, useful_lane_cycles
+from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
 from components.messages import MaskedKernelRequest
 from streamray_des.errors import BadInputError
 from streamray_des.params import apply_overrides
@@ -629,7 +629,9 @@ def secondary_useful(steps: Iterable[StepJob], arch: Any) -> dict[str, float]:
 
 
 @functools.lru_cache(maxsize=1 << 16)
-def _step_useful(params: Any, kernel: str, n_in: int, active: int, mask: tuple[bool, ...]) -> int:
+def _step_useful(
+    params: ComputeParams, kernel: str, n_in: int, active: int, mask: tuple[bool, ...]
+) -> int:
     """`useful_lane_cycles` of one step of `kernel` with `n_in` rays, `active` of them kept
     by verdicts `mask` (() : the first `active`), kept across one machine's streams."""
     request = MaskedKernelRequest(0, kernel, n_in, active, mask)
@@ -730,10 +732,9 @@ class StreamWindows:
     the stream's steps (for its exact useful lane-cycles)."""
 
     stream_id: int
-    step_count: int
     fill: StreamJob
     windows: tuple[tuple[float, StreamJob, StreamJob], ...]
-    steps: tuple[StepJob, ...] = ()
+    steps: tuple[StepJob, ...]
 
 
 def window_edges(step_work: Sequence[int], work: int) -> list[int]:
@@ -818,7 +819,7 @@ def cut_windows(
         both = replace(job, rays=0, steps=job.steps[lo:end])
         pieces.append((float(weight), warm, both))
     fill = replace(job, steps=())
-    return StreamWindows(job.stream_id, len(job.steps), fill, tuple(pieces), tuple(job.steps))
+    return StreamWindows(job.stream_id, fill, tuple(pieces), tuple(job.steps))
 
 
 def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) -> StreamMeasure:
@@ -858,8 +859,7 @@ def measure_windows(
             )
         )
     estimate = _weighted_sum(terms, windowed=True)
-    one = apply_overrides(arch, ["core.cores=1"])
-    return replace(estimate, useful=secondary_useful(item.steps, one))
+    return replace(estimate, useful=secondary_useful(item.steps, arch))
 
 
 def _window_marginal(both: StreamMeasure, warm: StreamMeasure, arch: Any) -> StreamMeasure:
