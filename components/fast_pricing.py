@@ -83,23 +83,32 @@ CAUSE_NAMES = ("", "dram_wait", "bank_conflict", "interconnect_conflict")
 def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
     """`MuxCalendar.take` on a ring: book the first free slot of `lane` at or after `ready`.
 
-    ``booked[lane, c % W]`` holds ``c + 1`` when slot ``c`` is booked (0: never booked, so a
-    fresh ring is all zeros); an entry holding a later cycle means the ring is too short for
-    the bookings' span (counted in ``OVERFLOW``).
+    ``booked[lane, c % W, 0]`` holds ``c + 1`` when slot ``c`` is booked (0: never booked, so
+    a fresh ring is all zeros), and ``booked[lane, c % W, 1]`` then a cycle ``d > c`` with
+    every slot of ``[c, d)`` booked: "next free" pointers, compressed on every take, as
+    `MuxCalendar`'s, so a long run of booked slots costs little to skip. A booking ``W`` or
+    more cycles after `ready` may have reused the ring's entry of a slot the walk needs (counted
+    in ``OVERFLOW``, as is an entry holding a later cycle where the walk stops).
     """
     mask = booked.shape[1] - 1
+    if counts[LAST_SLOT] > ready + mask:
+        counts[OVERFLOW] += 1
     cycle = ready
-    while True:
-        held = booked[lane, cycle & mask]
-        if held == cycle + 1:
-            cycle += 1
-            continue
-        if held > cycle + 1:
-            counts[OVERFLOW] += 1
-        booked[lane, cycle & mask] = cycle + 1
-        if cycle > counts[LAST_SLOT]:
-            counts[LAST_SLOT] = cycle
-        return cycle
+    while booked[lane, cycle & mask, 0] == cycle + 1:
+        cycle = booked[lane, cycle & mask, 1]
+    if booked[lane, cycle & mask, 0] > cycle + 1:
+        counts[OVERFLOW] += 1
+    free = cycle + 1
+    booked[lane, cycle & mask, 0] = free
+    booked[lane, cycle & mask, 1] = free
+    visited = ready
+    while visited < cycle:  # every slot from `ready` to `cycle` is booked now
+        following = booked[lane, visited & mask, 1]
+        booked[lane, visited & mask, 1] = free
+        visited = following
+    if cycle > counts[LAST_SLOT]:
+        counts[LAST_SLOT] = cycle
+    return cycle
 
 
 @njit(cache=True)
@@ -682,7 +691,7 @@ class ArrayMuxCalendar(RouteBooking):
     def __init__(self, lanes: int, delay_cycles: int, counts: Any) -> None:
         free = _FREE_RINGS.get(lanes)
         # a ring of an earlier run (cleared), else zeros (pages touched only where booked)
-        self.booked = free.pop() if free else np.zeros((lanes, RING_SLOTS), dtype=np.int64)
+        self.booked = free.pop() if free else np.zeros((lanes, RING_SLOTS, 2), dtype=np.int64)
         self.counts = counts
         self.delay = delay_cycles
 
@@ -697,7 +706,7 @@ class ArrayMuxCalendar(RouteBooking):
         rings = _FREE_RINGS.setdefault(self.booked.shape[0], [])
         if len(rings) < 4:
             rings.append(self.booked)
-        self.booked = np.zeros((self.booked.shape[0], 0), dtype=np.int64)
+        self.booked = np.zeros((self.booked.shape[0], 0, 2), dtype=np.int64)
 
     def take(self, lane: int, ready: int) -> int:
         """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle."""
