@@ -579,7 +579,8 @@ def plan_request(
             else:
                 plan = phases.get(mask)
                 if plan is None:
-                    plan = phases[mask] = _partition_plan(request.step, mask, micro, params)
+                    plan = _partition_plan(request.step, mask, micro, params, phases)
+                    phases[mask] = plan
                 plans.append(plan)
             continue
         count = {"step": n_lanes, "input": n_elements, "active": n_active}[code.applies_to]
@@ -656,16 +657,25 @@ def _group_sizes(count: int, n_lanes: int) -> list[int]:
 
 
 def _partition_plan(
-    step: int, mask: tuple[bool, ...], micro: KernelMicroCode, params: ComputeParams
+    step: int,
+    mask: tuple[bool, ...],
+    micro: KernelMicroCode,
+    params: ComputeParams,
+    groups: dict[Any, Any] | None = None,
 ) -> PhasePlan:
+    """The partition phase of a step with verdicts `mask`. `groups`: a cache of group issues
+    by (group, verdicts), shared by the steps whose masks have that group in common (an
+    issue then carries another step's id, as `plan_request`'s cached phases do)."""
     n_lanes = params.simd_width
+    slack = params.accelerator.forwarding_slack_cycles
     issues = []
     for g, first in enumerate(range(0, len(mask), n_lanes)):
         verdicts = mask[first : first + n_lanes]
-        slack = params.accelerator.forwarding_slack_cycles
-        timing = micro.partition(mask_runs(verdicts), params.units, slack)
-        issues.append(
-            GroupIssue(
+        key = (PARTITION, g, verdicts)
+        issue = groups.get(key) if groups is not None else None
+        if issue is None:
+            timing = micro.partition(mask_runs(verdicts), params.units, slack)
+            issue = GroupIssue(
                 step=step,
                 phase=PARTITION,
                 group=g,
@@ -678,8 +688,14 @@ def _partition_plan(
                 rf_writes=timing.rf_writes,
                 mask=verdicts,
             )
-        )
+            if groups is not None:
+                groups[key] = issue
+        issues.append(issue)
     return PhasePlan(PARTITION, tuple(issues), _spill_issue(step, mask, params))
+
+
+#: The group index of a partition's spill pass (`_spill_issue`).
+SPILL_GROUP = -2
 
 
 def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> GroupIssue | None:
@@ -691,7 +707,7 @@ def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> Gr
     return GroupIssue(
         step=step,
         phase="spill",
-        group=-2,
+        group=SPILL_GROUP,
         elements=0,
         initiation_interval=cycles,
         latency_cycles=cycles,

@@ -44,7 +44,7 @@ from components.filter_accelerator import (
     LANE_OP_KINDS,
     spill_accesses_per_record,
 )
-from components.kernel_control import ComputeParams, MicroCodeStore, plan_request
+from components.kernel_control import SPILL_GROUP, ComputeParams, MicroCodeStore, plan_request
 from components.messages import (
     AddressToAfu,
     KernelDone,
@@ -454,96 +454,69 @@ PARTITION_WORK = Cause.PARTITION.value
 KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value
 
 
-class _CompiledPhase:
-    """A `PhasePlan` as `FastCompute` runs it: its groups as tuples (group, elements, needs
-    operands, initiation interval, cycles to its end, address group (-1: none), address
-    elements, address offsets, the issue) and the spill pass's cycles; and the counts one run
-    of it adds, whatever the timing."""
+class _CompiledIssue:
+    """One `GroupIssue` as `FastCompute` runs it: the tuple (group, elements, needs operands,
+    initiation interval, cycles to its end, address group (-1: none), address elements,
+    address offsets, the issue), and the counts one run of it adds, whatever the timing.
+    Memoised by the issue's identity (phase plans share their issues)."""
 
-    __slots__ = ("by_cause", "counts", "groups", "lanes", "plan", "rf", "spill", "tallies")
+    __slots__ = ("by_cause", "counts", "entry", "issue", "lanes", "rf", "tallies")
 
-    def __init__(self, plan: Any, compute: FastCompute) -> None:
-        self.plan = plan  # kept: phases are memoised by identity
-        by_cause: dict[str, int] = {}
-        counts = {"groups_issued": 0, "microcode_reads": 0}
-        tallies: dict[tuple[int, int], int] = {}  # (id(tally), size) -> ops
-        tally_of: dict[int, list[int]] = {}
-        rf = [[0] * (compute.lanes + 1), [0] * (compute.lanes + 1)]
-        lanes = {k: [0] * compute.lanes for k in ("spill_records", "spill_bank_accesses")}
-        moves = [[0] * compute.lanes, [0] * compute.lanes]
-
-        def add(cause: str, length: int) -> None:
-            if length:
-                by_cause[cause] = by_cause.get(cause, 0) + length
-
-        def tally(pairs: list[tuple[list[int], int]], size: int) -> None:
-            for by_size, count in pairs:
-                key = (id(by_size), size)
-                tallies[key] = tallies.get(key, 0) + count
-                tally_of[key[0]] = by_size
-
-        groups = []
-        for issue in plan.groups:
-            counts["groups_issued"] += 1
-            counts["microcode_reads"] += issue.initiation_interval
-            add(issue.work, issue.initiation_interval - issue.partition_slots)
-            add(PARTITION_WORK, issue.partition_slots)
-            lane_ops, address_ops = compute._split_ops(issue.ops)
-            tally(lane_ops, issue.elements)
-            rf[0][issue.elements] += issue.rf_reads
-            rf[1][issue.elements] += issue.rf_writes
-            if issue.mask:
-                rf[0][issue.elements] += compute.record_words
-                rf[1][issue.elements] += compute.record_words
-                for lane, verdict in enumerate(issue.mask):
-                    moves[0 if verdict else 1][lane] += 1
-            address_group = -1
-            if issue.address_group >= 0 and issue.address_elements:
-                address_group = issue.address_group
-                tally(address_ops, issue.address_elements)
-            groups.append(
-                (
-                    issue.group,
-                    issue.elements,
-                    issue.needs_operands,
-                    issue.initiation_interval,
-                    max(issue.latency_cycles, issue.initiation_interval),
-                    address_group,
-                    issue.address_elements,
-                    issue.address_offsets,
-                    issue,
-                )
-            )
-        self.groups = groups
-        self.spill = 0
-        if plan.spill is not None:
-            spill = plan.spill
-            add(spill.work, spill.initiation_interval)
-            for lane, records in enumerate(spill.spill):
-                lanes["spill_records"][lane] += records
-                lanes["spill_bank_accesses"][lane] += records * compute.spill_accesses
-            counts["groups_issued"] += 1
-            counts["microcode_reads"] += spill.initiation_interval
-            self.spill = spill.initiation_interval
-        lanes["moves_active"], lanes["moves_inactive"] = moves
-        self.by_cause = list(by_cause.items())
-        self.counts = list(counts.items())
-        self.tallies = [(tally_of[key[0]], key[1], n) for key, n in tallies.items()]
-        self.rf = [
-            (size, reads, writes)
-            for size, (reads, writes) in enumerate(zip(*rf, strict=True))
-            if reads or writes
-        ]
-        self.lanes = [(k, v) for k, v in lanes.items() if any(v)]
+    def __init__(self, issue: Any, cache: _PlanCache) -> None:
+        self.issue = issue  # kept: issues are memoised by identity
+        ii = issue.initiation_interval
+        self.counts = [("groups_issued", 1), ("microcode_reads", ii)]
+        self.tallies: list[tuple[str, int, int]] = []  # (op kind, group size, ops)
+        self.rf: list[tuple[int, int, int]] = []
+        self.lanes: list[tuple[str, list[int]]] = []
+        if issue.group == SPILL_GROUP:
+            self.by_cause = [(issue.work, ii)] if ii else []
+            records = list(issue.spill)
+            accesses = [n * cache.spill_accesses for n in records]
+            self.lanes = [("spill_records", records), ("spill_bank_accesses", accesses)]
+            self.entry = None
+            return
+        slots = issue.partition_slots
+        by_cause = [(issue.work, ii - slots), (PARTITION_WORK, slots)]
+        self.by_cause = [(cause, length) for cause, length in by_cause if length]
+        lane_ops, address_ops = cache.split_ops(issue.ops)
+        self.tallies = [(kind, issue.elements, count) for kind, count in lane_ops]
+        reads, writes = issue.rf_reads, issue.rf_writes
+        if issue.mask:
+            reads += cache.record_words
+            writes += cache.record_words
+            moves = [[0] * cache.lanes, [0] * cache.lanes]
+            for lane, verdict in enumerate(issue.mask):
+                moves[0 if verdict else 1][lane] += 1
+            self.lanes = [("moves_active", moves[0]), ("moves_inactive", moves[1])]
+        if reads or writes:
+            self.rf = [(issue.elements, reads, writes)]
+        address_group = -1
+        if issue.address_group >= 0 and issue.address_elements:
+            address_group = issue.address_group
+            self.tallies += [(kind, issue.address_elements, n) for kind, n in address_ops]
+        self.entry = (
+            issue.group,
+            issue.elements,
+            issue.needs_operands,
+            ii,
+            max(issue.latency_cycles, ii),
+            address_group,
+            issue.address_elements,
+            issue.address_offsets,
+            issue,
+        )
 
     def apply(self, compute: FastCompute, uses: int) -> None:
         """Add `uses` runs' counts to `compute`'s."""
+        by_cause = compute.by_cause
         for cause, length in self.by_cause:
-            compute.by_cause[cause] = compute.by_cause.get(cause, 0) + length * uses
+            by_cause[cause] = by_cause.get(cause, 0) + length * uses
         for name, value in self.counts:
             compute.counts[name] += value * uses
-        for by_size, size, count in self.tallies:
-            by_size[size] += count * uses
+        ops_by_size = compute.ops_by_size
+        for kind, size, count in self.tallies:
+            ops_by_size[kind][size] += count * uses
         reads, writes = compute.rf_by_size["rf_reads"], compute.rf_by_size["rf_writes"]
         for size, read, write in self.rf:
             reads[size] += read * uses
@@ -555,21 +528,101 @@ class _CompiledPhase:
 
 
 class _CompiledPlan:
-    """A request's phases (`_CompiledPhase`, shared by the plans that have them), as the pairs
-    (groups, spill cycles) `FastCompute` runs, and how often it ran since it was last
-    settled."""
+    """A request's phases as the pairs (group entries, spill cycles) `FastCompute` runs, and
+    the compiled issues whose counts a run adds."""
 
-    __slots__ = ("compiled", "phases", "uses")
+    __slots__ = ("issues", "phases")
 
-    def __init__(self, compiled: list[_CompiledPhase]) -> None:
-        self.uses = 0
-        self.compiled = compiled
-        self.phases = [(phase.groups, phase.spill) for phase in compiled]
+    def __init__(self, phases: list[Any], cache: _PlanCache) -> None:
+        self.issues: list[_CompiledIssue] = []
+        self.phases = []
+        for phase in phases:
+            entries = []
+            for issue in phase.groups:
+                part = cache.issue(issue)
+                self.issues.append(part)
+                entries.append(part.entry)
+            spill = 0
+            if phase.spill is not None:
+                self.issues.append(cache.issue(phase.spill))
+                spill = phase.spill.initiation_interval
+            self.phases.append((entries, spill))
 
-    def apply(self, compute: FastCompute, uses: int) -> None:
-        """Add `uses` runs' counts to `compute`'s."""
-        for phase in self.compiled:
-            phase.apply(compute, uses)
+
+class _PlanCache:
+    """Kernel control's compiled plans for one compute configuration and micro-code store,
+    shared by every `FastCompute` of the process (runs, cores and streams alike): a plan is a
+    function of its request's kernel and verdicts, and of nothing a run changes. Each
+    `FastCompute` counts the runs of the plans it takes itself."""
+
+    def __init__(self, params: ComputeParams, microcode: MicroCodeStore) -> None:
+        self.params = params
+        self.microcode = microcode  # kept: caches are found by the store's identity
+        self.lanes = params.simd_width
+        self.record_words = params.accelerator.record_words
+        self.spill_accesses = spill_accesses_per_record(params.accelerator)
+        self.plans: dict[Any, _CompiledPlan] = {}
+        #: per kernel, `plan_request`'s phase cache; per group issue (by identity), compiled
+        self.phase_plans: dict[str, dict[Any, Any]] = {}
+        self.issues: dict[int, _CompiledIssue] = {}
+        self.ops: dict[int, tuple[Any, list[tuple[str, int]], list[tuple[str, int]]]] = {}
+
+    def plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
+        """`plan_request`'s phases for `request`, compiled, memoised by (kernel, verdicts): a
+        plan does not depend on the step but for the step id it stamps, and kernel control
+        takes the step from the request."""
+        key = (
+            request.kernel,
+            request.n_elements,
+            request.n_active,
+            getattr(request, "active_mask", ()),
+        )
+        plan = self.plans.get(key)
+        if plan is None:
+            if len(self.plans) >= PLAN_CACHE_SIZE:
+                self.plans.clear()
+                self.phase_plans.clear()
+                self.issues.clear()
+            phases = self.phase_plans.setdefault(request.kernel, {})
+            micro = self.microcode[request.kernel]
+            plan = self.plans[key] = _CompiledPlan(
+                plan_request(request, micro, self.params, phases), self
+            )
+        return plan
+
+    def issue(self, issue: Any) -> _CompiledIssue:
+        """`issue` compiled (memoised by identity until the cache is cleared)."""
+        part = self.issues.get(id(issue))
+        if part is None:
+            part = self.issues[id(issue)] = _CompiledIssue(issue, self)
+        return part
+
+    def split_ops(self, ops: Any) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
+        """A group's (kind, count) ops as lane ops and address ops (memoised per ops tuple,
+        found by identity: the micro-code's tuples are shared)."""
+        entry = self.ops.get(id(ops))
+        if entry is None or entry[0] is not ops:
+            lane = [(k, c) for k, c in ops if k not in ADDRESS_KINDS]
+            address = [(k, c) for k, c in ops if k in ADDRESS_KINDS]
+            entry = self.ops[id(ops)] = (ops, lane, address)
+        return entry[1], entry[2]
+
+
+#: The process's plan caches, by (compute configuration, micro-code store identity).
+_PLAN_CACHES: dict[tuple[ComputeParams, int], _PlanCache] = {}
+#: Plan caches kept (the oldest is dropped beyond this many configurations).
+PLAN_CACHES_KEPT = 8
+
+
+def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCache:
+    """The shared `_PlanCache` of `params` and `microcode`."""
+    key = (params, id(microcode))
+    cache = _PLAN_CACHES.get(key)
+    if cache is None or cache.microcode is not microcode:
+        while len(_PLAN_CACHES) >= PLAN_CACHES_KEPT:
+            del _PLAN_CACHES[next(iter(_PLAN_CACHES))]
+        cache = _PLAN_CACHES[key] = _PlanCache(params, microcode)
+    return cache
 
 
 class FastCompute:
@@ -597,11 +650,9 @@ class FastCompute:
         self.step_slots: dict[int, Any] = {}
         self.operand_bytes: dict[int, int] = {}
         self.pricer: Any = None  # the memory side's `GroupPricer` (set when it is built)
-        self._ops_split: dict[int, tuple[Any, list[Any], list[Any]]] = {}
-        self._plans: dict[Any, _CompiledPlan] = {}
-        #: per kernel, `plan_request`'s phase cache; per phase plan (by identity), compiled
-        self._phase_plans: dict[str, dict[Any, Any]] = {}
-        self._compiled_phases: dict[int, _CompiledPhase] = {}
+        self.plan_cache = plan_cache_for(params, microcode)
+        #: id(plan) -> [plan, runs since the counts were last settled]
+        self._runs: dict[int, list[Any]] = {}
         self.plans: Any = None
         self.phase_end = -1
         self.sync_cycles = params.control.barrier_sync_cycles
@@ -631,8 +682,6 @@ class FastCompute:
             "microcode_reads": 0,
             "operand_stall_cycles": 0,
         }
-        self.record_words = params.accelerator.record_words
-        self.spill_accesses = spill_accesses_per_record(params.accelerator)
 
     at: Any
     emit: Any
@@ -726,41 +775,32 @@ class FastCompute:
         self.t = now + decode
 
     def _plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
-        """`plan_request`'s phases for `request`, compiled, memoised by (kernel, verdicts): a
-        plan does not depend on the step but for the step id it stamps, and kernel control
-        takes the step from the request."""
-        key = (
-            request.kernel,
-            request.n_elements,
-            request.n_active,
-            getattr(request, "active_mask", ()),
-        )
-        plan = self._plans.get(key)
-        if plan is None:
-            if len(self._plans) >= PLAN_CACHE_SIZE:
+        """The shared cache's plan for `request`, its run counted."""
+        plan = self.plan_cache.plan(request)
+        held = self._runs.get(id(plan))
+        if held is None:
+            if len(self._runs) >= PLAN_CACHE_SIZE:
                 self.settle()
-                self._plans.clear()
-                self._phase_plans.clear()
-                self._compiled_phases.clear()
-            phases = self._phase_plans.setdefault(request.kernel, {})
-            compiled = self._compiled_phases
-            parts = []
-            for phase in plan_request(request, self.microcode[request.kernel], self.params, phases):
-                part = compiled.get(id(phase))
-                if part is None:
-                    part = compiled[id(phase)] = _CompiledPhase(phase, self)
-                parts.append(part)
-            plan = self._plans[key] = _CompiledPlan(parts)
-        plan.uses += 1
+            self._runs[id(plan)] = [plan, 1]
+        else:
+            held[1] += 1
         return plan
 
     def settle(self) -> None:
-        """Add the counts of every request run so far (kept per plan: its totals times its
-        uses) to `counts`, `by_cause` and the per-lane tallies."""
-        for plan in self._plans.values():
-            if plan.uses:
-                plan.apply(self, plan.uses)
-                plan.uses = 0
+        """Add the counts of every request run so far (kept per plan: how often it ran) to
+        `counts`, `by_cause` and the per-lane tallies, each compiled issue once with its runs
+        summed over the plans that hold it."""
+        runs: dict[int, list[Any]] = {}
+        for plan, uses in self._runs.values():
+            for part in plan.issues:
+                held = runs.get(id(part))
+                if held is None:
+                    runs[id(part)] = [part, uses]
+                else:
+                    held[1] += uses
+        self._runs.clear()
+        for part, uses in runs.values():
+            part.apply(self, uses)
 
     def _advance(self, now: int) -> None:
         operands = self.operands
@@ -825,19 +865,6 @@ class FastCompute:
             self.phase_end = -1
             self.phase += 1
             self.group = 0
-
-    def _split_ops(
-        self, ops: Any
-    ) -> tuple[list[tuple[list[int], int]], list[tuple[list[int], int]]]:
-        """A group's (kind, count) ops as (per-size tally, count) pairs: lane ops, address ops
-        (memoised per ops tuple, found by identity: the micro-code's tuples are shared)."""
-        entry = self._ops_split.get(id(ops))
-        if entry is None or entry[0] is not ops:
-            tallies = self.ops_by_size
-            lane = [(tallies[k], c) for k, c in ops if k not in ADDRESS_KINDS]
-            address = [(tallies[k], c) for k, c in ops if k in ADDRESS_KINDS]
-            entry = self._ops_split[id(ops)] = (ops, lane, address)
-        return entry[1], entry[2]
 
     def send_addresses(
         self, step: int, group: int, elements: int, offsets: tuple[int, ...], begin: int
