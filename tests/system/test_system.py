@@ -121,3 +121,30 @@ def test_slower_parts_make_the_default_machine_slower() -> None:
     assert cycles("dram.tck_ns=2.5") > base
     assert cycles("interconnect_delay_cycles=2") > base
     assert cycles("banks=12", "simd_width=12") >= cycles("banks=24", "simd_width=12")
+
+
+def test_a_warm_plan_cache_and_a_shared_one_change_no_count() -> None:
+    """Kernel control's compiled plans are shared by every run and core of the process
+    (`replay._PLAN_CACHES`): a run on a cold cache, on a cache another workload warmed, and
+    on one a second core shares give the same cycles and counts for the same streams."""
+    from streamray_des import replay
+
+    jobs = tiny_jobs("cornell", SIDE, spp=2)
+    others = tiny_jobs("cornell", SIDE, spp=1, seed=5)
+
+    def counters(run) -> dict[str, float]:
+        return dict(zip(run.counters["name"], run.counters["value"], strict=True))
+
+    replay._PLAN_CACHES.clear()
+    cold = run_machine(arch(), jobs, "fast")
+    run_machine(arch(), others, "fast")
+    warm = run_machine(arch(), jobs, "fast")
+    assert cold.cycles == warm.cycles and counters(cold) == counters(warm)
+    assert cold.cores[0].kernel_causes == warm.cores[0].kernel_causes
+    # two cores on one cache: each counts its own requests' groups, which add up to one core's
+    two = counters(run_machine(arch("cores=2"), jobs, "fast"))
+    one = counters(cold)
+    for name in ("groups_issued", "microcode_reads", "requests"):
+        assert two[f"core0.kernel_control.{name}"] > 0
+        total = two[f"core0.kernel_control.{name}"] + two[f"core1.kernel_control.{name}"]
+        assert total == one[f"kernel_control.{name}"], name
