@@ -1,7 +1,7 @@
 """Simulation speed: SIMD-group operations per wall second, fast and detailed, on conf streams.
 
     .venv/bin/python benchmarks/simulate.py [--simd 16] [--stream 64x64] [--steps 3000]
-                                            [--profile] [--logics]
+                                            [--repeat 5] [--profile] [--logics]
 
 Traces one conf stream (a 64x64 frame at 1 spp = one 64x64 stream), replays its first
 `--steps` filter steps in both modes on one N = 16 core, and prints, per mode: SIMD groups
@@ -13,6 +13,13 @@ time; the rest is the engine's own events).
 Targets (issue 7): fast >= 100k group ops/s; detailed >= 1/10 of the ping-pong rate in element
 messages/s. `--profile` prints cProfile's top entries for each mode. A short fast run before
 the timed ones loads the fast path's numba functions (a one-off per process).
+
+Fast mode runs `--repeat` times: the first on a cold plan cache (kernel control compiles each
+new request's plan, then keeps it for the process: `streamray_des.replay._PlanCache`), the
+others warm, as every stream after the first of a sampled frame runs; it prints both, the
+warm figure as the median. The issue's targets were set where SimPy did 1.3M timeouts/s; the
+last column scales the rate by 1.3M / this run's timeout rate (median of 3), a rough
+allowance for this machine's own speed, not a measurement.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ import argparse
 import cProfile
 import io
 import pstats
+import statistics
 import sys
 import time
 from dataclasses import replace
@@ -48,6 +56,10 @@ def simpy_timeouts(count: int) -> float:
     start = time.perf_counter()
     env.run()
     return count / (time.perf_counter() - start)
+
+
+#: SimPy timeouts per second on the machine the issue's targets were set on.
+REFERENCE_TIMEOUTS = 1.3e6
 
 
 def simpy_ping_pong(count: int) -> float:
@@ -112,14 +124,17 @@ def main() -> None:
     parser.add_argument("--simd", type=int, default=16)
     parser.add_argument("--stream", default="64x64")
     parser.add_argument("--steps", type=int, default=3000, help="filter steps replayed")
+    parser.add_argument("--repeat", type=int, default=5, help="fast runs (first: cold plans)")
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--logics", action="store_true", help="time each fast-path logic")
     args = parser.parse_args()
     width, height = (int(v) for v in args.stream.split("x"))
 
-    print(f"SimPy timeouts      {simpy_timeouts(300_000):>12,.0f} /s")
+    timeouts = statistics.median(simpy_timeouts(300_000) for _ in range(3))
+    print(f"SimPy timeouts      {timeouts:>12,.0f} /s  (median of 3)")
     ping_pong = simpy_ping_pong(200_000)
     print(f"SimPy Store msgs    {ping_pong:>12,.0f} /s  (detailed target: {ping_pong / 10:,.0f})")
+    scale = REFERENCE_TIMEOUTS / timeouts
 
     arch = load_config(
         overrides=["cores=1", f"simd_width={args.simd}", f"stream_size={args.stream}"]
@@ -139,23 +154,31 @@ def main() -> None:
     run_machine(arch, [replace(job, steps=job.steps[:20])], "fast")
     for mode in ("fast", "detailed"):
         profiler = cProfile.Profile() if args.profile else None
-        start = time.perf_counter()
-        if profiler is not None:
-            profiler.enable()
-        run = run_machine(arch, [job], mode)
-        if profiler is not None:
-            profiler.disable()
-        wall = time.perf_counter() - start
+        walls = []
+        for _ in range(args.repeat if mode == "fast" else 1):
+            start = time.perf_counter()
+            if profiler is not None:
+                profiler.enable()
+            run = run_machine(arch, [job], mode)
+            if profiler is not None:
+                profiler.disable()
+            walls.append(time.perf_counter() - start)
         counters = dict(zip(run.counters["name"], run.counters["value"], strict=True))
         groups = counters["kernel_control.groups_issued"]
         messages = sum(v for k, v in counters.items() if str(k).endswith(".messages"))
-        line = (
-            f"{mode:<9} {run.cycles:>10,} cycles  {wall:7.2f} s  "
-            f"{groups / wall:>10,.0f} group ops/s"
-        )
-        if messages:
-            line += f"  {messages / wall:>10,.0f} element messages/s"
-        print(line)
+        runs = [("cold", walls[0])]
+        if len(walls) > 1:
+            runs.append((f"warm, median of {len(walls) - 1}", statistics.median(walls[1:])))
+        for label, wall in runs:
+            line = (
+                f"{mode:<9} {run.cycles:>10,} cycles  {wall:7.2f} s  "
+                f"{groups / wall:>10,.0f} group ops/s"
+            )
+            if messages:
+                line += f"  {messages / wall:>10,.0f} element messages/s"
+            else:
+                line += f"  (x{scale:.2f}: {scale * groups / wall:>8,.0f})"
+            print(f"{line}  [{label}]" if mode == "fast" else line)
         if profiler is not None:
             text = io.StringIO()
             pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(12)
