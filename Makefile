@@ -22,14 +22,15 @@ demo: $(STAMP)
 	$(BIN)/streamray reproduce --quick --out report
 	$(BIN)/streamray render cornell --out out/cornell.png --radiance out/cornell.npy
 
-## The whole suite, slow end-to-end tests included (what CI runs), then ruff and mypy.
+## The whole suite, slow end-to-end tests included (what CI runs), on every core (pytest-xdist),
+## then ruff and mypy. `.venv/bin/python -m pytest` alone runs it in one process.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 	$(MAKE) --no-print-directory lint
 
 ## The suite without the tests marked slow, for a quick local loop.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
