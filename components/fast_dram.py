@@ -281,20 +281,24 @@ class FastDram:
                 self._catch_up(now)
         self._plan(now)
 
-    def answer(self, request: DramRequest, reply: Any, arrived: int, done: int) -> None:
-        """Answer `request` (it reached the DRAM at core cycle `arrived`), done at core cycle
-        `done`: count it, and deliver its response to the requester ``answer_latency`` later,
-        straight (not by an event of the DRAM's own at `done`: the requesters sort responses by
-        their unique tags, so when the push happens does not change their batches)."""
+    def answer(
+        self, request: DramRequest, reply: Any, arrived: int, done: int, bursts: int = -1
+    ) -> None:
+        """Answer `request` (it reached the DRAM at core cycle `arrived`; `bursts`: the bursts
+        it covers, -1: work them out), done at core cycle `done`: count it, and deliver its
+        response to the requester ``answer_latency`` later, straight (not by an event of the
+        DRAM's own at `done`: the requesters sort responses by their unique tags, so when the
+        push happens does not change their batches)."""
         latency = done - arrived
-        self.counts["bursts"] += bursts_covering(
-            request.address, request.length_bytes, self.burst_bytes
-        )
+        counts = self.counts
+        if bursts < 0:
+            bursts = bursts_covering(request.address, request.length_bytes, self.burst_bytes)
+        counts["bursts"] += bursts
         if request.is_write:
-            self.counts["writes"] += 1
+            counts["writes"] += 1
         else:
-            self.counts["reads"] += 1
-            self.counts["read_latency_cycles"] += latency
+            counts["reads"] += 1
+            counts["read_latency_cycles"] += latency
         response = DramResponse(
             request.tag, request.address, request.is_write, done, latency, request.length_bytes
         )
@@ -380,16 +384,17 @@ class _CompiledFront:
         self.backlog = np.zeros((256, 3), np.int64)
         self.requests = np.zeros((256, 2), np.int64)
         self.answers = np.zeros((256, 2), np.int64)
-        self.waiting: list[tuple[DramRequest, Any, int] | None] = [None] * 256
+        #: per row: (request, reply, arrival cycle, bursts)
+        self.waiting: list[tuple[DramRequest, Any, int, int] | None] = [None] * 256
         self.free = list(range(255, -1, -1))
 
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
-        arrivals = [(item[1], item[2]) for _, item in batch if item[0] == "request"]
+        arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if not arrivals:
             self._call(now, drive, None, None, True, limit)
         last = len(arrivals) - 1
-        for i, (request, reply) in enumerate(arrivals):
+        for i, (_kind, request, reply) in enumerate(arrivals):
             self._call(now, drive and not i, request, reply, i == last, limit)
 
     def _call(
@@ -402,14 +407,14 @@ class _CompiledFront:
         limit: int,
     ) -> None:
         """`front_handle` (with room made for it), then if `plan` the answers handed over."""
-        row = bursts = address = 0
-        is_write = False
         if request is None:
             row = -1
+            address = bursts = 0
+            is_write = False
         else:
             address, is_write = request.address, request.is_write
             bursts = bursts_covering(address, request.length_bytes, self.dram.burst_bytes)
-            row = self._row(request, reply, now)
+            row = self._row(request, reply, now, bursts)
         f, channel = self.f, self.channel
         while True:
             at = front_handle(
@@ -421,20 +426,22 @@ class _CompiledFront:
             self._room(int(f[F_COUNT]) + bursts)
         if not plan:
             return
-        if f[F_ANSWERS]:
+        answered = int(f[F_ANSWERS])
+        if answered:
             waiting, free, answer = self.waiting, self.free, self.dram.answer
-            for row, done in self.answers[: f[F_ANSWERS]].tolist():
-                request, reply, arrived = waiting[row]
+            for row, done in self.answers[:answered].tolist():
+                request, reply, arrived, covered = waiting[row]
                 waiting[row] = None
                 free.append(row)
-                answer(request, reply, arrived, done)
+                answer(request, reply, arrived, done, covered)
             f[F_ANSWERS] = 0
             f[F_EARLIEST] = NEVER
         if at < NEVER:
             self.dram.push_drive(at)
 
-    def _row(self, request: DramRequest, reply: Any, now: int) -> int:
-        """A `requests` row for a request arriving at `now` (the tables doubled if full)."""
+    def _row(self, request: DramRequest, reply: Any, now: int, bursts: int) -> int:
+        """A `requests` row for a request of `bursts` bursts arriving at `now` (the tables
+        doubled if full)."""
         if not self.free:
             old = len(self.waiting)
             self.requests = np.concatenate([self.requests, np.zeros_like(self.requests)])
@@ -442,7 +449,7 @@ class _CompiledFront:
             self.waiting += [None] * old
             self.free = list(range(2 * old - 1, old - 1, -1))
         row = self.free.pop()
-        self.waiting[row] = (request, reply, now)
+        self.waiting[row] = (request, reply, now, bursts)
         return row
 
     def _room(self, entries: int) -> None:
