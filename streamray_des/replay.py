@@ -610,8 +610,9 @@ class _PlanCache:
 
 #: The process's plan caches, by (compute configuration, micro-code store identity).
 _PLAN_CACHES: dict[tuple[ComputeParams, int], _PlanCache] = {}
-#: Plan caches kept (the oldest is dropped beyond this many configurations).
-PLAN_CACHES_KEPT = 8
+#: Plan caches kept (the oldest is dropped beyond this many configurations): a whole conf
+#: 64x64 stream at N = 16 leaves ~5,000 plans holding ~60 MB, so a full cache may hold ~200 MB.
+PLAN_CACHES_KEPT = 2
 
 
 def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCache:
