@@ -43,6 +43,9 @@ from streamray_des.config import load_config
 from streamray_des.replay import stream_job, traced_workload
 from streamray_des.system import compute_params, microcode_for, run_machine
 
+#: SimPy timeouts per second on the machine the issue's targets were set on.
+REFERENCE_TIMEOUTS = 1.3e6
+
 
 def simpy_timeouts(count: int) -> float:
     """Timeouts per wall second of a bare ``yield env.timeout(1)`` loop."""
@@ -56,10 +59,6 @@ def simpy_timeouts(count: int) -> float:
     start = time.perf_counter()
     env.run()
     return count / (time.perf_counter() - start)
-
-
-#: SimPy timeouts per second on the machine the issue's targets were set on.
-REFERENCE_TIMEOUTS = 1.3e6
 
 
 def simpy_ping_pong(count: int) -> float:

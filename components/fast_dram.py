@@ -282,17 +282,15 @@ class FastDram:
         self._plan(now)
 
     def answer(
-        self, request: DramRequest, reply: Any, arrived: int, done: int, bursts: int = -1
+        self, request: DramRequest, reply: Any, arrived: int, done: int, bursts: int
     ) -> None:
-        """Answer `request` (it reached the DRAM at core cycle `arrived`; `bursts`: the bursts
-        it covers, -1: work them out), done at core cycle `done`: count it, and deliver its
-        response to the requester ``answer_latency`` later, straight (not by an event of the
-        DRAM's own at `done`: the requesters sort responses by their unique tags, so when the
-        push happens does not change their batches)."""
+        """Answer `request` of `bursts` bursts (it reached the DRAM at core cycle `arrived`),
+        done at core cycle `done`: count it, and deliver its response to the requester
+        ``answer_latency`` later, straight (not by an event of the DRAM's own at `done`: the
+        requesters sort responses by their unique tags, so when the push happens does not
+        change their batches)."""
         latency = done - arrived
         counts = self.counts
-        if bursts < 0:
-            bursts = bursts_covering(request.address, request.length_bytes, self.burst_bytes)
         counts["bursts"] += bursts
         if request.is_write:
             counts["writes"] += 1
@@ -317,7 +315,8 @@ class FastDram:
         size = self.burst_bytes
         first = request.address - request.address % size
         bursts = bursts_covering(request.address, request.length_bytes, size)
-        pending = [request, reply, now, bursts, 0]
+        # [request, reply, arrival cycle, bursts left, latest burst done (DRAM cycles), bursts]
+        pending = [request, reply, now, bursts, 0, bursts]
         self._catch_up(now)
         for index in range(bursts):
             self._backlog.append((first + index * size, request.is_write, pending))
@@ -352,7 +351,7 @@ class FastDram:
         pending[3] -= 1
         if not pending[3]:
             done = max(self.clocks.core_cycle_at(pending[4]), self.now)
-            self.answer(pending[0], pending[1], pending[2], done)
+            self.answer(pending[0], pending[1], pending[2], done, pending[5])
 
 
 class _CompiledFront:

@@ -615,7 +615,7 @@ def secondary_useful(steps: Iterable[StepJob], arch: Any) -> dict[str, float]:
     on its mask only when the partition is fused into the test phase (`_step_useful`)."""
     params = compute_params(arch)
     fused = params.control.partition_schedule == "fused"
-    known: dict[tuple[Any, ...], int] = {}
+    known: dict[tuple[Any, ...], int] = {}  # this call's memo: no hash of `params` per step
     useful = dict.fromkeys(STAGES, 0.0)
     for step in steps:
         if step.generation < FIRST_SECONDARY_GENERATION:
