@@ -46,6 +46,7 @@ from components.dram_engine import (
     _views,
     next_activity,
 )
+from streamray_des.model_errors import ModelError
 
 # `front`: the compiled front end's scalars, then the address decoding (offset bits, and a
 # position and mask per field: rank, bank, row, column).
@@ -54,7 +55,8 @@ from components.dram_engine import (
     F_DEN,
     F_NOW,  # the core cycle of the batch being handled (or of the inline drive)
     F_DRIVE_AT,  # the core cycle of the drive event pending (NEVER: none)
-    F_EARLIEST,  # the earliest answer not yet handed to Python (NEVER: none)
+    F_EARLIEST,  # the earliest cycle an answer not yet handed to Python can make a request
+    # reach the DRAM: its delivery + its requester's lookahead (NEVER: none)
     F_HEAD,  # backlog ring: its first entry and its length
     F_COUNT,
     F_ANSWERS,  # answers in `answers` not yet handed to Python
@@ -90,7 +92,8 @@ def _core_cycle_after(f: Any, dram_cycle: int) -> int:
 @njit(cache=True)
 def _burst_done(f: Any, requests: Any, answers: Any, request: int, done_dram: int) -> None:
     """One burst of `request` (row of `requests`: bursts left, latest completion in DRAM
-    cycles) completes at `done_dram`; the last one answers it (a row of `answers`)."""
+    cycles, the requester's lookahead) completes at `done_dram`; the last one answers it (a
+    row of `answers`)."""
     if done_dram > requests[request, 1]:
         requests[request, 1] = done_dram
     requests[request, 0] -= 1
@@ -101,8 +104,9 @@ def _burst_done(f: Any, requests: Any, answers: Any, request: int, done_dram: in
     answers[n, 0] = request
     answers[n, 1] = done
     f[F_ANSWERS] = n + 1
-    if done + f[F_ANSWER_LATENCY] < f[F_EARLIEST]:
-        f[F_EARLIEST] = done + f[F_ANSWER_LATENCY]
+    horizon = done + f[F_ANSWER_LATENCY] + requests[request, 2]
+    if horizon < f[F_EARLIEST]:
+        f[F_EARLIEST] = horizon
 
 
 @njit(cache=True)
@@ -200,9 +204,9 @@ def front_handle(
     """Part of `FastDram.handle` of a batch at core cycle `now`: a drive event if `drive`
     (stale unless it is the one pending), then a request if `row` >= 0 (`_submit`), then if
     `plan` the drive loop (`FastDram._plan`): drive the engine at its next activity at once
-    while that comes before `limit` (the next batch pending elsewhere) and before every
-    answer's delivery (an event too), else by a drive event, whose cycle is returned (NEVER:
-    no new event). Returns NO_ROOM, having changed nothing, if the backlog or the free
+    while that comes before `limit` (the engine's `horizon`) and before the horizon of every
+    answer (an event too), else by a drive event, whose cycle is returned (NEVER: no new
+    event). Returns NO_ROOM, having changed nothing, if the backlog or the free
     transaction slots could not take every burst it may admit."""
     c = _views(mem, layout)
     needed = f[F_COUNT] + bursts
@@ -240,6 +244,12 @@ class FastDram:
 
     `submit(cycle, request, reply)` is a request reaching the DRAM at core cycle `cycle`; the
     answer is delivered to logic `reply` `answer_latency` cycles after it is done.
+
+    The engine is driven ahead of the other logics up to the `FastEngine.horizon`: the
+    earliest cycle a pending batch could make a request arrive, given each logic's
+    ``lookahead`` (set by the system builder). Nothing can then arrive at a cycle the engine
+    has passed, so the answers are those of driving it at every activity by an event; a
+    request that would arrive there (a lookahead too long) is a `ModelError`.
     """
 
     def __init__(self, config: DramConfig, core_mhz: float, answer_latency: int) -> None:
@@ -264,13 +274,19 @@ class FastDram:
         return (0,)
 
     def submit(self, cycle: int, request: DramRequest, reply: Any) -> None:
+        driven = int(self.front.f[F_NOW]) if self.front is not None else self.now
+        if cycle <= driven:
+            raise ModelError(
+                f"a DRAM request for cycle {cycle} reached a DRAM already driven to cycle "
+                f"{driven}: a fast-path logic's lookahead is longer than its paths to the DRAM"
+            )
         self.fast_engine.push(cycle, self, ("request", request, reply), (1, cycle))
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         """One batch, in key order: drive events, then requests."""
         now = self.fast_engine.now
         if self.front is not None:
-            self.front.handle(now, batch, self.fast_engine.next_pending())
+            self.front.handle(now, batch, self.fast_engine.horizon())
             return
         self.now = now
         for _key, item in batch:
@@ -330,14 +346,14 @@ class FastDram:
             self.engine.admit(self._backlog)
 
     def _plan(self, now: int) -> None:
-        """Drive the engine at its next activity: at once while no other batch is pending
-        before it (nothing can reach the DRAM in between: the drive's event would be the
-        next to run), else by a ``drive`` event."""
+        """Drive the engine at its next activity: at once while that comes before the
+        engine's `horizon` (nothing can reach the DRAM in between; the answers are pushed as
+        they come, so the horizon counts them), else by a ``drive`` event."""
         while True:
             at = self.clocks.drive_cycle(self.engine, now)
             if at >= self._drive_at:  # NEVER included: nothing to drive
                 return
-            if at < self.fast_engine.next_pending():
+            if at < self.fast_engine.horizon():
                 now = self.now = at
                 self._drive_at = NEVER  # as if a drive at `at` had run (a later one is stale)
                 self._catch_up(at)
@@ -358,7 +374,8 @@ class _CompiledFront:
     """`FastDram`'s rules for one detailed channel: one compiled call (`front_handle`) per
     batch, on the channel controller's arrays and these.
 
-    A request is a row of `requests` (bursts left, latest burst completion); Python keeps
+    A request is a row of `requests` (bursts left, latest burst completion, the requester's
+    lookahead); Python keeps
     each row's request, reply and arrival cycle in `waiting`. The answers a call produces wait
     in `answers` and are handed to `FastDram.answer` after it, in order (each is delivered at
     or after the batch's cycle, so nothing can run before it is sent; `front_handle` does not
@@ -381,7 +398,7 @@ class _CompiledFront:
             f[at] = mapping.positions[name]
             f[at + 1] = (1 << mapping.widths[name]) - 1
         self.backlog = np.zeros((256, 3), np.int64)
-        self.requests = np.zeros((256, 2), np.int64)
+        self.requests = np.zeros((256, 3), np.int64)
         self.answers = np.zeros((256, 2), np.int64)
         #: per row: (request, reply, arrival cycle, bursts)
         self.waiting: list[tuple[DramRequest, Any, int, int] | None] = [None] * 256
@@ -449,6 +466,7 @@ class _CompiledFront:
             self.free = list(range(2 * old - 1, old - 1, -1))
         row = self.free.pop()
         self.waiting[row] = (request, reply, now, bursts)
+        self.requests[row, 2] = getattr(reply, "lookahead", 0)
         return row
 
     def _room(self, entries: int) -> None:

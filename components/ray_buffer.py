@@ -289,6 +289,7 @@ class FastEngine:
         self._cycles: list[int] = []
         self._pending: dict[int, dict[int, list[tuple[Any, Any]]]] = {}
         self._logics: list[Any] = []
+        self._lookahead: list[int] = []  # per rank: the logic's ``lookahead`` (cycles)
         self._routes_of: dict[str, dict[str, tuple[Any, int, bool]]] = {}
         self.outputs: dict[tuple[str, str], list[tuple[int, Any]]] = {}
 
@@ -296,6 +297,7 @@ class FastEngine:
         """Register `logic` under `name`; returns it."""
         logic.fast_rank = len(self._logics)
         self._logics.append(logic)
+        self._lookahead.append(getattr(logic, "lookahead", 0))
         logic.fast_name = name
         routes = self._routes_of.setdefault(name, {})
         push = self.push
@@ -347,6 +349,31 @@ class FastEngine:
             if cycle < earliest and pending[cycle]:
                 earliest = cycle
         return earliest
+
+    def horizon(self) -> int:
+        """The earliest cycle anything still pending can make reach the logic asking (`NEVER`
+        if none): min over pending batches of their cycle + their logic's ``lookahead``, the
+        cycles (at least 0) from handling a batch to the earliest arrival it can cause there.
+        With every lookahead 0 it is `next_pending`. Only the heap's cycles below the answer
+        are visited (a cycle's children are later)."""
+        cycles, pending, lookahead = self._cycles, self._pending, self._lookahead
+        best = NEVER
+        count = len(cycles)
+        stack = [0] if count else []
+        while stack:
+            index = stack.pop()
+            cycle = cycles[index]
+            if cycle >= best:
+                continue
+            for rank in pending[cycle]:  # only the current cycle's dict can be empty
+                if cycle + lookahead[rank] < best:
+                    best = cycle + lookahead[rank]
+            child = 2 * index + 1
+            if child < count:
+                stack.append(child)
+                if child + 1 < count:
+                    stack.append(child + 1)
+        return best
 
     def run(self, max_cycles: int = 10**9) -> int:
         """Process every batch in cycle order; returns the last cycle handled."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, dataclass_transform
 
 import simpy
@@ -56,10 +56,40 @@ class Message:
 
 @dataclass_transform(frozen_default=True)
 def message(cls: type[T]) -> type[T]:
-    """Class decorator: a frozen, slotted dataclass message (subclass `Message`)."""
+    """Class decorator: a frozen, slotted dataclass message (subclass `Message`), with the
+    faster `__init__` of `_slot_setting_init` where its fields allow."""
     if not issubclass(cls, Message):
         raise TypeError(f"message class {cls.__name__} must subclass streamray_des.link.Message")
-    return dataclass(frozen=True, slots=True)(cls)
+    made = dataclass(frozen=True, slots=True)(cls)
+    init = _slot_setting_init(made)
+    if init is not None:
+        setattr(made, "__init__", init)  # noqa: B010 (a generated method)
+    return made
+
+
+def _slot_setting_init(cls: type) -> Callable[..., None] | None:
+    """An `__init__` for frozen, slotted dataclass `cls` that sets each field through its slot
+    descriptor (a frozen dataclass's own calls ``object.__setattr__`` per field, about twice
+    as slow: messages are made by the million). None (keep the dataclass's) if a field has a
+    default factory, is keyword-only or not in `__init__`, or `cls` has a `__post_init__`."""
+    if hasattr(cls, "__post_init__"):
+        return None
+    names, defaults = [], {}
+    for f in fields(cls):
+        if not f.init or f.kw_only or f.default_factory is not MISSING:
+            return None
+        names.append(f.name)
+        if f.default is not MISSING:
+            defaults[f.name] = f.default
+    scope: dict[str, Any] = {f"_set_{n}": getattr(cls, n).__set__ for n in names}
+    scope.update({f"_default_{n}": value for n, value in defaults.items()})
+    params = ", ".join(f"{n}=_default_{n}" if n in defaults else n for n in names)
+    body = "".join(f"\n    _set_{n}(self, {n})" for n in names) or "\n    pass"
+    exec(f"def __init__(self, {params}):{body}", scope)
+    init = scope["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    init.__annotations__ = dict(vars(cls)["__init__"].__annotations__)
+    return init
 
 
 def _processed_event(env: simpy.Environment, value: Any) -> Event:

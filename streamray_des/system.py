@@ -357,8 +357,18 @@ def _fast_core(
     prefix = _prefix(configs.cores, core)
     lanes = configs.compute.simd_width
     names = {}
+    # Each logic's lookahead to the DRAM (`FastEngine.horizon`, cycles): a batch's requests
+    # reach the DRAM over a `to_dram` link, no earlier than the batch; stream control's reach
+    # the requesters over its links first, and a fill's answers reach stream control (the
+    # group's `GroupAck`) before anything else.
+    ahead = LINKS.to_dram
+    from_control = (
+        min(LINKS.control_to_afu, LINKS.control_to_kernel, LINKS.control_to_scratchpad) + ahead
+    )
+    lookahead = {"stream_control": from_control, "fills": LINKS.acks_to_control + from_control}
 
     def add(logic: Any, name: str) -> Any:
+        logic.lookahead = lookahead.get(name, ahead)
         names[name] = prefix + name
         engine.add(logic, prefix + name)
         logic.fast_engine = engine

@@ -11,6 +11,7 @@ import pytest
 from components.dram import DramRequest, DramResponse, dram_config
 from components.fast_dram import FastDram
 from components.ray_buffer import FastEngine
+from streamray_des.model_errors import ModelError
 
 #: A few rows and columns, so that row hits, conflicts, merges and write-buffer hits occur.
 SMALL = {"rows": 16, "columns": 64}
@@ -51,7 +52,9 @@ class Requester:
                 self.send(now + self.rng.choice((1, 1, 2, 5, 40)))
 
 
-def run(config: Any, compiled: bool, seed: int, count: int = 400) -> tuple[Any, ...]:
+def run(
+    config: Any, compiled: bool, seed: int, count: int = 400, lookahead: int = 0
+) -> tuple[Any, ...]:
     engine = FastEngine()
     dram = FastDram(config, 500.0, 1)
     if not compiled:
@@ -60,6 +63,7 @@ def run(config: Any, compiled: bool, seed: int, count: int = 400) -> tuple[Any, 
     engine.add(dram, "dram")
     dram.fast_engine = engine
     requester = Requester(dram, seed, count)
+    requester.lookahead = lookahead  # its requests follow its batches by >= 1 cycle
     engine.add(requester, "requester")
     rng = random.Random(seed + 1)
     for _ in range(40):  # a burst at the start, then the loop
@@ -81,10 +85,13 @@ def run(config: Any, compiled: bool, seed: int, count: int = 400) -> tuple[Any, 
 )
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_compiled_front_answers_as_the_python_rules(values: dict[str, Any], seed: int) -> None:
+    """... and as they do when driven ahead to the requester's true lookahead (1 cycle)."""
     config = dram_config(**SMALL, **values)
     compiled = run(config, True, seed)
     python = run(config, False, seed)
     assert compiled == python
+    assert run(config, True, seed, lookahead=1) == compiled
+    assert run(config, False, seed, lookahead=1) == compiled
     answers, counts, _, _, sent = compiled
     tags = [tag for _, tag, _, _ in answers]
     assert sorted(tags) == list(range(1, sent + 1))  # every request answered exactly once
@@ -113,3 +120,11 @@ def test_the_backlog_and_the_tables_grow_past_their_first_sizes() -> None:
         results.append(requester.answers)
     assert results[0] == results[1]
     assert sorted(tag for _, tag, _, _ in results[0]) == list(range(600))
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_lookahead_longer_than_the_requesters_paths_is_an_error(compiled: bool) -> None:
+    """A requester claiming 40 cycles of lookahead but answering after 1: the DRAM, driven
+    ahead, is asked to take a request in its past, which is reported, not absorbed."""
+    with pytest.raises(ModelError, match=r"already driven to cycle .* lookahead is longer"):
+        run(dram_config(**SMALL), compiled, 1, lookahead=40)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 from collections.abc import Generator
 from typing import Any
 
@@ -10,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from components.dram import DramRequest, DramResponse
+from components.dram_engine import NEVER
 from components.ray_buffer import (
     BankData,
     BankRequest,
@@ -334,3 +336,82 @@ def test_fast_bank_schedule_agrees_with_the_block_on_random_groups(slots: list[i
     assert sorted((c, m.tag) for c, m in data.log) == sorted(
         (end + 1, k) for k, end in enumerate(ends)
     )
+
+
+class _Logic:
+    """A `FastEngine` logic of a given lookahead that checks `horizon` as it handles its
+    batches: against a scan of everything still pending (`pending`: (cycle, lookahead)
+    per item), after pushing the later items `echo` asks for."""
+
+    def __init__(self, lookahead: int, pending: list[tuple[int, int]], echo: Any) -> None:
+        self.lookahead = lookahead
+        self.pending = pending
+        self.echo = echo
+        self.handled = 0
+
+    fast_engine: Any
+
+    def key_of(self, msg: Any) -> Any:
+        return msg
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        engine = self.fast_engine
+        for _key, _item in batch:
+            self.pending.remove((engine.now, self.lookahead))
+            self.handled += 1
+            for delay, logic in self.echo(self):
+                self.pending.append((engine.now + delay, logic.lookahead))
+                engine.push(engine.now + delay, logic, 0)
+        expected = min((cycle + ahead for cycle, ahead in self.pending), default=NEVER)
+        assert engine.horizon() == expected
+
+
+def _logics(engine: FastEngine, echo: Any) -> tuple[list[_Logic], list[tuple[int, int]]]:
+    pending: list[tuple[int, int]] = []
+    logics = []
+    for lookahead in (5, 1, 0, 3):
+        logic = _Logic(lookahead, pending, echo)
+        logic.fast_engine = engine
+        logics.append(engine.add(logic, f"ahead{lookahead}"))
+    return logics, pending
+
+
+def test_horizon_is_the_least_pending_cycle_plus_its_logics_lookahead() -> None:
+    engine = FastEngine()
+    (slow, quick, _, _), _ = _logics(engine, lambda logic: ())
+    assert engine.horizon() == NEVER
+    engine.push(10, slow, 0)
+    engine.push(13, quick, 0)
+    assert engine.horizon() == 14  # 13 + 1 beats 10 + 5
+    engine.push(12, slow, 0)
+    engine.push(9, quick, 0)
+    assert engine.horizon() == 10
+    assert engine.next_pending() == 9
+
+
+@given(
+    st.lists(st.tuples(st.integers(0, 60), st.integers(0, 3)), min_size=1, max_size=40),
+    st.integers(0, 2**16),
+)
+@settings(max_examples=60, deadline=None)
+def test_horizon_agrees_with_a_scan_of_every_pending_batch(
+    pushes: list[tuple[int, int]], seed: int
+) -> None:
+    """Items pushed at random cycles to logics of lookaheads 5, 1, 0 and 3, each handled item
+    pushing up to two more a few cycles on: at every batch, `horizon` equals the minimum over
+    all that is still pending, the current cycle's remaining batches included."""
+    rng = random.Random(seed)
+    engine = FastEngine()
+    budget = [60]
+
+    def echo(_logic: _Logic) -> list[tuple[int, _Logic]]:
+        count = min(budget[0], rng.choice((0, 1, 2)))
+        budget[0] -= count
+        return [(rng.choice((0, 1, 4, 9)), rng.choice(logics)) for _ in range(count)]
+
+    logics, pending = _logics(engine, echo)
+    for cycle, which in pushes:
+        pending.append((cycle, logics[which].lookahead))
+        engine.push(cycle, logics[which], 0)
+    engine.run()
+    assert not pending and sum(logic.handled for logic in logics) == len(pushes) + 60 - budget[0]

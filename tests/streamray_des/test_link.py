@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import inspect
+from dataclasses import dataclass
+
 import pytest
 
 from streamray_des.block import Block, Simulation
@@ -173,6 +176,44 @@ def test_message_str_is_short_and_messages_are_frozen():
     assert str(Word(5)) == "Word(5)"
     with pytest.raises(AttributeError):
         read.tag = 4  # type: ignore[misc]
+
+
+def test_a_message_made_by_its_slot_setting_init_is_the_dataclass_one():
+    """`message` gives a faster `__init__`: same signature, defaults, errors, equality and
+    hash as the frozen dataclass's; a message with a `__post_init__` keeps the dataclass's."""
+
+    def fields() -> type:
+        class Fields(Message):
+            tag: int
+            lane: int = 0
+            kind: str = "read"
+
+        return Fields
+
+    fast, plain = message(fields()), dataclass(frozen=True, slots=True)(fields())
+    assert fast.__init__ is not plain.__init__
+    assert str(inspect.signature(fast)) == str(inspect.signature(plain))
+    for args, kwargs in (((1,), {}), ((1, 2), {}), ((1,), {"kind": "write"}), ((), {"tag": 3})):
+        made, reference = fast(*args, **kwargs), plain(*args, **kwargs)
+        assert repr(made) == repr(reference)
+        assert made == fast(*args, **kwargs) and hash(made) == hash(fast(*args, **kwargs))
+    with pytest.raises(TypeError, match="missing 1 required positional argument: 'tag'"):
+        fast()
+    with pytest.raises(TypeError, match="unexpected keyword argument 'bank'"):
+        fast(1, bank=2)
+    with pytest.raises(AttributeError):
+        fast(1).lane = 2  # type: ignore[misc]
+
+    @message
+    class Checked(Message):
+        tag: int
+
+        def __post_init__(self) -> None:
+            if self.tag < 0:
+                raise ValueError("negative tag")
+
+    with pytest.raises(ValueError, match="negative tag"):
+        Checked(-1)
 
 
 def test_message_decorator_requires_message_base():

@@ -148,3 +148,34 @@ def test_a_warm_plan_cache_and_a_shared_one_change_no_count() -> None:
         assert two[f"core0.kernel_control.{name}"] > 0
         total = two[f"core0.kernel_control.{name}"] + two[f"core1.kernel_control.{name}"]
         assert total == one[f"kernel_control.{name}"], name
+
+
+def test_driving_the_dram_ahead_to_the_horizon_changes_no_count(monkeypatch) -> None:
+    """The fast DRAM is driven ahead of the other logics up to `FastEngine.horizon`, by the
+    lookaheads the system builder gives them. With every lookahead 0 it is driven only up to
+    the next pending batch (an event per activity beyond): same cycles and counts, on one
+    core and on two sharing the DRAM, and for the Python front end (two channels) too."""
+    from components.ray_buffer import FastEngine
+
+    jobs = tiny_jobs("cornell", SIDE, spp=2)
+    add = FastEngine.add
+
+    def runs(*extra: str) -> list[tuple[int, dict[str, float]]]:
+        out = []
+        for lookahead in (True, False):
+            if not lookahead:
+
+                def no_lookahead(engine, logic, name):
+                    logic.lookahead = 0
+                    return add(engine, logic, name)
+
+                monkeypatch.setattr(FastEngine, "add", no_lookahead)
+            run = run_machine(arch(*extra), jobs, "fast")
+            counts = dict(zip(run.counters["name"], run.counters["value"], strict=True))
+            out.append((run.cycles, counts))
+            monkeypatch.setattr(FastEngine, "add", add)
+        return out
+
+    for extra in ((), ("cores=2",), ("dram.channels=2",)):
+        ahead, step_by_step = runs(*extra)
+        assert ahead == step_by_step, extra
