@@ -1,7 +1,7 @@
 """Simulation speed: SIMD-group operations per wall second, fast and detailed, on conf streams.
 
     .venv/bin/python benchmarks/simulate.py [--simd 16] [--stream 64x64] [--steps 3000]
-                                            [--repeat 5] [--profile] [--logics]
+                                            [--repeat 5] [--profile] [--logics] [--whole]
 
 Traces one conf stream (a 64x64 frame at 1 spp = one 64x64 stream), replays its first
 `--steps` filter steps in both modes on one N = 16 core, and prints, per mode: SIMD groups
@@ -9,7 +9,9 @@ issued by kernel control per wall second, and element messages (every message cr
 detailed mode) per wall second. In the same run it prints SimPy's raw rate on this machine as
 the ceiling: a loop of ``yield env.timeout(1)``, and a Store ping-pong between two processes.
 `--logics` adds a fast run that times each fast-path logic's batches (its share of the wall
-time; the rest is the engine's own events).
+time; the rest is the engine's own events). `--whole` adds fast runs of the whole stream (its
+first fill and every step; after the slice's runs, so on warm plans): group ops/s, and the
+wall time per filter step beside the groups per step, the two that make the rate.
 Targets (issue 7): fast >= 100k group ops/s; detailed >= 1/10 of the ping-pong rate in element
 messages/s. `--profile` prints cProfile's top entries for each mode. A short fast run before
 the timed ones loads the fast path's numba functions (a one-off per process).
@@ -17,9 +19,11 @@ the timed ones loads the fast path's numba functions (a one-off per process).
 Fast mode runs `--repeat` times: the first on a cold plan cache (kernel control compiles each
 new request's plan, then keeps it for the process: `streamray_des.replay._PlanCache`), the
 others warm, as every stream after the first of a sampled frame runs; it prints both, the
-warm figure as the median. The issue's targets were set where SimPy did 1.3M timeouts/s; the
-last column scales the rate by 1.3M / this run's timeout rate (median of 3), a rough
-allowance for this machine's own speed, not a measurement.
+warm figure as the median. The issue's targets were set where SimPy did 1.3M timeouts/s.
+The last column is the rate in those terms: group ops per SimPy timeout times 1.3M, each fast
+run's rate divided by a timeout probe (100k timeouts) taken just before it, so that the two
+share the machine's moment (on a shared machine the probe alone swings by half); the median
+over the runs. It is an allowance for this machine's speed, not a measurement.
 """
 
 from __future__ import annotations
@@ -126,6 +130,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5, help="fast runs (first: cold plans)")
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--logics", action="store_true", help="time each fast-path logic")
+    parser.add_argument("--whole", action="store_true", help="also the whole stream, fast")
     args = parser.parse_args()
     width, height = (int(v) for v in args.stream.split("x"))
 
@@ -133,7 +138,6 @@ def main() -> None:
     print(f"SimPy timeouts      {timeouts:>12,.0f} /s  (median of 3)")
     ping_pong = simpy_ping_pong(200_000)
     print(f"SimPy Store msgs    {ping_pong:>12,.0f} /s  (detailed target: {ping_pong / 10:,.0f})")
-    scale = REFERENCE_TIMEOUTS / timeouts
 
     arch = load_config(
         overrides=["cores=1", f"simd_width={args.simd}", f"stream_size={args.stream}"]
@@ -141,8 +145,8 @@ def main() -> None:
     start = time.perf_counter()
     source = traced_workload(args.scene, (width, height), width=width, height=height, spp=1)
     steps = next(iter(source.streams))
-    job = stream_job(steps, source.address_map, 0)
-    job = replace(job, steps=job.steps[: args.steps])
+    whole = stream_job(steps, source.address_map, 0)
+    job = replace(whole, steps=whole.steps[: args.steps])
     print(
         f"traced {args.scene} {args.stream}: {len(steps.n_in)} steps, replaying "
         f"{len(job.steps)} ({sum(len(s.ray_ids) for s in job.steps):,} ray ids) "
@@ -153,8 +157,9 @@ def main() -> None:
     run_machine(arch, [replace(job, steps=job.steps[:20])], "fast")
     for mode in ("fast", "detailed"):
         profiler = cProfile.Profile() if args.profile else None
-        walls = []
+        walls, probes = [], []
         for _ in range(args.repeat if mode == "fast" else 1):
+            probes.append(simpy_timeouts(100_000))
             start = time.perf_counter()
             if profiler is not None:
                 profiler.enable()
@@ -165,10 +170,13 @@ def main() -> None:
         counters = dict(zip(run.counters["name"], run.counters["value"], strict=True))
         groups = counters["kernel_control.groups_issued"]
         messages = sum(v for k, v in counters.items() if str(k).endswith(".messages"))
-        runs = [("cold", walls[0])]
+        # (label, wall, group ops per timeout of the probe before each run)
+        per_timeout = [groups / wall / probe for wall, probe in zip(walls, probes, strict=True)]
+        runs = [("cold", walls[0], per_timeout[:1])]
         if len(walls) > 1:
-            runs.append((f"warm, median of {len(walls) - 1}", statistics.median(walls[1:])))
-        for label, wall in runs:
+            label = f"warm, median of {len(walls) - 1}"
+            runs.append((label, statistics.median(walls[1:]), per_timeout[1:]))
+        for label, wall, ratios in runs:
             line = (
                 f"{mode:<9} {run.cycles:>10,} cycles  {wall:7.2f} s  "
                 f"{groups / wall:>10,.0f} group ops/s"
@@ -176,7 +184,8 @@ def main() -> None:
             if messages:
                 line += f"  {messages / wall:>10,.0f} element messages/s"
             else:
-                line += f"  (x{scale:.2f}: {scale * groups / wall:>8,.0f})"
+                scaled = REFERENCE_TIMEOUTS * statistics.median(ratios)
+                line += f"  (at 1.3M timeouts/s: {scaled:>8,.0f})"
             print(f"{line}  [{label}]" if mode == "fast" else line)
         if profiler is not None:
             text = io.StringIO()
@@ -184,6 +193,29 @@ def main() -> None:
             print("\n".join(text.getvalue().splitlines()[:30]))
         if mode == "fast" and args.logics:
             logic_shares(arch, job)
+        if mode == "fast" and args.whole:
+            whole_stream(arch, whole, min(args.repeat, 3))
+
+
+def whole_stream(arch: Any, job: Any, repeat: int) -> None:
+    """Fast runs of a whole stream: the median's group ops/s, time per step, groups per step."""
+    walls, probes = [], []
+    for _ in range(repeat):
+        probes.append(simpy_timeouts(100_000))
+        start = time.perf_counter()
+        run = run_machine(arch, [job], "fast")
+        walls.append(time.perf_counter() - start)
+    counters = dict(zip(run.counters["name"], run.counters["value"], strict=True))
+    groups, steps = counters["kernel_control.groups_issued"], len(job.steps)
+    wall = statistics.median(walls)
+    scaled = REFERENCE_TIMEOUTS * statistics.median(
+        groups / w / probe for w, probe in zip(walls, probes, strict=True)
+    )
+    print(
+        f"fast      {run.cycles:>10,} cycles  {wall:7.2f} s  {groups / wall:>10,.0f} group ops/s"
+        f"  (at 1.3M timeouts/s: {scaled:>8,.0f})  [whole stream, median of {repeat}: "
+        f"{steps:,} steps, {1e6 * wall / steps:.0f} us and {groups / steps:.1f} groups per step]"
+    )
 
 
 if __name__ == "__main__":
