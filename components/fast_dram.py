@@ -375,11 +375,10 @@ class _CompiledFront:
     batch, on the channel controller's arrays and these.
 
     A request is a row of `requests` (bursts left, latest burst completion, the requester's
-    lookahead); Python keeps
-    each row's request, reply and arrival cycle in `waiting`. The answers a call produces wait
-    in `answers` and are handed to `FastDram.answer` after it, in order (each is delivered at
-    or after the batch's cycle, so nothing can run before it is sent; `front_handle` does not
-    drive past the earliest)."""
+    lookahead); Python keeps each row's request, reply and arrival cycle in `waiting`. The
+    answers a call produces wait in `answers` and are handed to `FastDram.answer` after it, in
+    order (each is delivered at or after the batch's cycle, so nothing can run before it is
+    sent; `front_handle` does not drive past the earliest one's horizon)."""
 
     def __init__(self, dram: FastDram) -> None:
         assert isinstance(dram.engine, DramEngine)
