@@ -274,8 +274,10 @@ class FastDram:
         return (0,)
 
     def submit(self, cycle: int, request: DramRequest, reply: Any) -> None:
+        # the cycle the engine was driven to: a batch's (a later request there is handled in
+        # the DRAM's next batch of that cycle) or an inline drive's (past its horizon)
         driven = int(self.front.f[F_NOW]) if self.front is not None else self.now
-        if cycle <= driven:
+        if cycle < driven or cycle == driven > self.fast_engine.now:
             raise ModelError(
                 f"a DRAM request for cycle {cycle} reached a DRAM already driven to cycle "
                 f"{driven}: a fast-path logic's lookahead is longer than its paths to the DRAM"

@@ -27,6 +27,7 @@ class Requester:
         self.left = count
         self.tag = 0
         self.answers: list[tuple[int, Any, int, int]] = []
+        self.delays = (1, 1, 2, 5, 40)  # cycles from an answer to the requests it sends
 
     now_cycle: Any  # FastEngine hook
 
@@ -49,11 +50,16 @@ class Requester:
             assert isinstance(response, DramResponse)
             self.answers.append((now, response.tag, response.done_cycle, response.latency_cycles))
             for _ in range(self.rng.choice((0, 1, 1, 2))):
-                self.send(now + self.rng.choice((1, 1, 2, 5, 40)))
+                self.send(now + self.rng.choice(self.delays))
 
 
 def run(
-    config: Any, compiled: bool, seed: int, count: int = 400, lookahead: int = 0
+    config: Any,
+    compiled: bool,
+    seed: int,
+    count: int = 400,
+    lookahead: int = 0,
+    delays: tuple[int, ...] = (1, 1, 2, 5, 40),
 ) -> tuple[Any, ...]:
     engine = FastEngine()
     dram = FastDram(config, 500.0, 1)
@@ -63,7 +69,8 @@ def run(
     engine.add(dram, "dram")
     dram.fast_engine = engine
     requester = Requester(dram, seed, count)
-    requester.lookahead = lookahead  # its requests follow its batches by >= 1 cycle
+    requester.lookahead = lookahead  # its requests follow its batches by >= min(delays)
+    requester.delays = delays
     engine.add(requester, "requester")
     rng = random.Random(seed + 1)
     for _ in range(40):  # a burst at the start, then the loop
@@ -128,3 +135,14 @@ def test_a_lookahead_longer_than_the_requesters_paths_is_an_error(compiled: bool
     ahead, is asked to take a request in its past, which is reported, not absorbed."""
     with pytest.raises(ModelError, match=r"already driven to cycle .* lookahead is longer"):
         run(dram_config(**SMALL), compiled, 1, lookahead=40)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_request_for_the_cycle_the_dram_just_handled_is_taken(compiled: bool) -> None:
+    """A requester answering in the same cycle (a 0-cycle path, lookahead 0): its requests
+    reach the DRAM at the cycle of the batch it has just handled, which is no error, and
+    every one is answered as in Python."""
+    config = dram_config(**SMALL)
+    answers, counts, *_, sent = run(config, compiled, 4, delays=(0, 0, 1))
+    assert sorted(tag for _, tag, _, _ in answers) == list(range(1, sent + 1))
+    assert (answers, counts) == run(config, False, 4, delays=(0, 0, 1))[:2]
