@@ -15,6 +15,8 @@ from streamray_des.model_errors import ModelError
 
 #: A few rows and columns, so that row hits, conflicts, merges and write-buffer hits occur.
 SMALL = {"rows": 16, "columns": 64}
+#: Cycles from an answer to the requests a `Requester` sends on it (one picked at random).
+DELAYS = (1, 1, 2, 5, 40)
 
 
 class Requester:
@@ -27,7 +29,7 @@ class Requester:
         self.left = count
         self.tag = 0
         self.answers: list[tuple[int, Any, int, int]] = []
-        self.delays = (1, 1, 2, 5, 40)  # cycles from an answer to the requests it sends
+        self.delays = DELAYS
 
     now_cycle: Any  # FastEngine hook
 
@@ -59,7 +61,7 @@ def run(
     seed: int,
     count: int = 400,
     lookahead: int = 0,
-    delays: tuple[int, ...] = (1, 1, 2, 5, 40),
+    delays: tuple[int, ...] = DELAYS,
 ) -> tuple[Any, ...]:
     engine = FastEngine()
     dram = FastDram(config, 500.0, 1)
