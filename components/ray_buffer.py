@@ -338,24 +338,13 @@ class FastEngine:
         else:
             entries.append((key, item))
 
-    def next_pending(self) -> int:
-        """The earliest cycle with a batch still to run (`NEVER` if none), the current
-        cycle included. Only the current cycle's entry can be empty (its batches ran), so the
-        answer is among the heap's first three."""
-        cycles, pending = self._cycles, self._pending
-        earliest = NEVER
-        for index in range(min(3, len(cycles))):
-            cycle = cycles[index]
-            if cycle < earliest and pending[cycle]:
-                earliest = cycle
-        return earliest
-
     def horizon(self) -> int:
         """The earliest cycle anything still pending can make reach the logic asking (`NEVER`
         if none): min over pending batches of their cycle + their logic's ``lookahead``, the
         cycles (at least 0) from handling a batch to the earliest arrival it can cause there.
-        With every lookahead 0 it is `next_pending`. Only the heap's cycles below the answer
-        are visited (a cycle's children are later)."""
+        With every lookahead 0 it is the earliest cycle with a batch still to run, the current
+        cycle included. Only the heap's cycles below the answer are visited (a cycle's
+        children are later)."""
         cycles, pending, lookahead = self._cycles, self._pending, self._lookahead
         best = NEVER
         count = len(cycles)

@@ -378,7 +378,7 @@ def _logics(engine: FastEngine, echo: Any) -> tuple[list[_Logic], list[tuple[int
 
 def test_horizon_is_the_least_pending_cycle_plus_its_logics_lookahead() -> None:
     engine = FastEngine()
-    (slow, quick, _, _), _ = _logics(engine, lambda logic: ())
+    (slow, quick, immediate, _), _ = _logics(engine, lambda logic: ())
     assert engine.horizon() == NEVER
     engine.push(10, slow, 0)
     engine.push(13, quick, 0)
@@ -386,7 +386,10 @@ def test_horizon_is_the_least_pending_cycle_plus_its_logics_lookahead() -> None:
     engine.push(12, slow, 0)
     engine.push(9, quick, 0)
     assert engine.horizon() == 10
-    assert engine.next_pending() == 9
+    engine.push(11, immediate, 0)  # lookahead 0: the horizon is its cycle, if the earliest
+    assert engine.horizon() == 10
+    engine.push(9, immediate, 0)
+    assert engine.horizon() == 9
 
 
 @given(
