@@ -157,21 +157,13 @@ def main() -> None:
     run_machine(arch, [replace(job, steps=job.steps[:20])], "fast")
     for mode in ("fast", "detailed"):
         profiler = cProfile.Profile() if args.profile else None
-        walls, probes = [], []
-        for _ in range(args.repeat if mode == "fast" else 1):
-            probes.append(simpy_timeouts(100_000))
-            start = time.perf_counter()
-            if profiler is not None:
-                profiler.enable()
-            run = run_machine(arch, [job], mode)
-            if profiler is not None:
-                profiler.disable()
-            walls.append(time.perf_counter() - start)
-        counters = dict(zip(run.counters["name"], run.counters["value"], strict=True))
+        run, walls, per_timeout = timed_runs(
+            arch, job, mode, args.repeat if mode == "fast" else 1, profiler
+        )
+        counters = counters_of(run)
         groups = counters["kernel_control.groups_issued"]
         messages = sum(v for k, v in counters.items() if str(k).endswith(".messages"))
         # (label, wall, group ops per timeout of the probe before each run)
-        per_timeout = [groups / wall / probe for wall, probe in zip(walls, probes, strict=True)]
         runs = [("cold", walls[0], per_timeout[:1])]
         if len(walls) > 1:
             label = f"warm, median of {len(walls) - 1}"
@@ -197,20 +189,39 @@ def main() -> None:
             whole_stream(arch, whole, min(args.repeat, 3))
 
 
+def counters_of(run: Any) -> dict[str, float]:
+    """A run's counters table as {name: value}."""
+    return dict(zip(run.counters["name"], run.counters["value"], strict=True))
+
+
+def timed_runs(
+    arch: Any, job: Any, mode: str, repeat: int, profiler: cProfile.Profile | None = None
+) -> tuple[Any, list[float], list[float]]:
+    """`repeat` runs of `job`, each after a SimPy timeout probe: the last run, the walls (s),
+    and each run's group ops per timeout of its probe."""
+    walls, per_timeout = [], []
+    for _ in range(repeat):
+        probe = simpy_timeouts(100_000)
+        start = time.perf_counter()
+        if profiler is not None:
+            profiler.enable()
+        run = run_machine(arch, [job], mode)
+        if profiler is not None:
+            profiler.disable()
+        wall = time.perf_counter() - start
+        groups = counters_of(run)["kernel_control.groups_issued"]
+        walls.append(wall)
+        per_timeout.append(groups / wall / probe)
+    return run, walls, per_timeout
+
+
 def whole_stream(arch: Any, job: Any, repeat: int) -> None:
     """Fast runs of a whole stream: the median's group ops/s, time per step, groups per step."""
-    walls, probes = [], []
-    for _ in range(repeat):
-        probes.append(simpy_timeouts(100_000))
-        start = time.perf_counter()
-        run = run_machine(arch, [job], "fast")
-        walls.append(time.perf_counter() - start)
-    counters = dict(zip(run.counters["name"], run.counters["value"], strict=True))
+    run, walls, per_timeout = timed_runs(arch, job, "fast", repeat)
+    counters = counters_of(run)
     groups, steps = counters["kernel_control.groups_issued"], len(job.steps)
     wall = statistics.median(walls)
-    scaled = REFERENCE_TIMEOUTS * statistics.median(
-        groups / w / probe for w, probe in zip(walls, probes, strict=True)
-    )
+    scaled = REFERENCE_TIMEOUTS * statistics.median(per_timeout)
     print(
         f"fast      {run.cycles:>10,} cycles  {wall:7.2f} s  {groups / wall:>10,.0f} group ops/s"
         f"  (at 1.3M timeouts/s: {scaled:>8,.0f})  [whole stream, median of {repeat}: "
