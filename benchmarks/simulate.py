@@ -160,7 +160,7 @@ def main() -> None:
         run, walls, per_timeout = timed_runs(
             arch, job, mode, args.repeat if mode == "fast" else 1, profiler
         )
-        counters = counters_of(run)
+        counters = run.counter_values()
         groups = counters["kernel_control.groups_issued"]
         messages = sum(v for k, v in counters.items() if str(k).endswith(".messages"))
         # (label, wall, group ops per timeout of the probe before each run)
@@ -189,11 +189,6 @@ def main() -> None:
             whole_stream(arch, whole, min(args.repeat, 3))
 
 
-def counters_of(run: Any) -> dict[str, float]:
-    """A run's counters table as {name: value}."""
-    return dict(zip(run.counters["name"], run.counters["value"], strict=True))
-
-
 def timed_runs(
     arch: Any, job: Any, mode: str, repeat: int, profiler: cProfile.Profile | None = None
 ) -> tuple[Any, list[float], list[float]]:
@@ -209,7 +204,7 @@ def timed_runs(
         if profiler is not None:
             profiler.disable()
         wall = time.perf_counter() - start
-        groups = counters_of(run)["kernel_control.groups_issued"]
+        groups = run.counter_values()["kernel_control.groups_issued"]
         walls.append(wall)
         per_timeout.append(groups / wall / probe)
     return run, walls, per_timeout
@@ -218,7 +213,7 @@ def timed_runs(
 def whole_stream(arch: Any, job: Any, repeat: int) -> None:
     """Fast runs of a whole stream: the median's group ops/s, time per step, groups per step."""
     run, walls, per_timeout = timed_runs(arch, job, "fast", repeat)
-    counters = counters_of(run)
+    counters = run.counter_values()
     groups, steps = counters["kernel_control.groups_issued"], len(job.steps)
     wall = statistics.median(walls)
     scaled = REFERENCE_TIMEOUTS * statistics.median(per_timeout)

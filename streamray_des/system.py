@@ -141,6 +141,10 @@ class MachineRun:
     intervals: pd.DataFrame | None = None
     levels: pd.DataFrame | None = None  # traced links' queue depths (`Simulation.levels_frame`)
 
+    def counter_values(self) -> dict[str, float]:
+        """Every counter as {name: value}."""
+        return dict(zip(self.counters["name"], self.counters["value"], strict=True))
+
 
 class CoreBlock(Block):
     """A container naming one core's blocks ``core{c}.…`` in a multicore machine."""

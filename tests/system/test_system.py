@@ -132,18 +132,15 @@ def test_a_warm_plan_cache_and_a_shared_one_change_no_count() -> None:
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     others = tiny_jobs("cornell", SIDE, spp=1, seed=5)
 
-    def counters(run) -> dict[str, float]:
-        return dict(zip(run.counters["name"], run.counters["value"], strict=True))
-
     replay._PLAN_CACHES.clear()
     cold = run_machine(arch(), jobs, "fast")
     run_machine(arch(), others, "fast")
     warm = run_machine(arch(), jobs, "fast")
-    assert cold.cycles == warm.cycles and counters(cold) == counters(warm)
+    assert cold.cycles == warm.cycles and cold.counter_values() == warm.counter_values()
     assert cold.cores[0].kernel_causes == warm.cores[0].kernel_causes
     # two cores on one cache: each counts its own requests' groups, which add up to one core's
-    two = counters(run_machine(arch("cores=2"), jobs, "fast"))
-    one = counters(cold)
+    two = run_machine(arch("cores=2"), jobs, "fast").counter_values()
+    one = cold.counter_values()
     for name in ("groups_issued", "microcode_reads", "requests"):
         assert two[f"core0.kernel_control.{name}"] > 0
         total = two[f"core0.kernel_control.{name}"] + two[f"core1.kernel_control.{name}"]
@@ -171,8 +168,7 @@ def test_driving_the_dram_ahead_to_the_horizon_changes_no_count(monkeypatch) -> 
 
                 monkeypatch.setattr(FastEngine, "add", no_lookahead)
             run = run_machine(arch(*extra), jobs, "fast")
-            counts = dict(zip(run.counters["name"], run.counters["value"], strict=True))
-            out.append((run.cycles, counts))
+            out.append((run.cycles, run.counter_values()))
             monkeypatch.setattr(FastEngine, "add", add)
         return out
 
