@@ -5,8 +5,10 @@
 
 Traces one conf stream (a 64x64 frame at 1 spp = one 64x64 stream), replays its first
 `--steps` filter steps in both modes on one N = 16 core, and prints, per mode: SIMD groups
-issued by kernel control per wall second, and element messages (every message crossing a link,
-detailed mode) per wall second. In the same run it prints SimPy's raw rate on this machine as
+issued by kernel control per wall second (a "group operation" is one group issue, the strict
+reading of the issue's "a SIMD group per event"; a group issue reads ~6.5 micro-code words,
+counter ``microcode_reads``), and element messages (every message crossing a link, detailed
+mode) per wall second. In the same run it prints SimPy's raw rate on this machine as
 the ceiling: a loop of ``yield env.timeout(1)``, and a Store ping-pong between two processes.
 `--logics` adds a fast run that times each fast-path logic's batches (its share of the wall
 time; the rest is the engine's own events). `--whole` adds fast runs of the whole stream (its
