@@ -83,28 +83,28 @@ CAUSE_NAMES = ("", "dram_wait", "bank_conflict", "interconnect_conflict")
 def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
     """`MuxCalendar.take` on a ring: book the first free slot of `lane` at or after `ready`.
 
-    ``booked[lane, c % W, 0]`` holds ``c + 1`` when slot ``c`` is booked (0: never booked, so
-    a fresh ring is all zeros), and ``booked[lane, c % W, 1]`` then a cycle ``d > c`` with
+    ``booked[c % W, lane, 0]`` holds ``c + 1`` when slot ``c`` is booked (0: never booked, so
+    a fresh ring is all zeros), and ``booked[c % W, lane, 1]`` then a cycle ``d > c`` with
     every slot of ``[c, d)`` booked: "next free" pointers, compressed on every take, as
     `MuxCalendar`'s, so a long run of booked slots costs little to skip. A booking ``W`` or
     more cycles after `ready` may have reused the ring's entry of a slot the walk needs (counted
     in ``OVERFLOW``, as is an entry holding a later cycle where the walk stops).
     """
-    mask = booked.shape[1] - 1
+    mask = booked.shape[0] - 1
     if counts[LAST_SLOT] > ready + mask:
         counts[OVERFLOW] += 1
     cycle = ready
-    while booked[lane, cycle & mask, 0] == cycle + 1:
-        cycle = booked[lane, cycle & mask, 1]
-    if booked[lane, cycle & mask, 0] > cycle + 1:
+    while booked[cycle & mask, lane, 0] == cycle + 1:
+        cycle = booked[cycle & mask, lane, 1]
+    if booked[cycle & mask, lane, 0] > cycle + 1:
         counts[OVERFLOW] += 1
     free = cycle + 1
-    booked[lane, cycle & mask, 0] = free
-    booked[lane, cycle & mask, 1] = free
+    booked[cycle & mask, lane, 0] = free
+    booked[cycle & mask, lane, 1] = free
     visited = ready
     while visited < cycle:  # every slot from `ready` to `cycle` is booked now
-        following = booked[lane, visited & mask, 1]
-        booked[lane, visited & mask, 1] = free
+        following = booked[visited & mask, lane, 1]
+        booked[visited & mask, lane, 1] = free
         visited = following
     if cycle > counts[LAST_SLOT]:
         counts[LAST_SLOT] = cycle
@@ -133,9 +133,9 @@ def book_route(
 def book_broadcast(booked: Any, counts: Any, ready: int) -> None:
     """A scene broadcast entering the interconnect at `ready`: one slot of every lane's mux."""
     waited = 0
-    for lane in range(booked.shape[0]):
+    for lane in range(booked.shape[1]):
         waited += take_slot(booked, counts, lane, ready) - ready
-    counts[I_MUX] += booked.shape[0]
+    counts[I_MUX] += booked.shape[1]
     counts[I_CONFLICT] += waited
 
 
@@ -691,7 +691,7 @@ class ArrayMuxCalendar(RouteBooking):
     def __init__(self, lanes: int, delay_cycles: int, counts: Any) -> None:
         free = _FREE_RINGS.get(lanes)
         # a ring of an earlier run (cleared), else zeros (pages touched only where booked)
-        self.booked = free.pop() if free else np.zeros((lanes, RING_SLOTS, 2), dtype=np.int64)
+        self.booked = free.pop() if free else np.zeros((RING_SLOTS, lanes, 2), dtype=np.int64)
         self.counts = counts
         self.delay = delay_cycles
 
@@ -701,12 +701,12 @@ class ArrayMuxCalendar(RouteBooking):
         if last >= RING_SLOTS - 1:
             self.booked[:] = 0
         else:
-            self.booked[:, : last + 1] = 0
+            self.booked[: last + 1] = 0
         self.counts[LAST_SLOT] = 0
-        rings = _FREE_RINGS.setdefault(self.booked.shape[0], [])
+        rings = _FREE_RINGS.setdefault(self.booked.shape[1], [])
         if len(rings) < 4:
             rings.append(self.booked)
-        self.booked = np.zeros((self.booked.shape[0], 0, 2), dtype=np.int64)
+        self.booked = np.zeros((0, self.booked.shape[1], 2), dtype=np.int64)
 
     def take(self, lane: int, ready: int) -> int:
         """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle."""

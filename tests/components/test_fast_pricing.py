@@ -11,7 +11,7 @@ from components.interconnect import InterconnectConfig, InterconnectLogic, MuxCa
 def _state(lanes: int, banks: int) -> tuple:
     agu_free = np.zeros(lanes, dtype=np.int64)
     bank_free = np.zeros((2, banks), dtype=np.int64)
-    booked = np.zeros((lanes, 64, 2), dtype=np.int64)  # (held, next free) per slot
+    booked = np.zeros((64, lanes, 2), dtype=np.int64)  # (held, next free) per slot
     counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
     return agu_free, bank_free, booked, counts
 
@@ -40,7 +40,7 @@ def test_take_slot_skips_runs_of_booked_slots_exactly_as_the_mux_calendar() -> N
     next-free pointers give the dict calendar's cycle at every take."""
     rng = np.random.default_rng(7)
     _agu, _bank, _ring, counts = _state(3, 3)
-    booked = np.zeros((3, 1024, 2), dtype=np.int64)
+    booked = np.zeros((1024, 3, 2), dtype=np.int64)
     calendar = MuxCalendar(3, 1)
     for _ in range(600):
         lane, ready = int(rng.integers(3)), int(rng.integers(0, 40))
@@ -67,7 +67,7 @@ def test_book_route_two_hops_waits_for_a_taken_slot() -> None:
     _agu, _bank, booked, counts = _state(4, 4)
     routes = np.array([[[1, 2]]], dtype=np.int64)
     lengths = np.array([[2]], dtype=np.int64)
-    booked[2, 11] = 11 + 1  # mux 2's slot 11 is taken (entries hold cycle + 1, next free 12)
+    booked[11, 2] = 11 + 1  # mux 2's slot 11 is taken (entries hold cycle + 1, next free 12)
     arrival, waited = fp.book_route(booked, counts, routes, lengths, 0, 0, 10, 1)
     # mux 1 at 10 (ready 11), mux 2 at 12 (11 taken): arrives 13, one cycle waited
     assert (arrival, waited) == (13, 1)
@@ -96,7 +96,7 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     assert miss.tolist() == [-1, -1]
     assert agu_free.tolist() == [2, 0]
     assert bank_free[0].tolist() == [6, 0]
-    assert booked[0, 5, 0] == 5 + 1 and booked[1, 7, 0] == 7 + 1
+    assert booked[5, 0, 0] == 5 + 1 and booked[7, 1, 0] == 7 + 1
     assert counts[fp.R_CONFLICT] == 1 and counts[fp.R_HITS] == 2
     assert counts[fp.A_COMPUTED] == 2 and counts[fp.I_OPERANDS] == 2
 
