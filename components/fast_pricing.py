@@ -801,7 +801,6 @@ class GroupPricer:
             lanes, config.interconnect_delay_cycles, self.counts
         )
         afu.pricer = self
-        compute.pricer = self
         interconnect.pricer = self
         self.agu_free = afu.agus.free_at
         self.bank_free = ray_buffer.schedule.free_at
@@ -824,6 +823,7 @@ class GroupPricer:
         self.result_bytes = result_bytes
         self.record_bytes = ray_buffer.config.record_bytes
         self.completions = FillCompletions(self)
+        compute.use_pricer(self)
         self.dram: Any = None  # the DRAM (`FastDram`), for fills (set by the system builder)
         self.fast_engine: Any = None
         self.pending = np.empty((1024, 5), dtype=np.int64)  # results on their way to the AFU
@@ -879,7 +879,7 @@ class GroupPricer:
                     request.step, i // lanes, i % lanes, request.buffer, int(slots[i]),
                     "read", request.data_bytes, int(miss_ready[i]),
                 )  # fmt: skip
-        self.compute.eager_operands(request.step, records[: request.groups].tolist())
+        self.compute.eager_operands(request.step, records[: request.groups])
 
     def _gathers_as_messages(self, request: StepGathers, now: int) -> None:
         """The message path: one `AfuRequest` per SIMD group, as stream control's."""
@@ -1044,10 +1044,15 @@ class GroupPricer:
             self.booked, self.counts, self.lane_results, routes, lengths, ray_ids, step,
             group, sent, self.banks, self.delay, self.pending, self.pending_count, self.resident,
         )  # fmt: skip
-        if missing:  # a write miss goes to DRAM when it arrives
-            rows = self.pending[first : self.pending_count]
-            for cycle in np.unique(rows[rows[:, 1] >= self.resident, 0]).tolist():
-                self.afu.at(cycle, (step, group, -1, 2, 0), TAKE_RESULTS)
+        if missing:
+            self.write_misses_at(step, group, first, self.pending_count)
+
+    def write_misses_at(self, step: int, group: int, first: int, stop: int) -> None:
+        """Rows `first`..`stop` of `pending` (a group's results) hold misses: the AFU takes
+        the results at each cycle a miss reaches it (a write miss goes to DRAM then)."""
+        rows = self.pending[first:stop]
+        for cycle in np.unique(rows[rows[:, 1] >= self.resident, 0]).tolist():
+            self.afu.at(cycle, (step, group, -1, 2, 0), TAKE_RESULTS)
 
     def take_results(self, until: int) -> None:
         """The AFU takes the results that reached it by `until` (into its active buffer)."""

@@ -57,6 +57,26 @@ from components.ray_buffer import GroupAck
 from components.scratchpad import ScratchpadStage
 from streamray_des.block import Block, Simulation
 from streamray_des.errors import BadInputError
+from streamray_des.kernel_loop import (
+    CAUSE_STALL,
+    E_ELEMENTS,
+    E_GROUP,
+    E_MASK,
+    K_BANKS,
+    K_CAUSES,
+    K_DELAY,
+    K_FIRSTS,
+    K_LANES,
+    K_RESIDENT,
+    K_SYNC,
+    K_WAIT_ELEMENTS,
+    K_WAIT_GROUP,
+    N_CAUSES,
+    N_STATE,
+    WAITING,
+    plan_arrays,
+    run_groups,
+)
 from streamray_des.model_errors import ModelError
 from streamray_des.trace import Cause
 from workloads.ray_layout import KERNEL_RAY_ACCESS, AddressMap, field_bytes
@@ -450,6 +470,10 @@ class DramPort(Block):
 
 # =============================================================================== fast
 BUSY = Cause.BUSY.value
+#: An operand record's cause code, by the cause's name (`CAUSE_NAMES`).
+CAUSE_CODES = {name: code for code, name in enumerate(CAUSE_NAMES)}
+#: A record row of no operands.
+NO_RECORD = (0, -1, 0, 0)
 PARTITION_WORK = Cause.PARTITION.value
 KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value
 
@@ -531,11 +555,11 @@ class _CompiledPlan:
     """A request's phases as the pairs (group entries, spill cycles) `FastCompute` runs, and
     the compiled issues whose counts a run adds."""
 
-    __slots__ = ("issues", "phases")
+    __slots__ = ("issues", "loop", "phases")
 
     def __init__(self, phases: list[Any], cache: _PlanCache) -> None:
         self.issues: list[_CompiledIssue] = []
-        self.phases = []
+        self.phases: list[tuple[list[Any], int]] = []
         for phase in phases:
             entries = []
             for issue in phase.groups:
@@ -547,6 +571,16 @@ class _CompiledPlan:
                 self.issues.append(cache.issue(phase.spill))
                 spill = phase.spill.initiation_interval
             self.phases.append((entries, spill))
+        #: `streamray_des.kernel_loop`'s arrays, with the groups its records cover and the
+        #: results its groups send (elements, groups); None: the plan runs in Python
+        self.loop: tuple[Any, Any, int, int, int] | None = None
+        arrays = plan_arrays(self.phases)
+        if arrays is not None:
+            entries_array, phase_array = arrays
+            masked = entries_array[entries_array[:, E_MASK] > 0]
+            groups = int(entries_array[:, E_GROUP].max()) + 1 if len(entries_array) else 1
+            result_elements = int(masked[:, E_ELEMENTS].sum())
+            self.loop = (entries_array, phase_array, groups, result_elements, len(masked))
 
 
 class _PlanCache:
@@ -641,9 +675,10 @@ class FastCompute:
         self.phase = 0
         self.group = 0
         self.t = 0
-        #: (step, group) -> [operands arrived, latest arrival, lowest lane arriving then, its
-        #: cause], recorded when the memory side books the routes (ahead of the arrivals)
-        self.operands: dict[tuple[int, int], list[Any]] = {}
+        #: step -> per group [operands arrived, latest arrival, lowest lane arriving then, its
+        #: cause code (`CAUSE_NAMES`)], recorded when the memory side books the routes (ahead
+        #: of the arrivals); a row of 0 operands is no record
+        self.records: dict[int, Any] = {}
         self.waiting: tuple[int, int, int] | None = None  # (step, group, elements) incomplete
         #: (step, group) -> lanes whose ray ids the group's operands brought (results use them)
         self.recorded: dict[tuple[int, int], int] = {}
@@ -683,7 +718,22 @@ class FastCompute:
             "microcode_reads": 0,
             "operand_stall_cycles": 0,
         }
+        #: the compiled loop's (`streamray_des.kernel_loop`): where its request stands and
+        #: the cycles it added per cause code (folded into `by_cause` by `settle`)
+        self.loop_state = np.zeros(N_STATE, dtype=np.int64)
+        self.loop_state[K_SYNC] = self.sync_cycles
+        self.loop_state[K_LANES] = lanes
+        self.loop_cause_names = [self.operand_wait_cause, *CAUSE_NAMES[1:], KERNEL_DEPENDENCY, ""]
+        self._loop_scratch = np.zeros(lanes, dtype=np.int64)  # ray ids, then per group
+        self._loop_misses = np.zeros((0, 3), dtype=np.int64)
+        self._no_slots = np.zeros(0, dtype=np.int64)
+        self._no_records = np.zeros((0, 4), dtype=np.int64)
+        self.looping = False  # the current request runs in the compiled loop
+        self._loop_start = -1  # the step of a request the loop has not started yet
 
+    #: run the requests the compiled loop serves in it (False: every request in Python, the
+    #: reference the loop is tested against)
+    compiled_loop = True
     at: Any
     emit: Any
     fast_engine: Any
@@ -698,49 +748,75 @@ class FastCompute:
         capacity miss; told when the interconnect books its route). Wakes kernel control at
         the last arrival of the group it waits for."""
         self.lane_counts["operands_received"][operand.lane] += 1
-        key = (operand.step, operand.group)
-        record = self.operands.get(key)
-        if record is None:
-            record = self.operands[key] = [0, -1, 0, ""]
-        record[0] += 1
-        if cycle > record[1] or (cycle == record[1] and operand.lane < record[2]):
-            record[1], record[2], record[3] = cycle, operand.lane, operand.cause
-        self._check_waiting(key, record)
+        step, group = operand.step, operand.group
+        rows = self._record_rows(step, group)
+        count, latest, lowest, _code = rows[group].tolist()
+        rows[group, 0] = count + 1
+        if cycle > latest or (cycle == latest and operand.lane < lowest):
+            rows[group, 1], rows[group, 2] = cycle, operand.lane
+            rows[group, 3] = CAUSE_CODES[operand.cause]
+        self._check_waiting(step, group, rows)
 
-    def eager_operands(self, step: int, records: list[list[int]]) -> None:
+    def _record_rows(self, step: int, group: int) -> Any:
+        """`step`'s record rows, with one for `group` (rows of no record added as needed)."""
+        rows = self.records.get(step)
+        if rows is None or group >= len(rows):
+            grown = np.zeros(
+                (max(group + 1, 2 * len(rows) if rows is not None else 0), 4), np.int64
+            )
+            grown[:, 1] = -1
+            if rows is not None:
+                grown[: len(rows)] = rows
+            rows = self.records[step] = grown
+        return rows
+
+    def eager_operands(self, step: int, records: Any) -> None:
         """Group g of `step` has ``records[g]`` = [arrived, latest arrival, lowest lane then,
         cause code] from the pricer (elements left to the message path come later)."""
-        operands = self.operands
-        names = CAUSE_NAMES
-        for group, (count, latest, lane, cause) in enumerate(records):
-            if count:
-                operands[(step, group)] = [count, latest, lane, names[cause]]
+        rows = self.records.get(step)
+        if rows is None:
+            self.records[step] = records.copy()
+        else:  # a record of the message path's came first: the priced ones replace it
+            rows = self._record_rows(step, len(records) - 1)
+            priced = records[:, 0] > 0
+            rows[: len(records)][priced] = records[priced]
         waiting = self.waiting
         if waiting is not None and waiting[0] == step:
-            self._check_waiting(waiting[:2], operands.get(waiting[:2]))
+            self._check_waiting(step, waiting[1], self.records[step])
 
-    def _merge_record(self, key: tuple[int, int], new: list[int]) -> None:
+    def _merge_record(self, step: int, group: int, new: list[int]) -> None:
         """Fold a priced record (cause as a code) into the group's."""
         if not new[0]:
             return
-        record = self.operands.get(key)
-        if record is None:
-            record = self.operands[key] = [0, -1, 0, ""]
-        record[0] += new[0]
-        if new[1] > record[1] or (new[1] == record[1] and new[2] < record[2]):
-            record[1], record[2], record[3] = new[1], new[2], CAUSE_NAMES[new[3]]
-        self._check_waiting(key, record)
+        rows = self._record_rows(step, group)
+        count, latest, lowest, _code = rows[group].tolist()
+        rows[group, 0] = count + new[0]
+        if new[1] > latest or (new[1] == latest and new[2] < lowest):
+            rows[group, 1], rows[group, 2], rows[group, 3] = new[1], new[2], new[3]
+        self._check_waiting(step, group, rows)
 
-    def _check_waiting(self, key: tuple[int, int], record: list[Any] | None) -> None:
+    def _check_waiting(self, step: int, group: int, rows: Any) -> None:
         waiting = self.waiting
         if (
-            record is not None
-            and waiting is not None
-            and waiting[:2] == key
-            and record[0] >= waiting[2]
+            waiting is not None
+            and waiting[0] == step
+            and waiting[1] == group
+            and group < len(rows)
+            and rows[group, 0] > 0
+            and rows[group, 0] >= waiting[2]
         ):
             self.waiting = None
-            self._tick(record[1])
+            self._tick(int(rows[group, 1]))
+
+    def use_pricer(self, pricer: Any) -> None:
+        """Take the memory side's `GroupPricer` (the compiled loop books results on it)."""
+        self.pricer = pricer
+        state = self.loop_state
+        state[K_BANKS], state[K_DELAY], state[K_RESIDENT] = (
+            pricer.banks,
+            pricer.delay,
+            pricer.resident,
+        )
 
     def _account(self, cause: str, length: int) -> None:
         if length:
@@ -767,6 +843,8 @@ class FastCompute:
         for old in [step for step in self.step_slots if step < request.step - 1]:
             del self.step_slots[old]
             self.operand_bytes.pop(old, None)
+        for old in [step for step in self.records if step < request.step - 1]:
+            del self.records[old]
         self.step = request.step
         self.plans = self._plan(request)
         self.phase = self.group = 0
@@ -774,6 +852,15 @@ class FastCompute:
         decode = self.params.control.request_decode_cycles
         self._account(BUSY, decode)
         self.t = now + decode
+        loop = self.plans.loop
+        pricer = self.pricer
+        self.looping = (
+            loop is not None and self.compiled_loop and pricer is not None and pricer.eager
+        )
+        if self.looping:
+            self._loop_start = request.step
+            if len(self._loop_scratch) < self.lanes + loop[2]:
+                self._loop_scratch = np.zeros(self.lanes + 2 * loop[2], dtype=np.int64)
 
     def _plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
         """The shared cache's plan for `request`, its run counted."""
@@ -802,14 +889,27 @@ class FastCompute:
         self._runs.clear()
         for part, uses in runs.values():
             part.apply(self, uses)
+        causes = self.loop_state[K_CAUSES : K_CAUSES + N_CAUSES]
+        for code, cycles in enumerate(causes.tolist()):
+            if code == CAUSE_STALL:
+                self.counts["operand_stall_cycles"] += cycles
+            elif cycles:
+                name = self.loop_cause_names[code]
+                self.by_cause[name] = self.by_cause.get(name, 0) + cycles
+        causes[:] = 0
 
     def _advance(self, now: int) -> None:
-        operands = self.operands
         while True:
             if self.request is None:
                 if not self.queue:
                     return
                 self._start_request(now)
+            if self.looping:
+                now = self._run_loop(now)
+                if self.waiting is not None:
+                    return
+                self._finish(now)
+                continue
             t = self.t
             if t > now:
                 # nothing reaches kernel control while it runs a request (stream control
@@ -829,26 +929,27 @@ class FastCompute:
                 if t > now:
                     now = t
                 if needs:
-                    key = (step, group)
-                    record = operands.get(key)
-                    if record is None or record[0] < elements:
+                    rows = self.records.get(step, self._no_records)
+                    arrived = rows[group, 0] if group < len(rows) else 0
+                    if not arrived or arrived < elements:
                         self.waiting = (step, group, elements)
                         self.group, self.t, self.phase_end = g, t, phase_end
                         return
-                    if record[1] > now:
-                        now = record[1]
+                    _count, latest, _lane, code = rows[group].tolist()
+                    if latest > now:
+                        now = latest
                     # the last arrival names the cause (same-cycle arrivals: the lowest lane's)
-                    del operands[key]
+                    rows[group] = NO_RECORD
                     stall = now - t
                     if stall:
-                        cause = record[3] or self.operand_wait_cause
+                        cause = CAUSE_NAMES[code] or self.operand_wait_cause
                         self.by_cause[cause] = self.by_cause.get(cause, 0) + stall
                         self.counts["operand_stall_cycles"] += stall
-                    self.recorded[key] = elements
+                    self.recorded[(step, group)] = elements
                 if address_group >= 0:
                     self._address_issue = issue
                     record = self.pricer.addresses(step, address_group, address_n, offsets, now)
-                    self._merge_record((step, address_group), record)
+                    self._merge_record(step, address_group, record)
                 end = now + span
                 if end > phase_end:
                     phase_end = end
@@ -866,6 +967,40 @@ class FastCompute:
             self.phase_end = -1
             self.phase += 1
             self.group = 0
+
+    def _run_loop(self, now: int) -> int:
+        """Run the current request in the compiled loop from `now` until it ends or waits for
+        operands (`waiting` set); returns the cycle reached."""
+        entries, phases, _groups, result_elements, result_groups = self.plans.loop
+        pricer, step, state = self.pricer, self.step, self.loop_state
+        start, self._loop_start = self._loop_start, -1
+        if start >= 0:
+            now = self.t  # decoded (the loop starts there)
+        count = pricer.pending_count
+        if count + result_elements > len(pricer.pending):
+            grown = np.empty((2 * (count + result_elements), 5), dtype=np.int64)
+            grown[:count] = pricer.pending[:count]
+            pricer.pending = grown
+        if len(self._loop_misses) < result_groups:
+            self._loop_misses = np.zeros((2 * result_groups, 3), dtype=np.int64)
+        slots = self.step_slots.get(step)
+        routes, lengths = pricer.result_routes
+        status, now, pricer.pending_count, missed, first_seen = run_groups(
+            entries, phases, state, start, now, self.records.get(step, self._no_records),
+            self._loop_scratch, self._no_slots if slots is None else slots, slots is not None,
+            pricer.booked, pricer.counts, pricer.lane_results, routes, lengths, pricer.pending,
+            count, self._loop_misses,
+        )  # fmt: skip
+        if first_seen:
+            by_cause, names = self.by_cause, self.loop_cause_names
+            for code in state[K_FIRSTS : K_FIRSTS + first_seen].tolist():
+                by_cause.setdefault(names[code], 0)  # its first cycles came now (`settle` adds)
+        if missed:
+            for group, first, stop in self._loop_misses[:missed].tolist():
+                pricer.write_misses_at(step, group, first, stop)
+        if status == WAITING:
+            self.waiting = (step, int(state[K_WAIT_GROUP]), int(state[K_WAIT_ELEMENTS]))
+        return int(now)
 
     def send_addresses(
         self, step: int, group: int, elements: int, offsets: tuple[int, ...], begin: int

@@ -251,7 +251,8 @@ def test_fill_reads_dram_then_writes_each_record_and_acks_the_group() -> None:
     buffer = FastRayBuffer(RayBufferConfig(simd_width=2, banks=2, record_bytes=96))
     logic = InterconnectLogic()
     logic._init_logic(InterconnectConfig(simd_width=2, banks=2))
-    pricer = fp.GroupPricer(afu, buffer, logic, SimpleNamespace(), 16)
+    compute = SimpleNamespace(use_pricer=lambda _pricer: None)  # no kernel control here
+    pricer = fp.GroupPricer(afu, buffer, logic, compute, 16)
     pricer.dram, pricer.fast_engine = _Dram(engine), engine
     engine.add(pricer.completions, "fills")
     control = engine.add(_Control(), "control")
