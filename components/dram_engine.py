@@ -112,6 +112,12 @@ class ChannelCounts:
 # The controller's state lives in integer arrays that compiled (numba) functions update:
 # `ChannelController` owns them and turns their reports back into Python (completion
 # callbacks, the command log, the statistics).
+#
+# The helpers are inlined into their callers (``inline="always"``): a call from one compiled
+# function to another increments and decrements the reference count of every array it
+# passes, 14 of them in `Arrays`, which cost more than most helpers' own work. `_advance` is
+# not, so that the cycle's rules (`_tick` and below) are compiled once (inlined into each of
+# the fast DRAM's call sites too, a cold compile of the fast path took ~190 s, not ~35 s).
 
 # `state`: the controller's scalars.
 (
@@ -178,7 +184,7 @@ REFRESH_SLOTS = 64
 N_COUNTS = len(fields(ChannelCounts))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _emit(c: Arrays, slot: int, cycle: int) -> None:
     """Report that transaction `slot` completes at `cycle`."""
     n = c.state[S_DONE]
@@ -187,7 +193,7 @@ def _emit(c: Arrays, slot: int, cycle: int) -> None:
     c.state[S_DONE] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _log(c: Arrays, cycle: int, command: int, index: int, row: int) -> None:
     n = c.state[S_LOGGED]
     if n >= 0:
@@ -198,20 +204,20 @@ def _log(c: Arrays, cycle: int, command: int, index: int, row: int) -> None:
         c.state[S_LOGGED] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _release(c: Arrays, slot: int) -> None:
     c.free[c.state[S_FREE]] = slot
     c.state[S_FREE] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _delete(row: Any, position: int, length: int) -> None:
     """Remove `row[position]` from the first `length` entries of `row` (order kept)."""
     for i in range(position, length - 1):
         row[i] = row[i + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add(
     c: Any,
     address: int,
@@ -263,7 +269,7 @@ def _add(
     return slot
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wait(c: Arrays, source: int, slot: int, bank_index: int) -> None:
     """Append `slot` to the read queue (source 0) or the write buffer (1), counted in its bank."""
     n = c.state[S_READS + source]
@@ -273,7 +279,7 @@ def _wait(c: Arrays, source: int, slot: int, bank_index: int) -> None:
     c.state[S_WAITING_READS + source] |= 1 << bank_index
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pending(c: Arrays, source: int, address: int, index: int) -> int:
     """The queued read (source 0) or write (1) of `address`, whose bank is `index`, not yet
     commanded (-1: none): in the read queue or write buffer, or in the bank's command queue.
@@ -313,7 +319,7 @@ def _advance(c: Arrays, until: int) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tick(c: Arrays, now: int) -> int:
     """Simulate cycle `now`; return the next cycle at which anything can happen."""
     changed = False
@@ -348,7 +354,7 @@ def _tick(c: Arrays, now: int) -> int:
     return earliest
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _issue_from_queues(c: Arrays, now: int) -> tuple[bool, int]:
     """Issue the first ready command, round-robin over the per-bank queues.
 
@@ -401,7 +407,7 @@ def _issue_from_queues(c: Arrays, now: int) -> tuple[bool, int]:
     return False, earliest
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _candidates(c: Arrays, index: int) -> None:
     """Cache the (command, queue position) pairs that may issue next for bank `index`, in
     queue order (a precharge of the head first)."""
@@ -449,7 +455,7 @@ def _candidates(c: Arrays, index: int) -> None:
     c.bank[B_CANDIDATES, index] = n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _read_before(c: Arrays, index: int, position: int, write: int) -> bool:
     """A write may not pass an older read of the same row and column (write after read)."""
     for i in range(position):
@@ -463,7 +469,7 @@ def _read_before(c: Arrays, index: int, position: int, write: int) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _refresh_step(c: Arrays, now: int) -> tuple[bool, int]:
     """Precharge the refreshing rank's open banks, then refresh it (DRAMsim3 FinishRefresh)."""
     r = c.refreshes[0]
@@ -494,7 +500,7 @@ def _refresh_step(c: Arrays, now: int) -> tuple[bool, int]:
     return False, earliest_pre if earliest_pre < NEVER else latest_ref
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rank_state_change(c: Arrays, now: int, r: int, delta: int) -> None:
     before = c.rank[R_OPEN, r]
     after = before + delta
@@ -508,14 +514,14 @@ def _rank_state_change(c: Arrays, now: int, r: int, delta: int) -> None:
         c.rank[R_SINCE, r] = now
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _later(array: Any, field: int, index: int, cycle: int) -> None:
     """array[field, index] = max(array[field, index], cycle)."""
     if cycle > array[field, index]:
         array[field, index] = cycle
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _activate(c: Arrays, now: int, index: int, r: int, row: int) -> None:
     c.bank[B_CANDIDATES, index] = -1
     c.bank[B_ROW, index] = row
@@ -539,7 +545,7 @@ def _activate(c: Arrays, now: int, index: int, r: int, row: int) -> None:
     _log(c, now, ACT, index, row)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _precharge(c: Arrays, now: int, index: int, r: int) -> None:
     _log(c, now, PRE, index, c.bank[B_ROW, index])
     c.bank[B_CANDIDATES, index] = -1
@@ -552,7 +558,7 @@ def _precharge(c: Arrays, now: int, index: int, r: int) -> None:
     _rank_state_change(c, now, r, -1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _refresh(c: Arrays, now: int, r: int) -> None:
     t = now + c.timing[T_REF_TO_ACT]
     _later(c.rank, R_ACT, r, t)
@@ -564,7 +570,7 @@ def _refresh(c: Arrays, now: int, r: int) -> None:
     _log(c, now, REF, r * c.timing[T_BANKS_PER_RANK], -1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _column(c: Arrays, now: int, index: int, r: int, position: int) -> None:
     slot = c.commands[index, position]
     _delete(c.commands[index], position, c.bank[B_QUEUE, index])
@@ -610,7 +616,7 @@ def _column(c: Arrays, now: int, index: int, r: int, position: int) -> None:
             _later(c.rank, R_WR, other, now + other_wr)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _schedule_transaction(c: Arrays) -> bool:
     """Move one transaction into its bank's command queue (DRAMsim3 ScheduleTransaction).
 
@@ -655,7 +661,7 @@ def _schedule_transaction(c: Arrays) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _move_first(c: Arrays) -> bool:
     """Move the oldest read whose command queue has room."""
     for position in range(c.state[S_READS]):
@@ -665,7 +671,7 @@ def _move_first(c: Arrays) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _enqueue(c: Arrays, source: int, position: int) -> None:
     """Move the transaction at `position` of the read queue (source 0) or the write buffer
     (1) to the end of its bank's command queue (which has room)."""
@@ -739,7 +745,7 @@ def _layout(timing: Any, slots: int) -> Any:
     return layout
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _views(mem: Any, layout: Any) -> Arrays:
     """The controller's `Arrays`: views of `mem` (shapes in the comments above)."""
     timing = mem[layout[L_TIMING] : layout[L_COUNTS]]
@@ -787,7 +793,7 @@ def _next_activity(mem: Any, layout: Any) -> int:
     return next_activity(mem[layout[L_STATE] : layout[L_TIMING]], timing)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def next_activity(state: Any, timing: Any) -> int:
     """`_next_activity` of a controller's `state` and `timing` arrays."""
     if not (state[S_READS] or state[S_QUEUED]):

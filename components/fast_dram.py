@@ -71,25 +71,27 @@ N_FRONT = 20
 
 
 # ============================================================================ compiled rules
-@njit(cache=True)
+# Inlined into `front_handle` (see components.dram_engine's note), but for `_admit`, which
+# holds the controller's admission (`_add`) once.
+@njit(cache=True, inline="always")
 def _dram_cycle_at(f: Any, core_cycle: int) -> int:
     """`DramClocks.dram_cycle_at`."""
     return -((-core_cycle * f[F_NUM]) // f[F_DEN])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _core_cycle_at(f: Any, dram_cycle: int) -> int:
     """`DramClocks.core_cycle_at`."""
     return -((-dram_cycle * f[F_DEN]) // f[F_NUM])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _core_cycle_after(f: Any, dram_cycle: int) -> int:
     """`DramClocks.core_cycle_after`."""
     return (dram_cycle * f[F_DEN]) // f[F_NUM] + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _burst_done(f: Any, requests: Any, answers: Any, request: int, done_dram: int) -> None:
     """One burst of `request` (row of `requests`: bursts left, latest completion in DRAM
     cycles, the requester's lookahead) completes at `done_dram`; the last one answers it (a
@@ -109,7 +111,7 @@ def _burst_done(f: Any, requests: Any, answers: Any, request: int, done_dram: in
         f[F_EARLIEST] = horizon
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _report(c: Any, f: Any, requests: Any, answers: Any) -> None:
     """The controller's completions, burst by burst, in the order it noted them."""
     for i in range(c.state[S_DONE]):
@@ -139,7 +141,7 @@ def _admit(c: Any, f: Any, backlog: Any, requests: Any, answers: Any) -> None:
         _report(c, f, requests, answers)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _catch_up(c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: int) -> None:
     """Simulate the DRAM up to core cycle `now`'s edge, then admit what it takes."""
     target = _dram_cycle_at(f, now)
@@ -150,7 +152,7 @@ def _catch_up(c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: in
         _admit(c, f, backlog, requests, answers)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _submit(
     c: Any,
     f: Any,

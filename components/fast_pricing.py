@@ -79,7 +79,11 @@ CAUSE_NAMES = ("", "dram_wait", "bank_conflict", "interconnect_conflict")
 
 
 # =============================================================================== rules
-@njit(cache=True)
+# Helpers are inlined into their callers (``inline="always"``): a call between compiled
+# functions increments and decrements every array argument's reference count, which cost
+# more than a mux or bank booking (price_gathers took 18.6 us a step of the conf slice with
+# calls, 11.5 us inlined).
+@njit(cache=True, inline="always")
 def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
     """`MuxCalendar.take` on a ring: book the first free slot of `lane` at or after `ready`.
 
@@ -111,7 +115,7 @@ def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
     return cycle
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def book_route(
     booked: Any, counts: Any, routes: Any, lengths: Any, src: int, lane: int, ready: int, delay: int
 ) -> tuple[int, int]:
@@ -139,7 +143,7 @@ def book_broadcast(booked: Any, counts: Any, ready: int) -> None:
     counts[I_CONFLICT] += waited
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reserve_bank(
     bank_free: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
 ) -> tuple[int, int]:
@@ -156,7 +160,7 @@ def reserve_bank(
 BANK_RING_SLOTS = 1 << 13
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fit_bank(
     ring: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
 ) -> tuple[int, int]:
@@ -184,7 +188,7 @@ def fit_bank(
     return start + occupancy, start - ready
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reserve_agu(agu_free: Any, agu: int, ready: int, cycles: int) -> int:
     """`AguSchedule.reserve`: the cycle the address is ready (its end)."""
     start = max(ready, agu_free[agu])
@@ -192,7 +196,7 @@ def reserve_agu(agu_free: Any, agu: int, ready: int, cycles: int) -> int:
     return start + cycles
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cause(bank_wait: int, mux_wait: int) -> int:
     """`operand_cause` without a DRAM wait (resident elements)."""
     if bank_wait <= 0 and mux_wait <= 0:
@@ -202,7 +206,7 @@ def _cause(bank_wait: int, mux_wait: int) -> int:
     return CAUSE_MUX
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _read_chain(
     bank_free: Any,
     booked: Any,
@@ -236,7 +240,7 @@ def _read_chain(
     return arrival + 1, _cause(wait, mux_wait)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _note(record: Any, arrival: int, lane: int, cause: int) -> None:
     """Fold one lane's arrival into a group record [count, latest, lowest lane there, cause]."""
     record[0] += 1
@@ -246,7 +250,7 @@ def _note(record: Any, arrival: int, lane: int, cause: int) -> None:
         record[3] = cause
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clear_records(records: Any, elements: int, lanes: int) -> None:
     """Reset the group records [arrived, latest arrival, its lowest lane, cause] of a step."""
     for g in range((elements + lanes - 1) // lanes):
@@ -256,7 +260,7 @@ def _clear_records(records: Any, elements: int, lanes: int) -> None:
         records[g, 3] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gather_address(
     agu_free: Any,
     counts: Any,
@@ -329,7 +333,7 @@ def price_gathers(
     return missing
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _heap_push(heap: Any, size: int, key: int) -> int:
     """Push `key` on the binary min-heap ``heap[:size]``; returns the new size."""
     at = size
@@ -344,7 +348,7 @@ def _heap_push(heap: Any, size: int, key: int) -> int:
     return size + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _heap_pop(heap: Any, size: int) -> int:
     """Remove the least key of ``heap[:size]`` (returned; the heap holds size - 1 after)."""
     least = heap[0]
@@ -501,7 +505,7 @@ def price_addresses(
         _note(record, arrival, lane, cause)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def route_results(
     booked: Any,
     counts: Any,

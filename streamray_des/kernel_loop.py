@@ -75,7 +75,7 @@ def plan_arrays(phases: list[tuple[list[tuple[Any, ...]], int]]) -> tuple[Any, A
     return entries, np.array(spans, dtype=np.int64).reshape(len(spans), 3)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_cause(state: Any, n_firsts: int, code: int, cycles: int) -> int:
     """Add `cycles` to cause `code`; log the code the first time it is seen. Returns the new
     length of the log."""
