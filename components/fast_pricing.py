@@ -285,7 +285,7 @@ def _gather_address(
     return ready
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def price_gathers(
     agu_free: Any,
     bank_free: Any,
@@ -544,7 +544,7 @@ def route_results(
     return count, missing
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def write_results(
     agu_free: Any,
     bank_free: Any,
@@ -608,6 +608,49 @@ def write_results(
                 kept += 1
         count = kept
     return count, missed
+
+
+@njit(cache=True)
+def take_results_then_price_gathers(
+    agu_free: Any,
+    bank_free: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    routes: Any,
+    lengths: Any,
+    slots: Any,
+    now: int,
+    buffer: int,
+    occupancy: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    delay: int,
+    agu_cycles: int,
+    records: Any,
+    miss_ready: Any,
+    pending: Any,
+    count: int,
+    result_buffer: int,
+    result_occupancy: int,
+    misses: Any,
+    ring: Any,
+) -> tuple[int, int, int]:
+    """`write_results` of the results that reached the AFU by `now` (into `result_buffer`, the
+    active one; ray engine, no bank copies), then `price_gathers` of a step accepted at `now`
+    (from `buffer`), in one call. Returns (rows still pending, write misses, missing
+    gathers)."""
+    count, missed = write_results(
+        agu_free, bank_free, counts, pending, count, now, result_buffer, result_occupancy,
+        resident, banks, lanes, False, agu_cycles, True, misses, ring,
+    )  # fmt: skip
+    missing = price_gathers(
+        agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots, now,
+        buffer, occupancy, resident, banks, lanes, False, delay, agu_cycles, records,
+        miss_ready,
+    )  # fmt: skip
+    return count, missed, missing
 
 
 # =============================================================================== glue
@@ -847,7 +890,8 @@ class GroupPricer:
         if not self.eager:
             self._gathers_as_messages(request, now)
             return
-        self.take_results(now)
+        if not self.ray_engine or self.simple:
+            self.take_results(now)
         self.afu.counts["groups"] += request.groups
         if not self.ray_engine:
             return
@@ -869,13 +913,20 @@ class GroupPricer:
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
                 self._heap, self._waits,
             )  # fmt: skip
-        else:
-            missing = price_gathers(
+        else:  # the results that reached the AFU by now first (`take_results`)
+            if len(self.misses) < self.pending_count:
+                self.misses = np.empty((len(self.pending), 5), dtype=np.int64)
+            buffer = self.afu.active_buffer
+            self.pending_count, missed, missing = take_results_then_price_gathers(
                 self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
                 routes, lengths, slots, now, request.buffer, occupancy, self.resident,
-                self.banks, self.lanes, self.simple, self.delay, self.agu_cycles, records,
-                miss_ready,
+                self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
+                self.pending, self.pending_count, buffer,
+                self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses,
+                self.ray_buffer.schedule.ring,
             )  # fmt: skip
+            if missed:
+                self._send_write_misses(buffer, missed)
         if missing:
             lanes = self.lanes
             for i in np.flatnonzero(miss_ready[: len(slots)] >= 0).tolist():
@@ -1071,6 +1122,11 @@ class GroupPricer:
             self.banks, self.lanes, self.simple, self.agu_cycles, self.ray_engine, self.misses,
             self.ray_buffer.schedule.ring,
         )  # fmt: skip
+        self._send_write_misses(buffer, missed)
+
+    def _send_write_misses(self, buffer: int, missed: int) -> None:
+        """The first `missed` rows of `misses` (results to slots beyond the buffer) go on as
+        the message path's writes."""
         for ready, slot, lane, step, group in self.misses[:missed].tolist():
             self._send_miss(step, group, lane, buffer, slot, "write", self.result_bytes, ready)
 
@@ -1109,6 +1165,7 @@ __all__ = [
     "reserve_agu",
     "reserve_bank",
     "route_results",
+    "take_results_then_price_gathers",
     "take_slot",
     "write_results",
 ]
