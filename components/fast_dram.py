@@ -200,44 +200,56 @@ def front_handle(
     address: int,
     bursts: int,
     is_write: bool,
+    lookahead: int,
     plan: bool,
     limit: int,
-) -> int:
+) -> tuple[int, int]:
     """Part of `FastDram.handle` of a batch at core cycle `now`: a drive event if `drive`
-    (stale unless it is the one pending), then a request if `row` >= 0 (`_submit`), then if
-    `plan` the drive loop (`FastDram._plan`): drive the engine at its next activity at once
-    while that comes before `limit` (the engine's `horizon`) and before the horizon of every
-    answer (an event too), else by a drive event, whose cycle is returned (NEVER: no new
-    event). Returns NO_ROOM, having changed nothing, if the backlog or the free
-    transaction slots could not take every burst it may admit."""
+    (stale unless it is the one pending), then a request if `row` >= 0 (`_submit`; its
+    requester's `lookahead`), then if `plan` the drive loop (`FastDram._plan`): drive the
+    engine at its next activity at once while that comes before `limit` (the engine's
+    `horizon`) and before the horizon of every answer (an event too), else by a drive event.
+
+    Returns (the cycle of the new drive event, NEVER: none; the answers in `answers`), the
+    answers then handed over (``plan``: the caller takes them all), or (NO_ROOM, 0), having
+    changed nothing, if the backlog or the free transaction slots could not take every
+    burst it may admit."""
     c = _views(mem, layout)
     needed = f[F_COUNT] + bursts
     if needed > backlog.shape[0] or needed > c.state[S_FREE]:
-        return NO_ROOM
+        return NO_ROOM, 0
     f[F_NOW] = now
     if drive and now == f[F_DRIVE_AT]:
         f[F_DRIVE_AT] = NEVER
         _catch_up(c, f, backlog, requests, answers, now)
     if row >= 0:
+        requests[row, 2] = lookahead
         _submit(c, f, backlog, requests, answers, now, row, address, bursts, is_write)
     if not plan:
-        return NEVER
+        return NEVER, 0
+    at = NEVER
     while True:
         wake = next_activity(c.state, c.timing)
         if wake >= NEVER:
-            return NEVER
+            break
         # DramClocks.drive_cycle: the first core edge after `wake`, and after `now`
         at = max(_core_cycle_after(f, wake), now + 1)
         if at >= f[F_DRIVE_AT]:
-            return NEVER
+            at = NEVER
+            break
         if at < limit and at < f[F_EARLIEST]:
             now = at
             f[F_NOW] = at
             f[F_DRIVE_AT] = NEVER
             _catch_up(c, f, backlog, requests, answers, at)
+            at = NEVER
             continue
         f[F_DRIVE_AT] = at
-        return at
+        break
+    answered = f[F_ANSWERS]
+    f[F_ANSWERS] = 0
+    f[F_EARLIEST] = NEVER
+    return at, answered
 
 
 # ================================================================================ the logic
@@ -408,6 +420,13 @@ class _CompiledFront:
         self.free = list(range(255, -1, -1))
 
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
+        if len(batch) == 1:  # one request, or one drive event
+            item = batch[0][1]
+            if item[0] == "request":
+                self._call(now, False, item[1], item[2], True, limit)
+            else:
+                self._call(now, True, None, None, True, limit)
+            return
         arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if not arrivals:
@@ -428,24 +447,22 @@ class _CompiledFront:
         """`front_handle` (with room made for it), then if `plan` the answers handed over."""
         if request is None:
             row = -1
-            address = bursts = 0
+            address = bursts = lookahead = 0
             is_write = False
         else:
             address, is_write = request.address, request.is_write
             bursts = bursts_covering(address, request.length_bytes, self.dram.burst_bytes)
             row = self._row(request, reply, now, bursts)
+            lookahead = getattr(reply, "lookahead", 0)
         f, channel = self.f, self.channel
         while True:
-            at = front_handle(
+            at, answered = front_handle(
                 channel.mem, channel.layout, f, self.backlog, self.requests, self.answers,
-                now, drive, row, address, bursts, is_write, plan, limit,
+                now, drive, row, address, bursts, is_write, lookahead, plan, limit,
             )  # fmt: skip
             if at != NO_ROOM:
                 break
             self._room(int(f[F_COUNT]) + bursts)
-        if not plan:
-            return
-        answered = int(f[F_ANSWERS])
         if answered:
             waiting, free, answer = self.waiting, self.free, self.dram.answer
             for row, done in self.answers[:answered].tolist():
@@ -453,8 +470,6 @@ class _CompiledFront:
                 waiting[row] = None
                 free.append(row)
                 answer(request, reply, arrived, done, covered)
-            f[F_ANSWERS] = 0
-            f[F_EARLIEST] = NEVER
         if at < NEVER:
             self.dram.push_drive(at)
 
@@ -469,7 +484,6 @@ class _CompiledFront:
             self.free = list(range(2 * old - 1, old - 1, -1))
         row = self.free.pop()
         self.waiting[row] = (request, reply, now, bursts)
-        self.requests[row, 2] = getattr(reply, "lookahead", 0)
         return row
 
     def _room(self, entries: int) -> None:

@@ -840,11 +840,14 @@ class FastCompute:
         request = self.queue.popleft()
         self.request = request
         self.request_start = now
-        for old in [step for step in self.step_slots if step < request.step - 1]:
-            del self.step_slots[old]
-            self.operand_bytes.pop(old, None)
-        for old in [step for step in self.records if step < request.step - 1]:
-            del self.records[old]
+        # forget the steps before the last (only the current step's entries are read)
+        if len(self.step_slots) > 2:
+            for old in [step for step in self.step_slots if step < request.step - 1]:
+                del self.step_slots[old]
+                self.operand_bytes.pop(old, None)
+        if len(self.records) > 2:
+            for old in [step for step in self.records if step < request.step - 1]:
+                del self.records[old]
         self.step = request.step
         self.plans = self._plan(request)
         self.phase = self.group = 0
