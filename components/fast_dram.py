@@ -278,6 +278,7 @@ class FastDram:
         self.front = _CompiledFront(self) if compiled else None
         self._backlog: deque[tuple[int, bool, list[Any]]] = deque()
         self._drive_at = NEVER
+        self._sent = 0  # requests submitted (their arrival order within a batch)
 
     # FastEngine hooks (set by FastEngine.add)
     at: Any
@@ -296,7 +297,12 @@ class FastDram:
                 f"a DRAM request for cycle {cycle} reached a DRAM already driven to cycle "
                 f"{driven}: a fast-path logic's lookahead is longer than its paths to the DRAM"
             )
-        self.fast_engine.push(cycle, self, ("request", request, reply), (1, cycle))
+        # same-cycle arrivals in the order they were sent: by the sending batch's (cycle,
+        # rank), then in sending order (an eager route's batch is as of its delivery)
+        engine = self.fast_engine
+        self._sent += 1
+        key = (1, cycle, engine.now, engine.rank, self._sent)
+        engine.push(cycle, self, ("request", request, reply), key)
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         """One batch, in key order: drive events, then requests."""

@@ -282,10 +282,17 @@ class FastEngine:
     logic): batches run in (cycle, registration order), ties within a batch in arrival order,
     which is the order a heap of (cycle, rank, sequence) entries would give, at one list append
     per message.
+
+    A route may be *eager* (`route`): its messages are handled by the destination at once, as
+    a batch of their own at the delivery cycle (`now` and `rank` read the delivery cycle and
+    the destination's rank meanwhile), not in the destination's batch of that cycle. That is
+    the same only for a message whose handling commutes with everything else the destination
+    handles from the cycle it is sent to its delivery; the route's caller says so.
     """
 
     def __init__(self) -> None:
         self.now = 0
+        self.rank = -1  # the rank of the logic whose batch is being handled
         self._cycles: list[int] = []
         self._pending: dict[int, dict[int, list[tuple[Any, Any]]]] = {}
         self._logics: list[Any] = []
@@ -319,10 +326,25 @@ class FastEngine:
         logic.now_cycle = lambda: self.now
         return logic
 
-    def route(self, src: str, port: str, dst: Any, latency_cycles: int = 1) -> None:
-        """Messages `src` emits on `port` reach logic `dst` after `latency_cycles`."""
+    def route(
+        self, src: str, port: str, dst: Any, latency_cycles: int = 1, eager: bool = False
+    ) -> None:
+        """Messages `src` emits on `port` reach logic `dst` after `latency_cycles` (`eager`:
+        handled at once, as of then; the class docstring says when that is the same)."""
         function = callable(dst) and not hasattr(dst, "handle")
+        if eager:
+            logic = dst
+            dst, function = (lambda cycle, msg: self.handle_now(cycle, logic, msg)), True
         self._routes_of.setdefault(src, {})[port] = (dst, latency_cycles, function)
+
+    def handle_now(self, cycle: int, logic: Any, msg: Any) -> None:
+        """`logic` handles `msg` now, as a batch of its own at `cycle` (an eager route)."""
+        now, rank = self.now, self.rank
+        self.now, self.rank = cycle, logic.fast_rank
+        try:
+            logic.handle([(None, msg)])
+        finally:
+            self.now, self.rank = now, rank
 
     def push(self, cycle: int, logic: Any, item: Any, key: Any = None) -> None:
         """Deliver `item` to `logic` in the batch of `cycle` (sort key: `key`, else its
@@ -379,7 +401,7 @@ class FastEngine:
             if cycle > max_cycles:
                 raise ModelError(f"fast path still busy at the guard of {max_cycles} cycles")
             self.now = cycle
-            rank = min(by_logic)
+            rank = self.rank = min(by_logic)
             batch = by_logic.pop(rank)
             logic = logics[rank]
             if len(batch) > 1:

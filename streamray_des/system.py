@@ -409,7 +409,11 @@ def _fast_core(
         route("interconnect", f"scene{q}", _null, 0)
     route("stream_control", "afu", afu, LINKS.control_to_afu)
     route("stream_control", "kernel", compute, LINKS.control_to_kernel)
-    route("stream_control", "scratchpad", scratchpad, LINKS.control_to_scratchpad)
+    # a stage only opens its DRAM read (its serial, counts): it commutes with the answers and
+    # texture accesses the scratchpad handles before it is delivered
+    engine.route(
+        names["stream_control"], "scratchpad", scratchpad, LINKS.control_to_scratchpad, eager=True
+    )
     route("kernel_control", "lane_out", interconnect, LINKS.lane_to_interconnect)
     route("kernel_control", "done", control, LINKS.kernel_to_control)
     pricer.completions.control = control

@@ -148,3 +148,56 @@ def test_a_request_for_the_cycle_the_dram_just_handled_is_taken(compiled: bool) 
     answers, counts, *_, sent = run(config, compiled, 4, delays=(0, 0, 1))
     assert sorted(tag for _, tag, _, _ in answers) == list(range(1, sent + 1))
     assert (answers, counts) == run(config, False, 4, delays=(0, 0, 1))[:2]
+
+
+class _Sender:
+    """A logic that, handling the address `address`, submits a 64-byte read of it to the
+    DRAM for the next cycle (its answers are kept)."""
+
+    def __init__(self, dram: FastDram) -> None:
+        self.dram = dram
+        self.answers: list[Any] = []
+
+    fast_engine: Any
+
+    def key_of(self, msg: Any) -> Any:
+        return 0
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        for _key, msg in batch:
+            if isinstance(msg, DramResponse):
+                self.answers.append(msg.tag)
+            else:
+                request = DramRequest(msg, False, 64, msg)
+                self.dram.submit(self.fast_engine.now + 1, request, self)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_same_cycle_requests_are_taken_in_the_order_their_batches_ran(compiled: bool) -> None:
+    """Two reads reach the DRAM at cycle 6, sent by batches of cycle 5: low's (rank 1) and
+    high's (rank 2), high's by an eager route from a batch of cycle 4, so sent first. The
+    DRAM takes low's first, as the batches' order has it, whoever sent first."""
+    engine = FastEngine()
+    dram = FastDram(dram_config(**SMALL), 500.0, 1)
+    if not compiled:
+        dram.front = None
+    engine.add(dram, "dram")
+    dram.fast_engine = engine
+    low, high, control = (engine.add(_Sender(dram), name) for name in ("low", "high", "c"))
+    for logic in (low, high, control):
+        logic.fast_engine = engine
+    engine.route("c", "stage", high, 1, eager=True)
+    control.handle = lambda batch: control.emit("stage", engine.now, 1 << 12)  # type: ignore[method-assign]
+    taken: list[int] = []
+    handle = dram.handle
+
+    def noted(batch: list[tuple[Any, Any]]) -> None:
+        taken.extend(item[1].address for _key, item in batch if item[0] == "request")
+        handle(batch)
+
+    dram.handle = noted  # type: ignore[method-assign]
+    engine.push(4, control, "go")
+    engine.push(5, low, 2 << 12)
+    engine.run()
+    assert taken == [2 << 12, 1 << 12]
+    assert low.answers == [2 << 12] and high.answers == [1 << 12]

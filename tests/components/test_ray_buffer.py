@@ -418,3 +418,54 @@ def test_horizon_agrees_with_a_scan_of_every_pending_batch(
         engine.push(cycle, logics[which], 0)
     engine.run()
     assert not pending and sum(logic.handled for logic in logics) == len(pushes) + 60 - budget[0]
+
+
+class _Seen:
+    """A `FastEngine` logic noting (engine cycle, engine rank, message) for each item it
+    handles, and emitting each message that is a number on its port ``out`` one cycle on."""
+
+    def __init__(self) -> None:
+        self.seen: list[tuple[int, int, Any]] = []
+
+    fast_engine: Any
+    emit: Any
+
+    def key_of(self, msg: Any) -> Any:
+        return 0
+
+    def handle(self, batch: list[tuple[Any, Any]]) -> None:
+        engine = self.fast_engine
+        for _key, msg in batch:
+            self.seen.append((engine.now, engine.rank, msg))
+            if isinstance(msg, int):
+                self.emit("out", engine.now, msg + 1)
+
+
+def test_an_eager_route_is_handled_at_once_as_of_its_delivery_cycle() -> None:
+    """A (rank 0) sends 7 on an eager 2-cycle route to B (rank 1) in its batch of cycle 5: B
+    handles it during A's batch, seeing cycle 7 and its own rank, and what B sends then
+    leaves as of cycle 7 (C has 8 at 8). A's cycle and rank are back after; B's later item
+    of cycle 7 is a batch of its own."""
+    engine = FastEngine()
+    a, b, c = (engine.add(_Seen(), name) for name in "abc")
+    for logic in (a, b, c):
+        logic.fast_engine = engine
+    engine.route("a", "out", b, 2, eager=True)
+    engine.route("b", "out", c, 1)
+    engine.push(5, a, 6)
+    engine.push(7, b, "later")
+    order: list[tuple[str, int, int]] = []  # (logic, engine cycle, rank) after each batch
+    for name, logic in (("a", a), ("b", b), ("c", c)):
+        handle = logic.handle
+
+        def noted(batch: Any, name: str = name, handle: Any = handle) -> None:
+            handle(batch)
+            order.append((name, engine.now, engine.rank))
+
+        logic.handle = noted
+    engine.run()
+    assert a.seen == [(5, 0, 6)]
+    assert b.seen == [(7, 1, 7), (7, 1, "later")]
+    assert c.seen == [(8, 2, 8)]
+    # b's eager item inside a's batch (a's cycle and rank back after), then b's own batch
+    assert order == [("b", 7, 1), ("a", 5, 0), ("b", 7, 1), ("c", 8, 2)]

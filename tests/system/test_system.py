@@ -207,3 +207,24 @@ def test_the_compiled_kernel_loop_gives_the_python_loops_cycles_counts_and_cause
     assert sum(v for k, v in counters.items() if k.endswith("operand_stall_cycles")) > 0
     if "buffer_kb=2" in extra:
         assert counters["ray_buffer.misses"] > 0
+
+
+def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
+    """Stream control's stages reach the fast scratchpad by an eager route (handled at once,
+    as of their delivery cycle; `FastEngine.route`) and the DRAM orders same-cycle requests by
+    their sending batch: the same cycles and counts as a batch of the scratchpad's own, on
+    one core, on two sharing the DRAM, and with misses to DRAM."""
+    from components.ray_buffer import FastEngine
+
+    jobs = tiny_jobs("cornell", SIDE, spp=2)
+    route = FastEngine.route
+
+    def batched(engine, src, port, dst, latency_cycles=1, eager=False):
+        route(engine, src, port, dst, latency_cycles)
+
+    for extra in ((), ("cores=2",), ("buffer_kb=2", "simd_width=16")):
+        eager = run_machine(arch(*extra), jobs, "fast")
+        monkeypatch.setattr(FastEngine, "route", batched)
+        plain = run_machine(arch(*extra), jobs, "fast")
+        monkeypatch.setattr(FastEngine, "route", route)
+        assert (eager.cycles, eager.counter_values()) == (plain.cycles, plain.counter_values())
