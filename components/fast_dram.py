@@ -227,6 +227,51 @@ def front_handle(
         _submit(c, f, backlog, requests, answers, now, row, address, bursts, is_write)
     if not plan:
         return NEVER, 0
+    return _drive_loop(c, f, backlog, requests, answers, now, limit)
+
+
+@njit(cache=True)
+def front_handle_arrivals(
+    mem: Any,
+    layout: Any,
+    f: Any,
+    backlog: Any,
+    requests: Any,
+    answers: Any,
+    now: int,
+    drive: bool,
+    arrivals: Any,
+    count: int,
+    bursts: int,
+    limit: int,
+) -> tuple[int, int]:
+    """`front_handle` of a batch of `count` requests, one call: ``arrivals[i]`` = (row, byte
+    address, bursts, is a write, the requester's lookahead) in batch order, `bursts` in all;
+    the drive loop after the last. Returns as `front_handle` (NO_ROOM: room for them all)."""
+    c = _views(mem, layout)
+    needed = f[F_COUNT] + bursts
+    if needed > backlog.shape[0] or needed > c.state[S_FREE]:
+        return NO_ROOM, 0
+    f[F_NOW] = now
+    if drive and now == f[F_DRIVE_AT]:
+        f[F_DRIVE_AT] = NEVER
+        _catch_up(c, f, backlog, requests, answers, now)
+    for i in range(count):
+        row = arrivals[i, 0]
+        requests[row, 2] = arrivals[i, 4]
+        _submit(
+            c, f, backlog, requests, answers, now, row, arrivals[i, 1], arrivals[i, 2],
+            arrivals[i, 3] != 0,
+        )  # fmt: skip
+    return _drive_loop(c, f, backlog, requests, answers, now, limit)
+
+
+@njit(cache=True, inline="always")
+def _drive_loop(
+    c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: int, limit: int
+) -> tuple[int, int]:
+    """`front_handle`'s drive loop, then the answers handed over: (the cycle of the new drive
+    event, NEVER: none; the answers in `answers`)."""
     at = NEVER
     while True:
         wake = next_activity(c.state, c.timing)
@@ -424,6 +469,7 @@ class _CompiledFront:
         #: per row: (request, reply, arrival cycle, bursts)
         self.waiting: list[tuple[DramRequest, Any, int, int] | None] = [None] * 256
         self.free = list(range(255, -1, -1))
+        self.arrivals = np.zeros((16, 5), np.int64)  # `front_handle_arrivals`' table
 
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
         if len(batch) == 1:  # one request, or one drive event
@@ -435,11 +481,38 @@ class _CompiledFront:
             return
         arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
-        if not arrivals:
+        if len(arrivals) > 1:
+            self._call_arrivals(now, drive, arrivals, limit)
+        elif arrivals:
+            self._call(now, drive, arrivals[0][1], arrivals[0][2], True, limit)
+        else:
             self._call(now, drive, None, None, True, limit)
-        last = len(arrivals) - 1
+
+    def _call_arrivals(
+        self, now: int, drive: bool, arrivals: list[tuple[str, DramRequest, Any]], limit: int
+    ) -> None:
+        """`front_handle_arrivals` of a batch's requests (with room made for them all), then
+        the answers handed over."""
+        if len(self.arrivals) < len(arrivals):
+            self.arrivals = np.zeros((2 * len(arrivals), 5), np.int64)
+        table = self.arrivals
+        total = 0
         for i, (_kind, request, reply) in enumerate(arrivals):
-            self._call(now, drive and not i, request, reply, i == last, limit)
+            address = request.address
+            bursts = bursts_covering(address, request.length_bytes, self.dram.burst_bytes)
+            row = self._row(request, reply, now, bursts)
+            table[i] = (row, address, bursts, request.is_write, getattr(reply, "lookahead", 0))
+            total += bursts
+        f, channel = self.f, self.channel
+        while True:
+            at, answered = front_handle_arrivals(
+                channel.mem, channel.layout, f, self.backlog, self.requests, self.answers,
+                now, drive, table, len(arrivals), total, limit,
+            )  # fmt: skip
+            if at != NO_ROOM:
+                break
+            self._room(int(f[F_COUNT]) + total)
+        self._hand_over(at, answered)
 
     def _call(
         self,
@@ -469,6 +542,11 @@ class _CompiledFront:
             if at != NO_ROOM:
                 break
             self._room(int(f[F_COUNT]) + bursts)
+        self._hand_over(at, answered)
+
+    def _hand_over(self, at: int, answered: int) -> None:
+        """The `answered` answers a call left in `answers`, to `FastDram.answer`; the drive
+        event at `at` (NEVER: none)."""
         if answered:
             waiting, free, answer = self.waiting, self.free, self.dram.answer
             for row, done in self.answers[:answered].tolist():
