@@ -87,11 +87,14 @@ def simpy_ping_pong(count: int) -> float:
 
 
 def logic_shares(arch: Any, job: Any) -> None:
-    """Print the wall time each fast-path logic spends handling its batches, in one fast run."""
+    """Print the wall time each fast-path logic spends handling its batches, in one fast run
+    (a batch an eager route delivers inside another's is its own logic's time, not the
+    other's)."""
     from components.ray_buffer import FastEngine
 
     spent: dict[str, float] = {}
     batches: dict[str, int] = {}
+    nested = [0.0]  # time of the batches handled inside the one being timed
     add = FastEngine.add
 
     def timed_add(engine: Any, logic: Any, name: str) -> Any:
@@ -99,9 +102,12 @@ def logic_shares(arch: Any, job: Any) -> None:
         handle = logic.handle
 
         def timed(batch: Any) -> None:
+            outer, nested[0] = nested[0], 0.0
             start = time.perf_counter()
             handle(batch)
-            spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
+            took = time.perf_counter() - start
+            spent[name] = spent.get(name, 0.0) + took - nested[0]
+            nested[0] = outer + took
             batches[name] = batches.get(name, 0) + 1
 
         logic.handle = timed
