@@ -215,13 +215,8 @@ def front_handle(
     changed nothing, if the backlog or the free transaction slots could not take every
     burst it may admit."""
     c = _views(mem, layout)
-    needed = f[F_COUNT] + bursts
-    if needed > backlog.shape[0] or needed > c.state[S_FREE]:
+    if not _begin(c, f, backlog, requests, answers, now, drive, bursts):
         return NO_ROOM, 0
-    f[F_NOW] = now
-    if drive and now == f[F_DRIVE_AT]:
-        f[F_DRIVE_AT] = NEVER
-        _catch_up(c, f, backlog, requests, answers, now)
     if row >= 0:
         requests[row, 2] = lookahead
         _submit(c, f, backlog, requests, answers, now, row, address, bursts, is_write)
@@ -249,13 +244,8 @@ def front_handle_arrivals(
     address, bursts, is a write, the requester's lookahead) in batch order, `bursts` in all;
     the drive loop after the last. Returns as `front_handle` (NO_ROOM: room for them all)."""
     c = _views(mem, layout)
-    needed = f[F_COUNT] + bursts
-    if needed > backlog.shape[0] or needed > c.state[S_FREE]:
+    if not _begin(c, f, backlog, requests, answers, now, drive, bursts):
         return NO_ROOM, 0
-    f[F_NOW] = now
-    if drive and now == f[F_DRIVE_AT]:
-        f[F_DRIVE_AT] = NEVER
-        _catch_up(c, f, backlog, requests, answers, now)
     for i in range(count):
         row = arrivals[i, 0]
         requests[row, 2] = arrivals[i, 4]
@@ -264,6 +254,23 @@ def front_handle_arrivals(
             arrivals[i, 3] != 0,
         )  # fmt: skip
     return _drive_loop(c, f, backlog, requests, answers, now, limit)
+
+
+@njit(cache=True, inline="always")
+def _begin(
+    c: Any, f: Any, backlog: Any, requests: Any, answers: Any, now: int, drive: bool, bursts: int
+) -> bool:
+    """A batch at core cycle `now` whose requests hold `bursts`: False, changing nothing, if
+    the backlog or the free transaction slots could not take them all; else the cycle set and,
+    if `drive`, the drive event run (stale unless it is the one pending)."""
+    needed = f[F_COUNT] + bursts
+    if needed > backlog.shape[0] or needed > c.state[S_FREE]:
+        return False
+    f[F_NOW] = now
+    if drive and now == f[F_DRIVE_AT]:
+        f[F_DRIVE_AT] = NEVER
+        _catch_up(c, f, backlog, requests, answers, now)
+    return True
 
 
 @njit(cache=True, inline="always")
