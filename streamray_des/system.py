@@ -390,8 +390,8 @@ def _fast_core(
     pricer.dram, pricer.fast_engine = dram, engine
     add(pricer.completions, "fills")
 
-    def route(src: str, port: str, dst: Any, latency: int) -> None:
-        engine.route(names[src], port, dst, latency)
+    def route(src: str, port: str, dst: Any, latency: int, eager: bool = False) -> None:
+        engine.route(names[src], port, dst, latency, eager)
 
     def to_dram(reply: Any) -> Callable[[int, Any], None]:
         return lambda cycle, msg: dram.submit(cycle, msg, reply)
@@ -411,9 +411,7 @@ def _fast_core(
     route("stream_control", "kernel", compute, LINKS.control_to_kernel)
     # a stage only opens its DRAM read (its serial, counts): it commutes with the answers and
     # texture accesses the scratchpad handles before it is delivered
-    engine.route(
-        names["stream_control"], "scratchpad", scratchpad, LINKS.control_to_scratchpad, eager=True
-    )
+    route("stream_control", "scratchpad", scratchpad, LINKS.control_to_scratchpad, eager=True)
     route("kernel_control", "lane_out", interconnect, LINKS.lane_to_interconnect)
     route("kernel_control", "done", control, LINKS.kernel_to_control)
     pricer.completions.control = control
