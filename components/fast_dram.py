@@ -201,27 +201,24 @@ def front_handle(
     bursts: int,
     is_write: bool,
     lookahead: int,
-    plan: bool,
     limit: int,
 ) -> tuple[int, int]:
-    """Part of `FastDram.handle` of a batch at core cycle `now`: a drive event if `drive`
-    (stale unless it is the one pending), then a request if `row` >= 0 (`_submit`; its
-    requester's `lookahead`), then if `plan` the drive loop (`FastDram._plan`): drive the
-    engine at its next activity at once while that comes before `limit` (the engine's
+    """`FastDram.handle` of a batch at core cycle `now` of one request at most: a drive
+    event if `drive` (stale unless it is the one pending), then a request if `row` >= 0
+    (`_submit`; its requester's `lookahead`), then the drive loop (`FastDram._plan`): drive
+    the engine at its next activity at once while that comes before `limit` (the engine's
     `horizon`) and before the horizon of every answer (an event too), else by a drive event.
 
     Returns (the cycle of the new drive event, NEVER: none; the answers in `answers`), the
-    answers then handed over (``plan``: the caller takes them all), or (NO_ROOM, 0), having
-    changed nothing, if the backlog or the free transaction slots could not take every
-    burst it may admit."""
+    answers then handed over (the caller takes them all), or (NO_ROOM, 0), having changed
+    nothing, if the backlog or the free transaction slots could not take every burst it may
+    admit. A batch of several requests is `front_handle_arrivals`."""
     c = _views(mem, layout)
     if not _begin(c, f, backlog, requests, answers, now, drive, bursts):
         return NO_ROOM, 0
     if row >= 0:
         requests[row, 2] = lookahead
         _submit(c, f, backlog, requests, answers, now, row, address, bursts, is_write)
-    if not plan:
-        return NEVER, 0
     return _drive_loop(c, f, backlog, requests, answers, now, limit)
 
 
@@ -240,9 +237,10 @@ def front_handle_arrivals(
     bursts: int,
     limit: int,
 ) -> tuple[int, int]:
-    """`front_handle` of a batch of `count` requests, one call: ``arrivals[i]`` = (row, byte
-    address, bursts, is a write, the requester's lookahead) in batch order, `bursts` in all;
-    the drive loop after the last. Returns as `front_handle` (NO_ROOM: room for them all)."""
+    """`front_handle` of a batch of `count` requests (a fill group's reads), one call:
+    ``arrivals[i]`` = (row, byte address, bursts, is a write, the requester's lookahead) in
+    batch order, `bursts` in all; the drive loop after the last. Returns as `front_handle`
+    (NO_ROOM: room for them all)."""
     c = _views(mem, layout)
     if not _begin(c, f, backlog, requests, answers, now, drive, bursts):
         return NO_ROOM, 0
@@ -479,21 +477,18 @@ class _CompiledFront:
         self.arrivals = np.zeros((16, 5), np.int64)  # `front_handle_arrivals`' table
 
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
-        if len(batch) == 1:  # one request, or one drive event
+        if len(batch) == 1:  # one request or one drive event (most batches): no list
             item = batch[0][1]
-            if item[0] == "request":
-                self._call(now, False, item[1], item[2], True, limit)
-            else:
-                self._call(now, True, None, None, True, limit)
-            return
-        arrivals = [item for _, item in batch if item[0] == "request"]
+            arrivals = [item] if item[0] == "request" else []
+        else:
+            arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if len(arrivals) > 1:
             self._call_arrivals(now, drive, arrivals, limit)
         elif arrivals:
-            self._call(now, drive, arrivals[0][1], arrivals[0][2], True, limit)
+            self._call(now, drive, arrivals[0][1], arrivals[0][2], limit)
         else:
-            self._call(now, drive, None, None, True, limit)
+            self._call(now, drive, None, None, limit)
 
     def _call_arrivals(
         self, now: int, drive: bool, arrivals: list[tuple[str, DramRequest, Any]], limit: int
@@ -527,10 +522,9 @@ class _CompiledFront:
         drive: bool,
         request: DramRequest | None,
         reply: Any,
-        plan: bool,
         limit: int,
     ) -> None:
-        """`front_handle` (with room made for it), then if `plan` the answers handed over."""
+        """`front_handle` (with room made for it), then the answers handed over."""
         if request is None:
             row = -1
             address = bursts = lookahead = 0
@@ -544,7 +538,7 @@ class _CompiledFront:
         while True:
             at, answered = front_handle(
                 channel.mem, channel.layout, f, self.backlog, self.requests, self.answers,
-                now, drive, row, address, bursts, is_write, lookahead, plan, limit,
+                now, drive, row, address, bursts, is_write, lookahead, limit,
             )  # fmt: skip
             if at != NO_ROOM:
                 break
