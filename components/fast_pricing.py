@@ -914,8 +914,7 @@ class GroupPricer:
                 self._heap, self._waits,
             )  # fmt: skip
         else:  # the results that reached the AFU by now first (`take_results`)
-            if len(self.misses) < self.pending_count:
-                self.misses = np.empty((len(self.pending), 5), dtype=np.int64)
+            self._room_for_misses()
             buffer = self.afu.active_buffer
             self.pending_count, missed, missing = take_results_then_price_gathers(
                 self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
@@ -1088,11 +1087,7 @@ class GroupPricer:
         if not self.eager:
             self.compute.send_results(step, group, ray_ids, sent)
             return
-        needed = self.pending_count + len(ray_ids)
-        if needed > len(self.pending):
-            grown = np.empty((2 * needed, 5), dtype=np.int64)
-            grown[: self.pending_count] = self.pending[: self.pending_count]
-            self.pending = grown
+        self.room_for_results(len(ray_ids))
         routes, lengths = self.result_routes
         first = self.pending_count
         self.pending_count, missing = route_results(
@@ -1109,12 +1104,24 @@ class GroupPricer:
         for cycle in np.unique(rows[rows[:, 1] >= self.resident, 0]).tolist():
             self.afu.at(cycle, (step, group, -1, 2, 0), TAKE_RESULTS)
 
+    def room_for_results(self, results: int) -> None:
+        """Rows in `pending` for `results` more (the table doubled past what is needed)."""
+        needed = self.pending_count + results
+        if needed > len(self.pending):
+            grown = np.empty((2 * needed, 5), dtype=np.int64)
+            grown[: self.pending_count] = self.pending[: self.pending_count]
+            self.pending = grown
+
+    def _room_for_misses(self) -> None:
+        """Rows in `misses` for every pending result (`write_results` may miss them all)."""
+        if len(self.misses) < self.pending_count:
+            self.misses = np.empty((len(self.pending), 5), dtype=np.int64)
+
     def take_results(self, until: int) -> None:
         """The AFU takes the results that reached it by `until` (into its active buffer)."""
         if not self.pending_count:
             return
-        if len(self.misses) < self.pending_count:
-            self.misses = np.empty((len(self.pending), 5), dtype=np.int64)
+        self._room_for_misses()
         buffer = self.afu.active_buffer
         self.pending_count, missed = write_results(
             self.agu_free, self.bank_free, self.counts, self.pending, self.pending_count, until,

@@ -748,14 +748,8 @@ class FastCompute:
         capacity miss; told when the interconnect books its route). Wakes kernel control at
         the last arrival of the group it waits for."""
         self.lane_counts["operands_received"][operand.lane] += 1
-        step, group = operand.step, operand.group
-        rows = self._record_rows(step, group)
-        count, latest, lowest, _code = rows[group].tolist()
-        rows[group, 0] = count + 1
-        if cycle > latest or (cycle == latest and operand.lane < lowest):
-            rows[group, 1], rows[group, 2] = cycle, operand.lane
-            rows[group, 3] = CAUSE_CODES[operand.cause]
-        self._check_waiting(step, group, rows)
+        arrival = [1, cycle, operand.lane, CAUSE_CODES[operand.cause]]
+        self._merge_record(operand.step, operand.group, arrival)
 
     def _record_rows(self, step: int, group: int) -> Any:
         """`step`'s record rows, with one for `group` (rows of no record added as needed)."""
@@ -785,7 +779,8 @@ class FastCompute:
             self._check_waiting(step, waiting[1], self.records[step])
 
     def _merge_record(self, step: int, group: int, new: list[int]) -> None:
-        """Fold a priced record (cause as a code) into the group's."""
+        """Fold a record [arrived, latest arrival, its lowest lane, cause code] (priced
+        addresses, or one message-path operand) into the group's."""
         if not new[0]:
             return
         rows = self._record_rows(step, group)
@@ -979,11 +974,7 @@ class FastCompute:
         start, self._loop_start = self._loop_start, -1
         if start >= 0:
             now = self.t  # decoded (the loop starts there)
-        count = pricer.pending_count
-        if count + result_elements > len(pricer.pending):
-            grown = np.empty((2 * (count + result_elements), 5), dtype=np.int64)
-            grown[:count] = pricer.pending[:count]
-            pricer.pending = grown
+        pricer.room_for_results(result_elements)
         if len(self._loop_misses) < result_groups:
             self._loop_misses = np.zeros((2 * result_groups, 3), dtype=np.int64)
         slots = self.step_slots.get(step)
@@ -992,7 +983,7 @@ class FastCompute:
             entries, phases, state, start, now, self.records.get(step, self._no_records),
             self._loop_scratch, self._no_slots if slots is None else slots, slots is not None,
             pricer.booked, pricer.counts, pricer.lane_results, routes, lengths, pricer.pending,
-            count, self._loop_misses,
+            pricer.pending_count, self._loop_misses,
         )  # fmt: skip
         if first_seen:
             by_cause, names = self.by_cause, self.loop_cause_names
