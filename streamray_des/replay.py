@@ -87,6 +87,10 @@ NEVER = 1 << 62
 #: stream has ~5,000 distinct masks, so at 4,096 the cache cleared inside a stream and rebuilt
 #: its common plans.
 PLAN_CACHE_SIZE = 16384
+
+#: Steps whose gathers' slots and operand records kernel control holds before it forgets
+#: those before the last (a run reads only its current step's).
+STEPS_HELD = 16
 #: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
 LANE_RESULT_BYTES = 16
 
@@ -532,7 +536,8 @@ class _CompiledIssue:
         )
 
     def apply(self, compute: FastCompute, uses: int) -> None:
-        """Add `uses` runs' counts to `compute`'s."""
+        """Add `uses` runs' counts to `compute`'s (but the per-lane ones, `lanes`, which
+        `FastCompute.settle` adds for all issues at once)."""
         by_cause = compute.by_cause
         for cause, length in self.by_cause:
             by_cause[cause] = by_cause.get(cause, 0) + length * uses
@@ -545,10 +550,6 @@ class _CompiledIssue:
         for size, read, write in self.rf:
             reads[size] += read * uses
             writes[size] += write * uses
-        for name, per_lane in self.lanes:
-            target = compute.lane_counts[name]
-            for lane, value in enumerate(per_lane):
-                target[lane] += value * uses
 
 
 class _CompiledPlan:
@@ -835,12 +836,13 @@ class FastCompute:
         request = self.queue.popleft()
         self.request = request
         self.request_start = now
-        # forget the steps before the last (only the current step's entries are read)
-        if len(self.step_slots) > 2:
+        # forget the steps before the last (only the current step's entries are read), a
+        # few steps' at a time
+        if len(self.step_slots) > STEPS_HELD:
             for old in [step for step in self.step_slots if step < request.step - 1]:
                 del self.step_slots[old]
                 self.operand_bytes.pop(old, None)
-        if len(self.records) > 2:
+        if len(self.records) > STEPS_HELD:
             for old in [step for step in self.records if step < request.step - 1]:
                 del self.records[old]
         self.step = request.step
@@ -885,8 +887,20 @@ class FastCompute:
                 else:
                     held[1] += uses
         self._runs.clear()
+        per_lane: dict[str, tuple[list[list[int]], list[int]]] = {}  # name: (rows, uses)
         for part, uses in runs.values():
             part.apply(self, uses)
+            for name, row in part.lanes:
+                held = per_lane.get(name)
+                if held is None:
+                    held = per_lane[name] = ([], [])
+                held[0].append(row)
+                held[1].append(uses)
+        for name, (rows, uses) in per_lane.items():
+            totals = np.asarray(uses, dtype=np.int64) @ np.asarray(rows, dtype=np.int64)
+            target = self.lane_counts[name]
+            for lane, value in enumerate(totals.tolist()):
+                target[lane] += value
         causes = self.loop_state[K_CAUSES : K_CAUSES + N_CAUSES]
         for code, cycles in enumerate(causes.tolist()):
             if code == CAUSE_STALL:
