@@ -241,13 +241,14 @@ def _read_chain(
 
 
 @njit(cache=True, inline="always")
-def _note(record: Any, arrival: int, lane: int, cause: int) -> None:
-    """Fold one lane's arrival into a group record [count, latest, lowest lane there, cause]."""
-    record[0] += 1
-    if arrival > record[1] or (arrival == record[1] and lane < record[2]):
-        record[1] = arrival
-        record[2] = lane
-        record[3] = cause
+def _note(records: Any, group: int, arrival: int, lane: int, cause: int) -> None:
+    """Fold one lane's arrival into group record ``records[group]`` [count, latest, lowest
+    lane there, cause] (indexed, not a row view: a view costs two reference counts)."""
+    records[group, 0] += 1
+    if arrival > records[group, 1] or (arrival == records[group, 1] and lane < records[group, 2]):
+        records[group, 1] = arrival
+        records[group, 2] = lane
+        records[group, 3] = cause
 
 
 @njit(cache=True, inline="always")
@@ -329,7 +330,7 @@ def price_gathers(
             buffer, occupancy, banks, lanes, simple, delay,
         )  # fmt: skip
         lane_operands[lane] += 1
-        _note(records[i // lanes], arrival, lane, cause)
+        _note(records, i // lanes, arrival, lane, cause)
     return missing
 
 
@@ -431,7 +432,7 @@ def price_gathers_in_order(
             )
             counts[I_OPERANDS] += 1
             lane_operands[lane] += 1
-            _note(records[i // lanes], arrival + 1, lane, _cause(waits[i], mux_wait))
+            _note(records, i // lanes, arrival + 1, lane, _cause(waits[i], mux_wait))
             continue
         end, wait = fit_bank(ring, counts, buffer, bank if stage == 0 else lane, cycle, occupancy)
         waits[i] += wait
@@ -476,8 +477,8 @@ def price_addresses(
     gather (`slots`, empty when none) starts its read (as `AfuLogic._address`).
 
     The (lane, access, offset) triples come in the order the interconnect books them
-    (send cycle, then lane, then access). record: the group's [arrived, latest, lane, cause];
-    miss_ready[lane]: as in `price_gathers`.
+    (send cycle, then lane, then access). record: one row, the group's [arrived, latest,
+    lane, cause]; miss_ready[lane]: as in `price_gathers`.
     """
     for k in range(order_lane.shape[0]):
         lane = order_lane[k]
@@ -502,7 +503,7 @@ def price_addresses(
             buffer, occupancy, banks, lanes, simple, delay,
         )  # fmt: skip
         lane_operands[lane] += 1
-        _note(record, arrival, lane, cause)
+        _note(record, 0, arrival, lane, cause)
 
 
 @njit(cache=True, inline="always")
@@ -513,6 +514,7 @@ def route_results(
     routes: Any,
     lengths: Any,
     ray_ids: Any,
+    elements: int,
     step: int,
     group: int,
     sent: int,
@@ -522,11 +524,12 @@ def route_results(
     count: int,
     resident: int,
 ) -> tuple[int, int]:
-    """A group's results sent by lanes 0.. at `sent`: each books its route to the bank's side
-    now and waits in `pending` (rows [cycle it reaches the AFU, slot, lane, step, group]) from
-    row `count` for its AGU. Returns the new row count and how many of them are misses."""
+    """A group's results sent by lanes 0..elements-1 (``ray_ids[lane]``) at `sent`: each
+    books its route to the bank's side now and waits in `pending` (rows [cycle it reaches the
+    AFU, slot, lane, step, group]) from row `count` for its AGU. Returns the new row count
+    and how many of them are misses."""
     missing = 0
-    for lane in range(ray_ids.shape[0]):
+    for lane in range(elements):
         slot = ray_ids[lane]
         lane_results[lane] += 1
         counts[I_RESULTS] += 1
@@ -562,19 +565,29 @@ def write_results(
     computed: bool,
     misses: Any,
     ring: Any,
+    order: Any,
 ) -> tuple[int, int]:
     """The AFU takes the pending results that reached it by `until`, in (arrival, sending)
     order (its arbitration order): the AGU (the lane's own under ``simple``, else the bank's
     home), then the write into `buffer` (through the lane's own bank under ``simple`` when the
     slot's bank is another's). Capacity misses go to `misses` as rows [AGU ready, slot, lane,
     step, group]; under ``simple`` the banks are booked on `fit_bank`'s calendar `ring`.
-    Returns (rows still pending, misses)."""
-    chosen = np.flatnonzero(pending[:count, 0] <= until)
-    taken = chosen.shape[0]
+    `order` (an entry per pending row) is scratch. Returns (rows still pending, misses)."""
+    # the rows taken, by arrival then sending (row) order: an insertion sort, in place (the
+    # rows come nearly in arrival order; numpy's selection and sort allocated five arrays)
+    taken = 0
+    for row in range(count):
+        arrived = pending[row, 0]
+        if arrived <= until:
+            k = taken
+            while k > 0 and pending[order[k - 1], 0] > arrived:
+                order[k] = order[k - 1]
+                k -= 1
+            order[k] = row
+            taken += 1
     missed = 0
-    order = np.argsort(pending[chosen, 0], kind="mergesort")  # by arrival, then sending
     for k in range(taken):
-        row = chosen[order[k]]
+        row = order[k]
         arrived, slot, lane = pending[row, 0], pending[row, 1], pending[row, 2]
         pending[row, 0] = NEVER
         bank = slot % banks
@@ -604,7 +617,9 @@ def write_results(
         kept = 0
         for row in range(count):
             if pending[row, 0] != NEVER:
-                pending[kept] = pending[row]
+                if kept != row:
+                    for column in range(pending.shape[1]):
+                        pending[kept, column] = pending[row, column]
                 kept += 1
         count = kept
     return count, missed
@@ -636,6 +651,7 @@ def take_results_then_price_gathers(
     result_occupancy: int,
     misses: Any,
     ring: Any,
+    order: Any,
 ) -> tuple[int, int, int]:
     """`write_results` of the results that reached the AFU by `now` (into `result_buffer`, the
     active one; ray engine, no bank copies), then `price_gathers` of a step accepted at `now`
@@ -643,7 +659,7 @@ def take_results_then_price_gathers(
     gathers)."""
     count, missed = write_results(
         agu_free, bank_free, counts, pending, count, now, result_buffer, result_occupancy,
-        resident, banks, lanes, False, agu_cycles, True, misses, ring,
+        resident, banks, lanes, False, agu_cycles, True, misses, ring, order,
     )  # fmt: skip
     missing = price_gathers(
         agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots, now,
@@ -876,6 +892,7 @@ class GroupPricer:
         self.pending = np.empty((1024, 5), dtype=np.int64)  # results on their way to the AFU
         self.pending_count = 0
         self.misses = np.empty((1024, 5), dtype=np.int64)
+        self._taking = np.empty(1024, dtype=np.int64)  # `write_results`' scratch
         self._miss_ready = np.empty(4096, dtype=np.int64)  # per-step scratch of `gathers`
         self._records = np.empty((4096, 4), dtype=np.int64)
         self._heap = np.empty(4096, dtype=np.int64)  # per-step scratch of the simple gathers
@@ -922,7 +939,7 @@ class GroupPricer:
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
                 self.pending, self.pending_count, buffer,
                 self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses,
-                self.ray_buffer.schedule.ring,
+                self.ray_buffer.schedule.ring, self._taking,
             )  # fmt: skip
             if missed:
                 self._send_write_misses(buffer, missed)
@@ -1062,7 +1079,7 @@ class GroupPricer:
         self.take_results(
             begin + int(order_offset[0]) + self.delay + 1 if len(order_offset) else begin
         )
-        record = np.array([0, -1, 0, 0], dtype=np.int64)
+        record = np.array([[0, -1, 0, 0]], dtype=np.int64)
         miss_ready = np.full(lanes, -1, dtype=np.int64)
         routes, lengths = self.operand_routes
         buffer = self.afu.active_buffer
@@ -1079,7 +1096,7 @@ class GroupPricer:
                 step, group, lane, buffer, int(slots[lane]), "read", data_bytes,
                 int(miss_ready[lane]),
             )  # fmt: skip
-        return record.tolist()
+        return record[0].tolist()
 
     def results(self, step: int, group: int, ray_ids: Any, sent: int) -> None:
         """Lanes 0.. send a group's results at `sent`: their routes are booked now; each waits
@@ -1091,8 +1108,9 @@ class GroupPricer:
         routes, lengths = self.result_routes
         first = self.pending_count
         self.pending_count, missing = route_results(
-            self.booked, self.counts, self.lane_results, routes, lengths, ray_ids, step,
-            group, sent, self.banks, self.delay, self.pending, self.pending_count, self.resident,
+            self.booked, self.counts, self.lane_results, routes, lengths, ray_ids,
+            len(ray_ids), step, group, sent, self.banks, self.delay, self.pending,
+            self.pending_count, self.resident,
         )  # fmt: skip
         if missing:
             self.write_misses_at(step, group, first, self.pending_count)
@@ -1113,9 +1131,11 @@ class GroupPricer:
             self.pending = grown
 
     def _room_for_misses(self) -> None:
-        """Rows in `misses` for every pending result (`write_results` may miss them all)."""
+        """Rows in `misses` for every pending result (`write_results` may miss them all), and
+        entries in its scratch `_taking`."""
         if len(self.misses) < self.pending_count:
             self.misses = np.empty((len(self.pending), 5), dtype=np.int64)
+            self._taking = np.empty(len(self.pending), dtype=np.int64)
 
     def take_results(self, until: int) -> None:
         """The AFU takes the results that reached it by `until` (into its active buffer)."""
@@ -1127,7 +1147,7 @@ class GroupPricer:
             self.agu_free, self.bank_free, self.counts, self.pending, self.pending_count, until,
             buffer, self.ray_buffer.schedule.occupancy(self.result_bytes), self.resident,
             self.banks, self.lanes, self.simple, self.agu_cycles, self.ray_engine, self.misses,
-            self.ray_buffer.schedule.ring,
+            self.ray_buffer.schedule.ring, self._taking,
         )  # fmt: skip
         self._send_write_misses(buffer, missed)
 

@@ -87,6 +87,11 @@ class ScratchpadLogic:
     def _init_logic(self, config: ScratchpadConfig) -> None:
         self.config = config
         self.free_at = [0] * config.scratchpad_ports
+        self._access_cycles = config.scratchpad_access_cycles
+        self._port_width = config.port_width_bytes
+        # the hooks a subclass overrides (the fast path's are no-ops, not called)
+        self._tracks = type(self).on_track is not ScratchpadLogic.on_track
+        self._watches = type(self).on_access is not ScratchpadLogic.on_access
         self._serial = 0
         self._staging: dict[tuple[str, int], ScratchpadStage] = {}
         self.counts = dict.fromkeys(
@@ -117,39 +122,42 @@ class ScratchpadLogic:
     def reserve(self, ready: int, data_bytes: int) -> tuple[int, int]:
         """Book the first-free port for an access ready at `ready`: (start, end)."""
         free_at = self.free_at
-        port = 0
+        port, free = 0, free_at[0]
         for other in range(1, len(free_at)):  # the first free port, the lowest on a tie
-            if free_at[other] < free_at[port]:
-                port = other
-        start = max(ready, self.free_at[port])
-        width = self.config.port_width_bytes
-        end = start + self.config.scratchpad_access_cycles * max(1, -(-data_bytes // width))
-        self.free_at[port] = end
+            if free_at[other] < free:
+                port, free = other, free_at[other]
+        start = ready if ready > free else free
+        end = start + self._access_cycles * max(1, -(-data_bytes // self._port_width))
+        free_at[port] = end
         self.counts["scratchpad_accesses"] += 1
-        self.on_access(port, ready, start, end)
+        if self._watches:
+            self.on_access(port, ready, start, end)
         return start, end
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.now_cycle()
+        counts = self.counts
         for _key, msg in batch:
-            if isinstance(msg, ScratchpadStage):
-                self.counts["stages"] += 1
-                self.counts["dram_reads"] += 1
+            if type(msg) is ScratchpadStage:
+                counts["stages"] += 1
+                counts["dram_reads"] += 1
                 self._serial += 1
                 tag = ("scratchpad", self._serial)
                 self._staging[tag] = msg
-                self.on_track(msg, tag, False)
+                if self._tracks:
+                    self.on_track(msg, tag, False)
                 request = DramRequest(msg.address, False, msg.data_bytes, tag, "scratchpad")
                 self.emit("dram_req", now, request)
-            elif isinstance(msg, DramResponse):
+            elif type(msg) is DramResponse:
                 stage = self._staging.pop(msg.tag)
-                self.on_track(stage, msg.tag, True)
+                if self._tracks:
+                    self.on_track(stage, msg.tag, True)
                 _start, end = self.reserve(now, stage.data_bytes)  # write the record
                 _start, end = self.reserve(end, stage.data_bytes)  # read it for the broadcast
                 broadcast = SceneBroadcast(stage.step, stage.address, stage.data_bytes)
                 self.emit("broadcast", end, broadcast)
             else:
-                self.counts["texture_accesses"] += 1
+                counts["texture_accesses"] += 1
                 _start, end = self.reserve(now, msg.data_bytes)
                 self.emit("responses", end, ScratchpadData(msg.tag))
 

@@ -184,7 +184,7 @@ def run_groups(
                             ids[lane] = slots[begin + lane]
                 first = pending_count
                 pending_count, missing = route_results(
-                    booked, counts, lane_results, routes, lengths, ids[:elements], step,
+                    booked, counts, lane_results, routes, lengths, ids, elements, step,
                     group, end, banks, delay, pending, pending_count, resident,
                 )  # fmt: skip
                 if missing:

@@ -198,17 +198,37 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     pending = np.zeros((4, 5), dtype=np.int64)
     count, missing = fp.route_results(
         booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
-        np.array([1, 0], dtype=np.int64), 7, 3, 10, 2, 1, pending, 0, 1000,
+        np.array([1, 0], dtype=np.int64), 2, 7, 3, 10, 2, 1, pending, 0, 1000,
     )  # fmt: skip
     assert (count, missing) == (2, 0)
     assert pending[:2].tolist() == [[13, 1, 0, 7, 3], [13, 0, 1, 7, 3]]
     misses = np.zeros((4, 5), dtype=np.int64)
-    args = (0, 2, 1000, 2, 2, False, 1, True, misses, np.zeros((2, 2, 0), np.int64))
+    order = np.zeros(4, dtype=np.int64)
+    args = (0, 2, 1000, 2, 2, False, 1, True, misses, np.zeros((2, 2, 0), np.int64), order)
     assert fp.write_results(agu_free, bank_free, counts, pending, count, 12, *args) == (2, 0)
     assert fp.write_results(agu_free, bank_free, counts, pending, count, 13, *args) == (0, 0)
     assert agu_free.tolist() == [14, 14]
     assert bank_free[0].tolist() == [17, 17]
     assert counts[fp.I_RESULTS] == 2 and counts[fp.R_BANK_ACCESSES] == 2
+
+
+def test_the_afu_takes_results_by_arrival_then_sending_order_and_keeps_the_rest() -> None:
+    """Six pending rows (arrival cycles 9, 5, 12, 5, 7, 9; slot = row); taken by cycle 9, all
+    misses (nothing resident), so `misses` lists them in the order taken: by arrival, ties
+    in row order: rows 1, 3, 4, 0, 5. Row 2 stays, alone and first."""
+    agu_free, bank_free, _booked, counts = _state(2, 2)
+    arrivals = [9, 5, 12, 5, 7, 9]
+    pending = np.array([[a, row, row % 2, 0, 0] for row, a in enumerate(arrivals)], np.int64)
+    misses = np.zeros((6, 5), dtype=np.int64)
+    order = np.full(6, -1, dtype=np.int64)
+    ring = np.zeros((2, 2, 0), np.int64)
+    left, missed = fp.write_results(
+        agu_free, bank_free, counts, pending, 6, 9, 0, 2, 0, 2, 2, False, 1, True, misses,
+        ring, order,
+    )  # fmt: skip
+    assert (left, missed) == (1, 5)
+    assert misses[:5, 1].tolist() == [1, 3, 4, 0, 5]
+    assert pending[0].tolist() == [12, 2, 0, 0, 0]
 
 
 class _Dram:
