@@ -140,7 +140,7 @@ class StepJob:
 
     @property
     def n_active(self) -> int:
-        return sum(self.mask)
+        return self.mask.count(True)
 
     def slot_array(self) -> Any:
         """`ray_ids` as an int64 numpy array."""
