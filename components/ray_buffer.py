@@ -351,9 +351,10 @@ class FastEngine:
         ``key_of(item)``, asked only if the batch holds more than one item: a logic's key of
         an item must not change while the item waits)."""
         by_logic = self._pending.get(cycle)
-        if by_logic is None:
-            by_logic = self._pending[cycle] = {}
+        if by_logic is None:  # a new cycle (most pushes)
+            self._pending[cycle] = {logic.fast_rank: [(key, item)]}
             heapq.heappush(self._cycles, cycle)
+            return
         entries = by_logic.get(logic.fast_rank)
         if entries is None:
             by_logic[logic.fast_rank] = [(key, item)]

@@ -488,27 +488,32 @@ class _CompiledIssue:
     address offsets, the issue), and the counts one run of it adds, whatever the timing.
     Memoised by the issue's identity (phase plans share their issues)."""
 
-    __slots__ = ("by_cause", "counts", "entry", "issue", "lanes", "rf", "tallies")
+    __slots__ = ("entry", "issue", "lanes", "targets", "values")
 
     def __init__(self, issue: Any, cache: _PlanCache) -> None:
         self.issue = issue  # kept: issues are memoised by identity
         ii = issue.initiation_interval
-        self.counts = [("groups_issued", 1), ("microcode_reads", ii)]
-        self.tallies: list[tuple[str, int, int]] = []  # (op kind, group size, ops)
-        self.rf: list[tuple[int, int, int]] = []
+        # what one run adds, as (target, value): a target is a counter (`_PlanCache.target`)
+        adds: list[tuple[tuple[Any, ...], int]] = [
+            (("counts", "groups_issued"), 1),
+            (("counts", "microcode_reads"), ii),
+        ]
         self.lanes: list[tuple[str, list[int]]] = []
         if issue.group == SPILL_GROUP:
-            self.by_cause = [(issue.work, ii)] if ii else []
+            if ii:
+                adds.append((("by_cause", issue.work), ii))
             records = list(issue.spill)
             accesses = [n * cache.spill_accesses for n in records]
             self.lanes = [("spill_records", records), ("spill_bank_accesses", accesses)]
             self.entry = None
+            self.targets, self.values = cache.targets(adds)
             return
         slots = issue.partition_slots
-        by_cause = [(issue.work, ii - slots), (PARTITION_WORK, slots)]
-        self.by_cause = [(cause, length) for cause, length in by_cause if length]
+        for cause, length in ((issue.work, ii - slots), (PARTITION_WORK, slots)):
+            if length:
+                adds.append((("by_cause", cause), length))
         lane_ops, address_ops = cache.split_ops(issue.ops)
-        self.tallies = [(kind, issue.elements, count) for kind, count in lane_ops]
+        adds += [(("ops_by_size", kind, issue.elements), count) for kind, count in lane_ops]
         reads, writes = issue.rf_reads, issue.rf_writes
         if issue.mask:
             reads += cache.record_words
@@ -518,11 +523,13 @@ class _CompiledIssue:
                 moves[0 if verdict else 1][lane] += 1
             self.lanes = [("moves_active", moves[0]), ("moves_inactive", moves[1])]
         if reads or writes:
-            self.rf = [(issue.elements, reads, writes)]
+            adds.append((("rf_by_size", "rf_reads", issue.elements), reads))
+            adds.append((("rf_by_size", "rf_writes", issue.elements), writes))
         address_group = -1
         if issue.address_group >= 0 and issue.address_elements:
             address_group = issue.address_group
-            self.tallies += [(kind, issue.address_elements, n) for kind, n in address_ops]
+            adds += [(("ops_by_size", kind, issue.address_elements), n) for kind, n in address_ops]
+        self.targets, self.values = cache.targets(adds)
         self.entry = (
             issue.group,
             issue.elements,
@@ -534,22 +541,6 @@ class _CompiledIssue:
             issue.address_offsets,
             issue,
         )
-
-    def apply(self, compute: FastCompute, uses: int) -> None:
-        """Add `uses` runs' counts to `compute`'s (but the per-lane ones, `lanes`, which
-        `FastCompute.settle` adds for all issues at once)."""
-        by_cause = compute.by_cause
-        for cause, length in self.by_cause:
-            by_cause[cause] = by_cause.get(cause, 0) + length * uses
-        for name, value in self.counts:
-            compute.counts[name] += value * uses
-        ops_by_size = compute.ops_by_size
-        for kind, size, count in self.tallies:
-            ops_by_size[kind][size] += count * uses
-        reads, writes = compute.rf_by_size["rf_reads"], compute.rf_by_size["rf_writes"]
-        for size, read, write in self.rf:
-            reads[size] += read * uses
-            writes[size] += write * uses
 
 
 class _CompiledPlan:
@@ -601,6 +592,23 @@ class _PlanCache:
         self.phase_plans: dict[str, dict[Any, Any]] = {}
         self.issues: dict[int, _CompiledIssue] = {}
         self.ops: dict[int, tuple[Any, list[tuple[str, int]], list[tuple[str, int]]]] = {}
+        #: the counters compiled issues add to, each once, by its index (`targets`)
+        self.counters: list[tuple[Any, ...]] = []
+        self._counter_index: dict[tuple[Any, ...], int] = {}
+
+    def targets(self, adds: list[tuple[tuple[Any, ...], int]]) -> tuple[Any, Any]:
+        """(counter indices, values) arrays of a compiled issue's (counter, value) adds: a
+        counter is ("counts", name), ("by_cause", cause), ("ops_by_size", kind, group size)
+        or ("rf_by_size", name, group size), in `FastCompute`'s tallies."""
+        index = self._counter_index
+        for counter, _value in adds:
+            if counter not in index:
+                index[counter] = len(self.counters)
+                self.counters.append(counter)
+        return (
+            np.array([index[counter] for counter, _ in adds], dtype=np.int64),
+            np.array([value for _, value in adds], dtype=np.int64),
+        )
 
     def plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
         """`plan_request`'s phases for `request`, compiled, memoised by (kernel, verdicts): a
@@ -887,15 +895,15 @@ class FastCompute:
                 else:
                     held[1] += uses
         self._runs.clear()
+        self._add_counters(list(runs.values()))
         per_lane: dict[str, tuple[list[list[int]], list[int]]] = {}  # name: (rows, uses)
         for part, uses in runs.values():
-            part.apply(self, uses)
             for name, row in part.lanes:
-                held = per_lane.get(name)
-                if held is None:
-                    held = per_lane[name] = ([], [])
-                held[0].append(row)
-                held[1].append(uses)
+                rows_uses = per_lane.get(name)
+                if rows_uses is None:
+                    rows_uses = per_lane[name] = ([], [])
+                rows_uses[0].append(row)
+                rows_uses[1].append(uses)
         for name, (rows, uses) in per_lane.items():
             totals = np.asarray(uses, dtype=np.int64) @ np.asarray(rows, dtype=np.int64)
             target = self.lane_counts[name]
@@ -909,6 +917,30 @@ class FastCompute:
                 name = self.loop_cause_names[code]
                 self.by_cause[name] = self.by_cause.get(name, 0) + cycles
         causes[:] = 0
+
+    def _add_counters(self, runs: list[list[Any]]) -> None:
+        """Add each compiled issue's counts times its runs ([issue, runs] pairs), all at once:
+        the counters in the order the issues first name them (a cause new to `by_cause`
+        joins it as it would issue by issue)."""
+        if not runs:
+            return
+        targets = np.concatenate([part.targets for part, _ in runs])
+        lengths = [len(part.targets) for part, _ in runs]
+        values = np.concatenate([part.values for part, _ in runs])
+        values *= np.repeat(np.array([uses for _, uses in runs], dtype=np.int64), lengths)
+        counters = self.plan_cache.counters
+        totals = np.zeros(len(counters), dtype=np.int64)
+        np.add.at(totals, targets, values)
+        named, first = np.unique(targets, return_index=True)
+        for index in named[np.argsort(first, kind="stable")].tolist():
+            kind, *key = counters[index]
+            total = int(totals[index])
+            if kind == "by_cause":
+                self.by_cause[key[0]] = self.by_cause.get(key[0], 0) + total
+            elif kind == "counts":
+                self.counts[key[0]] += total
+            else:  # ops_by_size or rf_by_size: a list by group size
+                getattr(self, kind)[key[0]][key[1]] += total
 
     def _advance(self, now: int) -> None:
         while True:

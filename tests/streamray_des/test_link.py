@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import inspect
+import pickle
 from dataclasses import dataclass
 
 import pytest
 
+from components.messages import KernelRequest, MaskedKernelRequest
 from streamray_des.block import Block, Simulation
 from streamray_des.link import Link, Message, message
 from streamray_des.model_errors import MessageTypeError, UnconnectedPortError, WiringError
@@ -178,9 +182,10 @@ def test_message_str_is_short_and_messages_are_frozen():
         read.tag = 4  # type: ignore[misc]
 
 
-def test_a_message_made_by_its_slot_setting_init_is_the_dataclass_one():
-    """`message` gives a faster `__init__`: same signature, defaults, errors, equality and
-    hash as the frozen dataclass's; a message with a `__post_init__` keeps the dataclass's."""
+def test_a_message_made_by_its_filling_new_is_the_dataclass_one():
+    """`message` gives a faster constructor (`__new__`): same signature, defaults, errors,
+    class, equality and hash as the frozen dataclass's, and it pickles, copies and
+    `dataclasses.replace`s; a message with a `__post_init__` keeps the dataclass's."""
 
     def fields() -> type:
         class Fields(Message):
@@ -191,12 +196,15 @@ def test_a_message_made_by_its_slot_setting_init_is_the_dataclass_one():
         return Fields
 
     fast, plain = message(fields()), dataclass(frozen=True, slots=True)(fields())
-    assert fast.__init__ is not plain.__init__
+    assert fast.__new__ is not plain.__new__
     assert str(inspect.signature(fast)) == str(inspect.signature(plain))
     for args, kwargs in (((1,), {}), ((1, 2), {}), ((1,), {"kind": "write"}), ((), {"tag": 3})):
         made, reference = fast(*args, **kwargs), plain(*args, **kwargs)
-        assert repr(made) == repr(reference)
+        assert type(made) is fast and repr(made) == repr(reference)
         assert made == fast(*args, **kwargs) and hash(made) == hash(fast(*args, **kwargs))
+        for again in (copy.copy(made), copy.deepcopy(made)):
+            assert type(again) is fast and again == made
+        assert dataclasses.replace(made, lane=7) == fast(made.tag, 7, made.kind)
     with pytest.raises(TypeError, match="missing 1 required positional argument: 'tag'"):
         fast()
     with pytest.raises(TypeError, match="unexpected keyword argument 'bank'"):
@@ -295,3 +303,16 @@ def test_untraced_links_record_nothing():
     _source, _sink, _end, sim = run_pair([(0, Word(0))], latency=1, capacity=2)
     assert sim.links[0].depth_history is None
     assert sim.levels_frame().empty
+
+
+def test_a_message_and_its_subclass_pickle_as_themselves():
+    """A message of `message`'s constructor, and one of a message's subclass (whose twin
+    stores through ``object.__setattr__``), round-trip through pickle; both stay frozen."""
+    plain = KernelRequest(4, "box_test", 16, 9)
+    masked = MaskedKernelRequest(5, "box_test", 3, 2, (True, False, True))
+    for made in (plain, masked):
+        again = pickle.loads(pickle.dumps(made))
+        assert type(again) is type(made) and again == made and hash(again) == hash(made)
+        with pytest.raises(AttributeError):
+            made.step = 0  # type: ignore[misc]
+    assert masked.active_mask == (True, False, True) and masked.n_active == 2
