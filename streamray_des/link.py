@@ -56,32 +56,22 @@ class Message:
 
 @dataclass_transform(frozen_default=True)
 def message(cls: type[T]) -> type[T]:
-    """Class decorator: a frozen, slotted dataclass message (subclass `Message`), made by the
-    faster `__new__` of `_filling_new` where its fields allow."""
+    """Class decorator: a frozen, slotted dataclass message (subclass `Message`), with the
+    faster `__init__` of `_slot_setting_init` where its fields allow."""
     if not issubclass(cls, Message):
         raise TypeError(f"message class {cls.__name__} must subclass streamray_des.link.Message")
     made = dataclass(frozen=True, slots=True)(cls)
-    new = _filling_new(made)
-    if new is not None:
-        setattr(made, "__new__", new)  # noqa: B010 (a generated method)
-        delattr(made, "__init__")  # `__new__` sets every field
-        setattr(made, "__getnewargs__", _field_values)  # noqa: B010 (pickle and copy)
+    init = _slot_setting_init(made)
+    if init is not None:
+        setattr(made, "__init__", init)  # noqa: B010 (a generated method)
     return made
 
 
-def _field_values(msg: Any) -> tuple[Any, ...]:
-    """A message's field values, in order (`__new__`'s arguments when pickled or copied)."""
-    return tuple(getattr(msg, f.name) for f in fields(msg))
-
-
-def _filling_new(cls: type) -> Callable[..., Any] | None:
-    """A `__new__` for frozen, slotted dataclass `cls`: it fills an instance of a mutable twin
-    (a sibling class with the same slots, whose attribute stores are plain) and then makes it
-    a `cls` by ``__class__`` assignment, which Python allows between classes of one layout.
-    A frozen dataclass's own `__init__` calls ``object.__setattr__`` per field; setting each
-    slot through its descriptor took 0.89 µs for a six-field message, this 0.63 µs (messages
-    are made by the million). None (keep the dataclass's `__init__`) if a field has a default
-    factory, is keyword-only or not in `__init__`, or `cls` has a `__post_init__`."""
+def _slot_setting_init(cls: type) -> Callable[..., None] | None:
+    """An `__init__` for frozen, slotted dataclass `cls` that sets each field through its slot
+    descriptor (a frozen dataclass's own calls ``object.__setattr__`` per field, about twice
+    as slow: messages are made by the million). None (keep the dataclass's) if a field has a
+    default factory, is keyword-only or not in `__init__`, or `cls` has a `__post_init__`."""
     if hasattr(cls, "__post_init__"):
         return None
     names, defaults = [], {}
@@ -91,26 +81,15 @@ def _filling_new(cls: type) -> Callable[..., Any] | None:
         names.append(f.name)
         if f.default is not MISSING:
             defaults[f.name] = f.default
-    base: type = cls.__mro__[1]
-    twin_dict: dict[str, Any] = {"__slots__": vars(cls).get("__slots__", ())}
-    if base.__setattr__ is not object.__setattr__:  # a frozen message's subclass
-        twin_dict["__setattr__"] = object.__setattr__  # (slower stores, but plain)
-    twin = type(f"_{cls.__name__}Filling", (base,), twin_dict)
-    trial: Any = object.__new__(twin)
-    try:  # the same layout (always, for a class `message` made: here to be sure)
-        trial.__class__ = cls
-    except TypeError:
-        return None
-    scope: dict[str, Any] = {"_twin": twin, "_object_new": object.__new__}
+    scope: dict[str, Any] = {f"_set_{n}": getattr(cls, n).__set__ for n in names}
     scope.update({f"_default_{n}": value for n, value in defaults.items()})
     params = ", ".join(f"{n}=_default_{n}" if n in defaults else n for n in names)
-    body = "".join(f"\n    _made.{n} = {n}" for n in names)
-    code = f"def __new__(_cls, {params}):\n    _made = _object_new(_twin){body}"
-    exec(f"{code}\n    _made.__class__ = _cls\n    return _made", scope)
-    new = scope["__new__"]
-    new.__qualname__ = f"{cls.__qualname__}.__new__"
-    new.__annotations__ = dict(vars(cls)["__init__"].__annotations__)
-    return new
+    body = "".join(f"\n    _set_{n}(self, {n})" for n in names) or "\n    pass"
+    exec(f"def __init__(self, {params}):{body}", scope)
+    init = scope["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    init.__annotations__ = dict(vars(cls)["__init__"].__annotations__)
+    return init
 
 
 def _processed_event(env: simpy.Environment, value: Any) -> Event:

@@ -182,10 +182,10 @@ def test_message_str_is_short_and_messages_are_frozen():
         read.tag = 4  # type: ignore[misc]
 
 
-def test_a_message_made_by_its_filling_new_is_the_dataclass_one():
-    """`message` gives a faster constructor (`__new__`): same signature, defaults, errors,
-    class, equality and hash as the frozen dataclass's, and it pickles, copies and
-    `dataclasses.replace`s; a message with a `__post_init__` keeps the dataclass's."""
+def test_a_message_made_by_its_slot_setting_init_is_the_dataclass_one():
+    """`message` gives a faster `__init__`: same signature, defaults, errors, class, equality
+    and hash as the frozen dataclass's, and it copies and `dataclasses.replace`s; a message
+    with a `__post_init__` keeps the dataclass's."""
 
     def fields() -> type:
         class Fields(Message):
@@ -196,7 +196,7 @@ def test_a_message_made_by_its_filling_new_is_the_dataclass_one():
         return Fields
 
     fast, plain = message(fields()), dataclass(frozen=True, slots=True)(fields())
-    assert fast.__new__ is not plain.__new__
+    assert fast.__init__ is not plain.__init__
     assert str(inspect.signature(fast)) == str(inspect.signature(plain))
     for args, kwargs in (((1,), {}), ((1, 2), {}), ((1,), {"kind": "write"}), ((), {"tag": 3})):
         made, reference = fast(*args, **kwargs), plain(*args, **kwargs)
@@ -306,8 +306,8 @@ def test_untraced_links_record_nothing():
 
 
 def test_a_message_and_its_subclass_pickle_as_themselves():
-    """A message of `message`'s constructor, and one of a message's subclass (whose twin
-    stores through ``object.__setattr__``), round-trip through pickle; both stay frozen."""
+    """A message, and one of a message's subclass, round-trip through pickle; both stay
+    frozen."""
     plain = KernelRequest(4, "box_test", 16, 9)
     masked = MaskedKernelRequest(5, "box_test", 3, 2, (True, False, True))
     for made in (plain, masked):
