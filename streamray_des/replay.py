@@ -91,6 +91,7 @@ PLAN_CACHE_SIZE = 16384
 #: Steps whose gathers' slots and operand records kernel control holds before it forgets
 #: those before the last (a run reads only its current step's).
 STEPS_HELD = 16
+
 #: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
 LANE_RESULT_BYTES = 16
 
@@ -493,7 +494,7 @@ class _CompiledIssue:
     def __init__(self, issue: Any, cache: _PlanCache) -> None:
         self.issue = issue  # kept: issues are memoised by identity
         ii = issue.initiation_interval
-        # what one run adds, as (target, value): a target is a counter (`_PlanCache.target`)
+        # what one run adds, as (target, value): a target is a counter (`_PlanCache.targets`)
         adds: list[tuple[tuple[Any, ...], int]] = [
             (("counts", "groups_issued"), 1),
             (("counts", "microcode_reads"), ii),
