@@ -479,12 +479,9 @@ class _CompiledFront:
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
         if len(batch) == 1:  # one request or one drive event (most batches): no list
             item = batch[0][1]
-            if item[0] == "request":
-                self._call(now, False, item[1], item[2], limit)
-            else:
-                self._call(now, True, None, None, limit)
-            return
-        arrivals = [item for _, item in batch if item[0] == "request"]
+            arrivals = [item] if item[0] == "request" else []
+        else:
+            arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if len(arrivals) > 1:
             self._call_arrivals(now, drive, arrivals, limit)
@@ -546,8 +543,7 @@ class _CompiledFront:
             if at != NO_ROOM:
                 break
             self._room(int(f[F_COUNT]) + bursts)
-        if answered or at < NEVER:
-            self._hand_over(at, answered)
+        self._hand_over(at, answered)
 
     def _hand_over(self, at: int, answered: int) -> None:
         """The `answered` answers a call left in `answers`, to `FastDram.answer`; the drive
