@@ -87,11 +87,6 @@ class ScratchpadLogic:
     def _init_logic(self, config: ScratchpadConfig) -> None:
         self.config = config
         self.free_at = [0] * config.scratchpad_ports
-        self._access_cycles = config.scratchpad_access_cycles
-        self._port_width = config.port_width_bytes
-        # the hooks a subclass overrides (the fast path's are no-ops, not called)
-        self._tracks = type(self).on_track is not ScratchpadLogic.on_track
-        self._watches = type(self).on_access is not ScratchpadLogic.on_access
         self._serial = 0
         self._staging: dict[tuple[str, int], ScratchpadStage] = {}
         self.counts = dict.fromkeys(
@@ -127,11 +122,11 @@ class ScratchpadLogic:
             if free_at[other] < free:
                 port, free = other, free_at[other]
         start = ready if ready > free else free
-        end = start + self._access_cycles * max(1, -(-data_bytes // self._port_width))
+        width = self.config.port_width_bytes
+        end = start + self.config.scratchpad_access_cycles * max(1, -(-data_bytes // width))
         free_at[port] = end
         self.counts["scratchpad_accesses"] += 1
-        if self._watches:
-            self.on_access(port, ready, start, end)
+        self.on_access(port, ready, start, end)
         return start, end
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
@@ -144,14 +139,12 @@ class ScratchpadLogic:
                 self._serial += 1
                 tag = ("scratchpad", self._serial)
                 self._staging[tag] = msg
-                if self._tracks:
-                    self.on_track(msg, tag, False)
+                self.on_track(msg, tag, False)
                 request = DramRequest(msg.address, False, msg.data_bytes, tag, "scratchpad")
                 self.emit("dram_req", now, request)
             elif type(msg) is DramResponse:
                 stage = self._staging.pop(msg.tag)
-                if self._tracks:
-                    self.on_track(stage, msg.tag, True)
+                self.on_track(stage, msg.tag, True)
                 _start, end = self.reserve(now, stage.data_bytes)  # write the record
                 _start, end = self.reserve(end, stage.data_bytes)  # read it for the broadcast
                 broadcast = SceneBroadcast(stage.step, stage.address, stage.data_bytes)
