@@ -489,7 +489,7 @@ class _CompiledIssue:
     address offsets, the issue), and the counts one run of it adds, whatever the timing.
     Memoised by the issue's identity (phase plans share their issues)."""
 
-    __slots__ = ("entry", "issue", "lanes", "targets", "values")
+    __slots__ = ("entry", "issue", "targets", "values")
 
     def __init__(self, issue: Any, cache: _PlanCache) -> None:
         self.issue = issue  # kept: issues are memoised by identity
@@ -499,13 +499,14 @@ class _CompiledIssue:
             (("counts", "groups_issued"), 1),
             (("counts", "microcode_reads"), ii),
         ]
-        self.lanes: list[tuple[str, list[int]]] = []
         if issue.group == SPILL_GROUP:
             if ii:
                 adds.append((("by_cause", issue.work), ii))
-            records = list(issue.spill)
-            accesses = [n * cache.spill_accesses for n in records]
-            self.lanes = [("spill_records", records), ("spill_bank_accesses", accesses)]
+            for lane, records in enumerate(issue.spill):
+                if records:
+                    adds.append((("lane_counts", "spill_records", lane), records))
+                    accesses = records * cache.spill_accesses
+                    adds.append((("lane_counts", "spill_bank_accesses", lane), accesses))
             self.entry = None
             self.targets, self.values = cache.targets(adds)
             return
@@ -519,10 +520,9 @@ class _CompiledIssue:
         if issue.mask:
             reads += cache.record_words
             writes += cache.record_words
-            moves = [[0] * cache.lanes, [0] * cache.lanes]
             for lane, verdict in enumerate(issue.mask):
-                moves[0 if verdict else 1][lane] += 1
-            self.lanes = [("moves_active", moves[0]), ("moves_inactive", moves[1])]
+                moved = "moves_active" if verdict else "moves_inactive"
+                adds.append((("lane_counts", moved, lane), 1))
         if reads or writes:
             adds.append((("rf_by_size", "rf_reads", issue.elements), reads))
             adds.append((("rf_by_size", "rf_writes", issue.elements), writes))
@@ -599,8 +599,9 @@ class _PlanCache:
 
     def targets(self, adds: list[tuple[tuple[Any, ...], int]]) -> tuple[Any, Any]:
         """(counter indices, values) arrays of a compiled issue's (counter, value) adds: a
-        counter is ("counts", name), ("by_cause", cause), ("ops_by_size", kind, group size)
-        or ("rf_by_size", name, group size), in `FastCompute`'s tallies."""
+        counter is ("counts", name), ("by_cause", cause), ("ops_by_size", kind, group size),
+        ("rf_by_size", name, group size) or ("lane_counts", name, lane), in `FastCompute`'s
+        tallies."""
         index = self._counter_index
         for counter, _value in adds:
             if counter not in index:
@@ -897,19 +898,6 @@ class FastCompute:
                     held[1] += uses
         self._runs.clear()
         self._add_counters(list(runs.values()))
-        per_lane: dict[str, tuple[list[list[int]], list[int]]] = {}  # name: (rows, uses)
-        for part, uses in runs.values():
-            for name, row in part.lanes:
-                rows_uses = per_lane.get(name)
-                if rows_uses is None:
-                    rows_uses = per_lane[name] = ([], [])
-                rows_uses[0].append(row)
-                rows_uses[1].append(uses)
-        for name, (rows, uses) in per_lane.items():
-            totals = np.asarray(uses, dtype=np.int64) @ np.asarray(rows, dtype=np.int64)
-            target = self.lane_counts[name]
-            for lane, value in enumerate(totals.tolist()):
-                target[lane] += value
         causes = self.loop_state[K_CAUSES : K_CAUSES + N_CAUSES]
         for code, cycles in enumerate(causes.tolist()):
             if code == CAUSE_STALL:
@@ -940,7 +928,7 @@ class FastCompute:
                 self.by_cause[key[0]] = self.by_cause.get(key[0], 0) + total
             elif kind == "counts":
                 self.counts[key[0]] += total
-            else:  # ops_by_size or rf_by_size: a list by group size
+            else:  # ops_by_size, rf_by_size (by group size) or lane_counts (by lane)
                 getattr(self, kind)[key[0]][key[1]] += total
 
     def _advance(self, now: int) -> None:
