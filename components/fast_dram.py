@@ -370,13 +370,20 @@ class FastDram:
         self._plan(now)
 
     def answer(
-        self, request: DramRequest, reply: Any, arrived: int, done: int, bursts: int
+        self,
+        request: DramRequest,
+        reply: Any,
+        arrived: int,
+        done: int,
+        bursts: int,
+        last: bool = False,
     ) -> None:
         """Answer `request` of `bursts` bursts (it reached the DRAM at core cycle `arrived`),
         done at core cycle `done`: count it, and deliver its response to the requester
         ``answer_latency`` later, straight (not by an event of the DRAM's own at `done`: the
         requesters sort responses by their unique tags, so when the push happens does not
-        change their batches)."""
+        change their batches). As the batch's `last` act, a requester with ``take_answer``
+        may take it at once (`FastEngine.claim_next`)."""
         latency = done - arrived
         counts = self.counts
         counts["bursts"] += bursts
@@ -385,10 +392,13 @@ class FastDram:
         else:
             counts["reads"] += 1
             counts["read_latency_cycles"] += latency
+        at = done + self.answer_latency
+        if last and hasattr(reply, "take_answer") and reply.take_answer(request.tag, at):
+            return
         response = DramResponse(
             request.tag, request.address, request.is_write, done, latency, request.length_bytes
         )
-        self.fast_engine.push(done + self.answer_latency, reply, response)
+        self.fast_engine.push(at, reply, response)
 
     def push_drive(self, at: int) -> None:
         """A drive event at core cycle `at`."""
@@ -546,17 +556,18 @@ class _CompiledFront:
         self._hand_over(at, answered)
 
     def _hand_over(self, at: int, answered: int) -> None:
-        """The `answered` answers a call left in `answers`, to `FastDram.answer`; the drive
-        event at `at` (NEVER: none)."""
+        """The drive event at `at` (NEVER: none), then the `answered` answers a call left in
+        `answers`, to `FastDram.answer`: the batch's last acts (the drive event goes to the
+        DRAM and the answers to their requesters, so their order changes no batch)."""
+        if at < NEVER:
+            self.dram.push_drive(at)
         if answered:
             waiting, free, answer = self.waiting, self.free, self.dram.answer
-            for row, done in self.answers[:answered].tolist():
+            for index, (row, done) in enumerate(self.answers[:answered].tolist(), 1):
                 request, reply, arrived, covered = waiting[row]
                 waiting[row] = None
                 free.append(row)
-                answer(request, reply, arrived, done, covered)
-        if at < NEVER:
-            self.dram.push_drive(at)
+                answer(request, reply, arrived, done, covered, index == answered)
 
     def _row(self, request: DramRequest, reply: Any, now: int, bursts: int) -> int:
         """A `requests` row for a request of `bursts` bursts arriving at `now` (the tables

@@ -397,12 +397,16 @@ class FastInterconnect(InterconnectLogic):
                 if run:
                     super().handle(run)
                     run = []
-                self.counts["broadcasts"] += 1
-                self.pricer.broadcast(now)
+                self.take_broadcast(now)
             else:
                 run.append(pair)
         if run:
             super().handle(run)
+
+    def take_broadcast(self, now: int) -> None:
+        """A `SceneBroadcast` entering at `now`: its N slots booked (not delivered)."""
+        self.counts["broadcasts"] += 1
+        self.pricer.broadcast(now)
 
 
 def group_transfer_cycles(

@@ -288,6 +288,11 @@ class FastEngine:
     the destination's rank meanwhile), not in the destination's batch of that cycle. That is
     the same only for a message whose handling commutes with everything else the destination
     handles from the cycle it is sent to its delivery; the route's caller says so.
+
+    A batch's last act may hand a logic its next batch directly (`claim_next`): when a batch
+    of that logic at that cycle would be the next to run, the engine moves on to it and the
+    caller has the logic handle it at once, without a message or a wait in the heap (the same
+    order by construction).
     """
 
     def __init__(self) -> None:
@@ -299,6 +304,8 @@ class FastEngine:
         self._lookahead: list[int] = []  # per rank: the logic's ``lookahead`` (cycles)
         self._routes_of: dict[str, dict[str, tuple[Any, int, bool]]] = {}
         self.outputs: dict[tuple[str, str], list[tuple[int, Any]]] = {}
+        self.max_cycles = 10**9  # `run`'s guard
+        self._eager = False  # an eager route's message is being handled
 
     def add(self, logic: Any, name: str) -> Any:
         """Register `logic` under `name`; returns it."""
@@ -337,14 +344,41 @@ class FastEngine:
             dst, function = (lambda cycle, msg: self.handle_now(cycle, logic, msg)), True
         self._routes_of.setdefault(src, {})[port] = (dst, latency_cycles, function)
 
+    def target(self, src: str, port: str) -> tuple[Any, int, bool]:
+        """The route of `src`'s `port`: (destination, latency in cycles, is a function)."""
+        return self._routes_of[src][port]
+
     def handle_now(self, cycle: int, logic: Any, msg: Any) -> None:
         """`logic` handles `msg` now, as a batch of its own at `cycle` (an eager route)."""
-        now, rank = self.now, self.rank
-        self.now, self.rank = cycle, logic.fast_rank
+        now, rank, eager = self.now, self.rank, self._eager
+        self.now, self.rank, self._eager = cycle, logic.fast_rank, True
         try:
             logic.handle([(None, msg)])
         finally:
-            self.now, self.rank = now, rank
+            self.now, self.rank, self._eager = now, rank, eager
+
+    def claim_next(self, cycle: int, logic: Any) -> bool:
+        """Called as the last act of the batch being handled: if a batch of `logic` at
+        `cycle` would be the next to run (nothing pending at an earlier cycle, nor at `cycle`
+        for `logic`'s rank or a lower one), move on to it (`now` and `rank` read it) and
+        return True: the caller then has `logic` handle it at once. False (nothing changed)
+        otherwise, during an eager route's handling (its sender's batch outlives it) and past
+        `run`'s guard (`run` reports it)."""
+        if self._eager or cycle > self.max_cycles:
+            return False
+        cycles, pending = self._cycles, self._pending
+        rank = logic.fast_rank
+        while cycles:
+            first = cycles[0]
+            by_logic = pending[first]
+            if by_logic:
+                if cycle > first or (cycle == first and rank >= min(by_logic)):
+                    return False
+                break
+            heapq.heappop(cycles)  # a handled cycle's empty entry (as `run` drops it)
+            del pending[first]
+        self.now, self.rank = cycle, rank
+        return True
 
     def push(self, cycle: int, logic: Any, item: Any, key: Any = None) -> None:
         """Deliver `item` to `logic` in the batch of `cycle` (sort key: `key`, else its
@@ -392,6 +426,7 @@ class FastEngine:
         cycles = self._cycles
         pending = self._pending
         logics = self._logics
+        self.max_cycles = max_cycles
         while cycles:
             cycle = cycles[0]
             by_logic = pending[cycle]

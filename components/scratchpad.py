@@ -129,6 +129,15 @@ class ScratchpadLogic:
         self.on_access(port, ready, start, end)
         return start, end
 
+    def _staged(self, tag: Any, now: int) -> tuple[ScratchpadStage, int]:
+        """The DRAM read `tag` of a stage answered at `now`: the record written, then read
+        for the broadcast; (the stage, the cycle its read ends)."""
+        stage = self._staging.pop(tag)
+        self.on_track(stage, tag, True)
+        _start, end = self.reserve(now, stage.data_bytes)  # write the record
+        _start, end = self.reserve(end, stage.data_bytes)  # read it for the broadcast
+        return stage, end
+
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.now_cycle()
         counts = self.counts
@@ -143,10 +152,7 @@ class ScratchpadLogic:
                 request = DramRequest(msg.address, False, msg.data_bytes, tag, "scratchpad")
                 self.emit("dram_req", now, request)
             elif type(msg) is DramResponse:
-                stage = self._staging.pop(msg.tag)
-                self.on_track(stage, msg.tag, True)
-                _start, end = self.reserve(now, stage.data_bytes)  # write the record
-                _start, end = self.reserve(end, stage.data_bytes)  # read it for the broadcast
+                stage, end = self._staged(msg.tag, now)
                 broadcast = SceneBroadcast(stage.step, stage.address, stage.data_bytes)
                 self.emit("broadcast", end, broadcast)
             else:
@@ -211,10 +217,38 @@ class Scratchpad(ScratchpadLogic, ArbitratedBlock):
 
 
 class FastScratchpad(ScratchpadLogic):
-    """The scratchpad's logic for the fast path (hooks from a `FastEngine`)."""
+    """The scratchpad's logic for the fast path (hooks from a `FastEngine`).
+
+    A stage's DRAM answer, and then its broadcast, are taken at once, without a message, when
+    their batch would be the next to run (`take_answer`, `FastEngine.claim_next`): the answer
+    only when the scratchpad handles it; the broadcast only when the interconnect (a
+    `FastInterconnect` with ``take_broadcast``) would.
+    """
+
+    fast_engine: Any
+    fast_name: str
 
     def __init__(self, config: ScratchpadConfig) -> None:
         self._init_logic(config)
+
+    def take_answer(self, tag: Any, cycle: int) -> bool:
+        """The DRAM's answer to read `tag`, delivered at `cycle` as the DRAM batch's last act:
+        handled at once if its batch would run next (True), else left to a `DramResponse`."""
+        engine = self.fast_engine
+        if not engine.claim_next(cycle, self):
+            return False
+        stage, end = self._staged(tag, cycle)
+        interconnect, latency, function = engine.target(self.fast_name, "broadcast")
+        at = end + latency
+        if function or not hasattr(interconnect, "take_broadcast"):
+            claimed = False
+        else:
+            claimed = engine.claim_next(at, interconnect)
+        if claimed:
+            interconnect.take_broadcast(at)
+        else:
+            self.emit("broadcast", end, SceneBroadcast(stage.step, stage.address, stage.data_bytes))
+        return True
 
 
 def scratchpad_cycles(sizes: list[int], config: ScratchpadConfig, ready: int = 0) -> list[int]:

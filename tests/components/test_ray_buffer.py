@@ -469,3 +469,34 @@ def test_an_eager_route_is_handled_at_once_as_of_its_delivery_cycle() -> None:
     assert c.seen == [(8, 2, 8)]
     # b's eager item inside a's batch (a's cycle and rank back after), then b's own batch
     assert order == [("b", 7, 1), ("a", 5, 0), ("b", 7, 1), ("c", 8, 2)]
+
+
+def test_a_batch_is_claimed_only_when_it_would_run_next() -> None:
+    """With C's (rank 2) item pending at cycle 10: a batch of C at 10 or of B (rank 1) at 11
+    would run after it, B's at 10 before it (claimed: the engine moves to cycle 10, rank 1,
+    and C's item still waits). Never during an eager route's handling, nor past the guard."""
+    engine = FastEngine()
+    a, b, c = (engine.add(_Seen(), name) for name in "abc")
+    for logic in (a, b, c):
+        logic.fast_engine = engine
+    engine.push(10, c, "c10")
+    assert not engine.claim_next(10, c)
+    assert not engine.claim_next(11, b)
+    assert (engine.now, engine.rank) == (0, -1)
+    assert engine.claim_next(10, b)
+    assert (engine.now, engine.rank) == (10, 1)
+    assert engine.claim_next(9, a) and (engine.now, engine.rank) == (9, 0)
+    claimed: list[bool] = []
+
+    class _Claiming(_Seen):
+        def handle(self, batch: list[tuple[Any, Any]]) -> None:
+            claimed.append(engine.claim_next(3, b))
+
+    eager = engine.add(_Claiming(), "eager")
+    engine.route("a", "now", eager, 0, eager=True)
+    a.emit("now", 2, "x")
+    assert claimed == [False]
+    engine.max_cycles = 5
+    assert not engine.claim_next(6, a) and engine.claim_next(5, a)
+    engine.run()
+    assert c.seen == [(10, 2, "c10")]

@@ -228,3 +228,29 @@ def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
         plain = run_machine(arch(*extra), jobs, "fast")
         monkeypatch.setattr(FastEngine, "route", route)
         assert (eager.cycles, eager.counter_values()) == (plain.cycles, plain.counter_values())
+
+
+def test_taking_a_stage_answer_and_its_broadcast_at_once_changes_no_count(monkeypatch) -> None:
+    """The fast scratchpad takes a stage's DRAM answer, and the interconnect its broadcast,
+    straight from the DRAM's batch when that batch would run next (`FastEngine.claim_next`):
+    the same cycles and counts as with a `DramResponse` and a `SceneBroadcast` through the
+    engine, on one core, on two sharing the DRAM, and with misses to DRAM; and it is taken."""
+    from components.ray_buffer import FastEngine
+
+    jobs = tiny_jobs("cornell", SIDE, spp=2)
+    claim = FastEngine.claim_next
+    claims: list[bool] = []
+
+    def noted(engine, cycle, logic):
+        claims.append(claim(engine, cycle, logic))
+        return claims[-1]
+
+    for extra in ((), ("cores=2",), ("buffer_kb=2", "simd_width=16")):
+        monkeypatch.setattr(FastEngine, "claim_next", noted)
+        direct = run_machine(arch(*extra), jobs, "fast")
+        monkeypatch.setattr(FastEngine, "claim_next", lambda engine, cycle, logic: False)
+        plain = run_machine(arch(*extra), jobs, "fast")
+        monkeypatch.setattr(FastEngine, "claim_next", claim)
+        assert (direct.cycles, direct.counter_values()) == (plain.cycles, plain.counter_values())
+        assert any(claims), extra
+        claims.clear()
