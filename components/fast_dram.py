@@ -489,9 +489,12 @@ class _CompiledFront:
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
         if len(batch) == 1:  # one request or one drive event (most batches): no list
             item = batch[0][1]
-            arrivals = [item] if item[0] == "request" else []
-        else:
-            arrivals = [item for _, item in batch if item[0] == "request"]
+            if item[0] == "request":
+                self._call(now, False, item[1], item[2], limit)
+            else:
+                self._call(now, True, None, None, limit)
+            return
+        arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if len(arrivals) > 1:
             self._call_arrivals(now, drive, arrivals, limit)

@@ -400,25 +400,16 @@ class FastEngine:
         if none): min over pending batches of their cycle + their logic's ``lookahead``, the
         cycles (at least 0) from handling a batch to the earliest arrival it can cause there.
         With every lookahead 0 it is the earliest cycle with a batch still to run, the current
-        cycle included. Only the heap's cycles below the answer are visited (a cycle's
-        children are later)."""
-        cycles, pending, lookahead = self._cycles, self._pending, self._lookahead
+        cycle included. One pass over the heap's cycles, in its order (the first is the
+        earliest, so a later cycle past the answer so far costs one comparison; a few cycles
+        are pending at a time, so this beats pruning the heap's subtrees)."""
+        pending, lookahead = self._pending, self._lookahead
         best = NEVER
-        count = len(cycles)
-        stack = [0] if count else []
-        while stack:
-            index = stack.pop()
-            cycle = cycles[index]
-            if cycle >= best:
-                continue
-            for rank in pending[cycle]:  # only the current cycle's dict can be empty
-                if cycle + lookahead[rank] < best:
-                    best = cycle + lookahead[rank]
-            child = 2 * index + 1
-            if child < count:
-                stack.append(child)
-                if child + 1 < count:
-                    stack.append(child + 1)
+        for cycle in self._cycles:
+            if cycle < best:
+                for rank in pending[cycle]:  # only the current cycle's dict can be empty
+                    if cycle + lookahead[rank] < best:
+                        best = cycle + lookahead[rank]
         return best
 
     def run(self, max_cycles: int = 10**9) -> int:

@@ -117,10 +117,8 @@ class ScratchpadLogic:
     def reserve(self, ready: int, data_bytes: int) -> tuple[int, int]:
         """Book the first-free port for an access ready at `ready`: (start, end)."""
         free_at = self.free_at
-        port, free = 0, free_at[0]
-        for other in range(1, len(free_at)):  # the first free port, the lowest on a tie
-            if free_at[other] < free:
-                port, free = other, free_at[other]
+        free = min(free_at)
+        port = free_at.index(free)  # the first free port, the lowest on a tie
         start = ready if ready > free else free
         width = self.config.port_width_bytes
         end = start + self.config.scratchpad_access_cycles * max(1, -(-data_bytes // width))

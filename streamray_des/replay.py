@@ -824,10 +824,6 @@ class FastCompute:
             pricer.resident,
         )
 
-    def _account(self, cause: str, length: int) -> None:
-        if length:
-            self.by_cause[cause] = self.by_cause.get(cause, 0) + length
-
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.fast_engine.now
         for _key, msg in batch:
@@ -860,7 +856,8 @@ class FastCompute:
         self.phase = self.group = 0
         self.phase_end = -1
         decode = self.params.control.request_decode_cycles
-        self._account(BUSY, decode)
+        if decode:
+            self.by_cause[BUSY] = self.by_cause.get(BUSY, 0) + decode
         self.t = now + decode
         loop = self.plans.loop
         pricer = self.pricer
