@@ -900,57 +900,65 @@ class GroupPricer:
 
     # -- gathers (AFU)
     def gathers(self, request: StepGathers, now: int) -> None:
-        """The AFU accepts a step's gathers at `now`: price them (ray engine) or keep them
-        for the lanes' addresses (filter engine); tell kernel control the arrivals."""
+        """The AFU accepts a step's gathers at `now` (`take_gathers`; without eager pricing,
+        as the message path's requests)."""
+        if self.eager:
+            self.take_gathers(request.step, request.slots, request.buffer, request.data_bytes, now)
+            return
         self.compute.step_slots[request.step] = request.slots
         self.compute.operand_bytes[request.step] = request.data_bytes
-        if not self.eager:
-            self._gathers_as_messages(request, now)
-            return
+        self._gathers_as_messages(request, now)
+
+    def take_gathers(self, step: int, slots: Any, buffer: int, data_bytes: int, now: int) -> None:
+        """The AFU accepts the gathers of `step` (its `slots` in stream order, from `buffer`,
+        `data_bytes` each) at `now`, with eager pricing: price them (ray engine) or keep them
+        for the lanes' addresses (filter engine); tell kernel control the arrivals."""
+        self.compute.step_slots[step] = slots
+        self.compute.operand_bytes[step] = data_bytes
+        groups = -(-len(slots) // self.lanes)
         if not self.ray_engine or self.simple:
             self.take_results(now)
-        self.afu.counts["groups"] += request.groups
+        self.afu.counts["groups"] += groups
         if not self.ray_engine:
             return
-        slots = request.slots
         if len(slots) > len(self._miss_ready):
             self._miss_ready = np.empty(2 * len(slots), dtype=np.int64)
-            self._records = np.empty((2 * request.groups, 4), dtype=np.int64)
+            self._records = np.empty((2 * groups, 4), dtype=np.int64)
         records, miss_ready = self._records, self._miss_ready
         routes, lengths = self.operand_routes
-        occupancy = self.ray_buffer.schedule.occupancy(request.data_bytes)
+        occupancy = self.ray_buffer.schedule.occupancy(data_bytes)
         if self.simple:
             if len(self._heap) < len(slots):
                 self._heap = np.empty(2 * len(slots), dtype=np.int64)
                 self._waits = np.empty(2 * len(slots), dtype=np.int64)
             missing = price_gathers_in_order(
                 self.agu_free, self.ray_buffer.schedule.ring, self.booked, self.counts,
-                self.lane_operands, routes, lengths, slots, now, request.buffer, occupancy,
+                self.lane_operands, routes, lengths, slots, now, buffer, occupancy,
                 self.resident,
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
                 self._heap, self._waits,
             )  # fmt: skip
         else:  # the results that reached the AFU by now first (`take_results`)
             self._room_for_misses()
-            buffer = self.afu.active_buffer
+            active = self.afu.active_buffer
             self.pending_count, missed, missing = take_results_then_price_gathers(
                 self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
-                routes, lengths, slots, now, request.buffer, occupancy, self.resident,
+                routes, lengths, slots, now, buffer, occupancy, self.resident,
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
-                self.pending, self.pending_count, buffer,
+                self.pending, self.pending_count, active,
                 self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses,
                 self.ray_buffer.schedule.ring, self._taking,
             )  # fmt: skip
             if missed:
-                self._send_write_misses(buffer, missed)
+                self._send_write_misses(active, missed)
         if missing:
             lanes = self.lanes
             for i in np.flatnonzero(miss_ready[: len(slots)] >= 0).tolist():
                 self._send_miss(
-                    request.step, i // lanes, i % lanes, request.buffer, int(slots[i]),
-                    "read", request.data_bytes, int(miss_ready[i]),
+                    step, i // lanes, i % lanes, buffer, int(slots[i]),
+                    "read", data_bytes, int(miss_ready[i]),
                 )  # fmt: skip
-        self.compute.eager_operands(request.step, records[: request.groups])
+        self.compute.eager_operands(step, records[:groups])
 
     def _gathers_as_messages(self, request: StepGathers, now: int) -> None:
         """The message path: one `AfuRequest` per SIMD group, as stream control's."""

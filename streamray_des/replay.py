@@ -1099,7 +1099,9 @@ class FastCompute:
 
 class FastStreamControl:
     """Stream control's protocol as a `FastEngine` logic (same order and latencies as
-    `ReplayStreamControl`)."""
+    `ReplayStreamControl`). A step's gathers go to the AFU as one `StepGathers`, or straight
+    to its pricer with the kernel request to kernel control when their batches would run
+    next (`_hand_on`)."""
 
     def __init__(self, core: int, queue: WorkQueue, simd_width: int, record_bytes: int) -> None:
         self.core = core
@@ -1119,10 +1121,12 @@ class FastStreamControl:
         self.wait_from = 0
         self.finished = False
         self.counts = {"streams": 0, "steps": 0}
+        self._direct: tuple[Any, ...] | None = None  # `_direct_routes`, once known
 
     at: Any
     emit: Any
     fast_engine: Any
+    fast_name: str
 
     def key_of(self, msg: Any) -> Any:
         if isinstance(msg, GroupAck):
@@ -1157,6 +1161,42 @@ class FastStreamControl:
                 self._fill(now, self.current, 0)
                 self.state = "first_fill"
         self._advance(now)
+
+    def _hand_on(self, now: int, step: StepJob, active: int, request: Any) -> bool:
+        """The step's gathers and kernel request, sent at `now` as the batch's last acts,
+        handed straight to the AFU's pricer and to kernel control when their batches would run
+        next (`FastEngine.claim_next`), the AFU's first: no `StepGathers`, and no wait in the
+        heap. False (nothing sent) if the AFU's batch would not run next or the routes do not
+        allow it; kernel control's request waits if its batch would not."""
+        direct = self._direct
+        if direct is None:
+            direct = self._direct = self._direct_routes()
+        if not direct:
+            return False
+        pricer, afu, to_afu, compute, to_kernel = direct
+        engine = self.fast_engine
+        if not engine.claim_next(now + to_afu, afu):
+            return False
+        pricer.take_gathers(step.step, step.slot_array(), active, step.operand_bytes, now + to_afu)
+        if engine.claim_next(now + to_kernel, compute):
+            compute.handle([(None, request)])
+        else:
+            self.emit("kernel", now, request)
+        return True
+
+    def _direct_routes(self) -> tuple[Any, ...]:
+        """(the AFU's eager pricer, the AFU, its latency, kernel control, its latency) if the
+        gathers and requests can be handed on (`_hand_on`: the AFU's batch comes first), else
+        ()."""
+        engine = self.fast_engine
+        afu, to_afu, afu_function = engine.target(self.fast_name, "afu")
+        compute, to_kernel, kernel_function = engine.target(self.fast_name, "kernel")
+        pricer = getattr(afu, "pricer", None)
+        if afu_function or kernel_function or pricer is None or not pricer.eager:
+            return ()
+        if (to_afu, afu.fast_rank) >= (to_kernel, compute.fast_rank):
+            return ()
+        return (pricer, afu, to_afu, compute, to_kernel)
 
     def _done(self, now: int) -> None:
         self.log.finish = now
@@ -1196,7 +1236,11 @@ class FastStreamControl:
                             ScratchpadStage(step.step, step.scene_address, step.scene_bytes),
                         )
                     self.sent_at = now
-                    self.emit("kernel", now, kernel_request(step))
+                    self.state = "kernel"
+                    request = kernel_request(step)
+                    if step.ray_ids and self._hand_on(now, step, active, request):
+                        return
+                    self.emit("kernel", now, request)
                     if step.ray_ids:  # one message for the step's gathers (one per group)
                         self.emit(
                             "afu",
@@ -1209,7 +1253,6 @@ class FastStreamControl:
                                 self.simd_width,
                             ),
                         )
-                    self.state = "kernel"
                     return
                 self.state = "swap"
                 self.wait_from = now

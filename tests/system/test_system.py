@@ -230,27 +230,35 @@ def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
         assert (eager.cycles, eager.counter_values()) == (plain.cycles, plain.counter_values())
 
 
-def test_taking_a_stage_answer_and_its_broadcast_at_once_changes_no_count(monkeypatch) -> None:
-    """The fast scratchpad takes a stage's DRAM answer, and the interconnect its broadcast,
-    straight from the DRAM's batch when that batch would run next (`FastEngine.claim_next`):
-    the same cycles and counts as with a `DramResponse` and a `SceneBroadcast` through the
-    engine, on one core, on two sharing the DRAM, and with misses to DRAM; and it is taken."""
+def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
+    """Batches taken straight from the batch before them when they would run next
+    (`FastEngine.claim_next`): a step's gathers and kernel request from stream control
+    (`FastStreamControl._hand_on`), a stage's DRAM answer and then its broadcast from the
+    DRAM's batch (`FastScratchpad.take_answer`). The same cycles and counts as with every
+    message through the engine, on one core, on two sharing the DRAM, with misses to DRAM and
+    with the filter engine's addresses; and each hand-off is taken."""
     from components.ray_buffer import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     claim = FastEngine.claim_next
-    claims: list[bool] = []
+    taken: set[str] = set()
 
     def noted(engine, cycle, logic):
-        claims.append(claim(engine, cycle, logic))
-        return claims[-1]
+        claimed = claim(engine, cycle, logic)
+        if claimed:
+            taken.add(logic.fast_name.rsplit(".", 1)[-1])
+        return claimed
 
-    for extra in ((), ("cores=2",), ("buffer_kb=2", "simd_width=16")):
+    extras = ((), ("cores=2",), ("buffer_kb=2", "simd_width=16"), ("integer_units=filter_engine",))
+    for extra in extras:
         monkeypatch.setattr(FastEngine, "claim_next", noted)
         direct = run_machine(arch(*extra), jobs, "fast")
         monkeypatch.setattr(FastEngine, "claim_next", lambda engine, cycle, logic: False)
         plain = run_machine(arch(*extra), jobs, "fast")
         monkeypatch.setattr(FastEngine, "claim_next", claim)
         assert (direct.cycles, direct.counter_values()) == (plain.cycles, plain.counter_values())
-        assert any(claims), extra
-        claims.clear()
+        assert [list(c.kernel_causes.items()) for c in direct.cores] == [
+            list(c.kernel_causes.items()) for c in plain.cores
+        ], extra
+        assert taken == {"afu", "kernel_control", "scratchpad", "interconnect"}, extra
+        taken.clear()
