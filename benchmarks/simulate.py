@@ -89,37 +89,57 @@ def simpy_ping_pong(count: int) -> float:
 def logic_shares(arch: Any, job: Any) -> None:
     """Print the wall time each fast-path logic spends handling its batches, in one fast run
     (a batch an eager route delivers inside another's is its own logic's time, not the
-    other's)."""
+    other's; so is work handed on at once, `FastEngine.claim_next`: the AFU's gathers, the
+    scratchpad's stage answers, the interconnect's broadcasts, counted as batches)."""
+    from components.fast_pricing import GroupPricer
+    from components.interconnect import FastInterconnect
     from components.ray_buffer import FastEngine
+    from components.scratchpad import FastScratchpad
 
     spent: dict[str, float] = {}
     batches: dict[str, int] = {}
     nested = [0.0]  # time of the batches handled inside the one being timed
-    add = FastEngine.add
 
-    def timed_add(engine: Any, logic: Any, name: str) -> Any:
-        added = add(engine, logic, name)
-        handle = logic.handle
-
-        def timed(batch: Any) -> None:
+    def timed(name: str, function: Any) -> Any:
+        def run(*args: Any) -> Any:
             outer, nested[0] = nested[0], 0.0
             start = time.perf_counter()
-            handle(batch)
+            result = function(*args)
             took = time.perf_counter() - start
             spent[name] = spent.get(name, 0.0) + took - nested[0]
             nested[0] = outer + took
             batches[name] = batches.get(name, 0) + 1
+            return result
 
-        logic.handle = timed
+        return run
+
+    add = FastEngine.add
+
+    def timed_add(engine: Any, logic: Any, name: str) -> Any:
+        added = add(engine, logic, name)
+        logic.handle = timed(name, logic.handle)
         return added
 
-    setattr(FastEngine, "add", timed_add)  # noqa: B010 (a method, patched for this run)
+    patched = [
+        (FastEngine, "add", timed_add),
+        (GroupPricer, "take_gathers", timed("afu", GroupPricer.take_gathers)),
+        (FastScratchpad, "take_answer", timed("scratchpad", FastScratchpad.take_answer)),
+        (
+            FastInterconnect,
+            "take_broadcast",
+            timed("interconnect", FastInterconnect.take_broadcast),
+        ),
+    ]
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in patched]
+    for owner, name, replacement in patched:
+        setattr(owner, name, replacement)  # methods, patched for this run
     try:
         start = time.perf_counter()
         run_machine(arch, [job], "fast")
         wall = time.perf_counter() - start
     finally:
-        setattr(FastEngine, "add", add)  # noqa: B010
+        for owner, name, original in originals:
+            setattr(owner, name, original)
     for name, seconds in sorted(spent.items(), key=lambda item: -item[1]):
         print(
             f"  {name:<16} {seconds:6.2f} s {100 * seconds / wall:5.1f}%  "
