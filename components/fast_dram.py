@@ -339,20 +339,35 @@ class FastDram:
         return (0,)
 
     def submit(self, cycle: int, request: DramRequest, reply: Any) -> None:
-        # the cycle the engine was driven to: a batch's (a later request there is handled in
-        # the DRAM's next batch of that cycle) or an inline drive's (past its horizon)
-        driven = int(self.front.f[F_NOW]) if self.front is not None else self.now
-        if cycle < driven or cycle == driven > self.fast_engine.now:
-            raise ModelError(
-                f"a DRAM request for cycle {cycle} reached a DRAM already driven to cycle "
-                f"{driven}: a fast-path logic's lookahead is longer than its paths to the DRAM"
-            )
+        self._check_arrival(cycle)
         # same-cycle arrivals in the order they were sent: by the sending batch's (cycle,
         # rank), then in sending order (an eager route's batch is as of its delivery)
         engine = self.fast_engine
         self._sent += 1
         key = (1, cycle, engine.now, engine.rank, self._sent)
         engine.push(cycle, self, ("request", request, reply), key)
+
+    def take_request(self, cycle: int, request: DramRequest, reply: Any) -> None:
+        """`submit`, as the sending batch's last act: handled at once, as the DRAM's batch of
+        `cycle`, when that batch would run next (`FastEngine.claim_next`; the compiled front)."""
+        engine = self.fast_engine
+        if self.front is not None:
+            self._check_arrival(cycle)
+            if engine.claim_next(cycle, self):
+                self.front.call(cycle, False, request, reply, engine.horizon())
+                return
+        self.submit(cycle, request, reply)
+
+    def _check_arrival(self, cycle: int) -> None:
+        """Raise if a request arriving at `cycle` comes too late: the cycle the engine was
+        driven to is a batch's (a later request there is handled in the DRAM's next batch of
+        that cycle) or an inline drive's (past its horizon)."""
+        driven = int(self.front.f[F_NOW]) if self.front is not None else self.now
+        if cycle < driven or cycle == driven > self.fast_engine.now:
+            raise ModelError(
+                f"a DRAM request for cycle {cycle} reached a DRAM already driven to cycle "
+                f"{driven}: a fast-path logic's lookahead is longer than its paths to the DRAM"
+            )
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         """One batch, in key order: drive events, then requests."""
@@ -452,6 +467,24 @@ class FastDram:
             self.answer(pending[0], pending[1], pending[2], done, pending[5])
 
 
+class DramDoor:
+    """A requester's route to the fast DRAM (a `FastEngine.route` function): a request sent
+    on it is `FastDram.submit`'s, with `reply` to answer; sent as the batch's last act
+    (``emit_last``), `FastDram.take_request`'s."""
+
+    __slots__ = ("dram", "reply")
+
+    def __init__(self, dram: FastDram, reply: Any) -> None:
+        self.dram = dram
+        self.reply = reply
+
+    def __call__(self, cycle: int, request: DramRequest) -> None:
+        self.dram.submit(cycle, request, self.reply)
+
+    def take(self, cycle: int, request: DramRequest) -> None:
+        self.dram.take_request(cycle, request, self.reply)
+
+
 class _CompiledFront:
     """`FastDram`'s rules for one detailed channel: one compiled call (`front_handle`) per
     batch, on the channel controller's arrays and these.
@@ -490,18 +523,18 @@ class _CompiledFront:
         if len(batch) == 1:  # one request or one drive event (most batches): no list
             item = batch[0][1]
             if item[0] == "request":
-                self._call(now, False, item[1], item[2], limit)
+                self.call(now, False, item[1], item[2], limit)
             else:
-                self._call(now, True, None, None, limit)
+                self.call(now, True, None, None, limit)
             return
         arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if len(arrivals) > 1:
             self._call_arrivals(now, drive, arrivals, limit)
         elif arrivals:
-            self._call(now, drive, arrivals[0][1], arrivals[0][2], limit)
+            self.call(now, drive, arrivals[0][1], arrivals[0][2], limit)
         else:
-            self._call(now, drive, None, None, limit)
+            self.call(now, drive, None, None, limit)
 
     def _call_arrivals(
         self, now: int, drive: bool, arrivals: list[tuple[str, DramRequest, Any]], limit: int
@@ -529,7 +562,7 @@ class _CompiledFront:
             self._room(int(f[F_COUNT]) + total)
         self._hand_over(at, answered)
 
-    def _call(
+    def call(
         self,
         now: int,
         drive: bool,

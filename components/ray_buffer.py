@@ -273,7 +273,8 @@ def count_probe(counts: dict[str, int], name: str) -> Callable[[], float]:
 class FastEngine:
     """The fast path's event loop: block logics without SimPy, batched exactly as the blocks.
 
-    Each logic (registered with `add`) gets the hooks ``at``, ``emit`` and ``now_cycle``.
+    Each logic (registered with `add`) gets the hooks ``at``, ``emit``, ``emit_last`` and
+    ``now_cycle``.
     Messages a logic emits on a routed port reach the destination logic ``latency`` cycles
     later; every (cycle, logic) batch is handled in key order, as `ArbitratedBlock` does.
     Unrouted emits are collected in `outputs[(logic name, port)]` as (cycle, message).
@@ -292,7 +293,9 @@ class FastEngine:
     A batch's last act may hand a logic its next batch directly (`claim_next`): when a batch
     of that logic at that cycle would be the next to run, the engine moves on to it and the
     caller has the logic handle it at once, without a message or a wait in the heap (the same
-    order by construction).
+    order by construction). A logic's ``emit_last`` is such an act on a function route whose
+    target can ``take`` it (a `components.fast_dram.DramDoor`); an eager route may be its
+    sender's last act too (`route`'s `last`).
     """
 
     def __init__(self) -> None:
@@ -328,28 +331,49 @@ class FastEngine:
             else:
                 push(cycle + latency, dst, msg)
 
+        def emit_last(port: str, cycle: int, msg: Any) -> None:
+            target = routes.get(port)
+            if target is not None and target[2] and hasattr(target[0], "take"):
+                target[0].take(cycle + target[1], msg)
+            else:
+                emit(port, cycle, msg)
+
         logic.at = lambda cycle, key, item: push(cycle, logic, item, key)
         logic.emit = emit
+        logic.emit_last = emit_last
         logic.now_cycle = lambda: self.now
         return logic
 
     def route(
-        self, src: str, port: str, dst: Any, latency_cycles: int = 1, eager: bool = False
+        self,
+        src: str,
+        port: str,
+        dst: Any,
+        latency_cycles: int = 1,
+        eager: bool = False,
+        last: bool = False,
     ) -> None:
         """Messages `src` emits on `port` reach logic `dst` after `latency_cycles` (`eager`:
-        handled at once, as of then; the class docstring says when that is the same)."""
+        handled at once, as of then; `last`: also as the sender's last act, so the engine
+        moves on to it; the class docstring says when that is the same)."""
         function = callable(dst) and not hasattr(dst, "handle")
         if eager:
             logic = dst
-            dst, function = (lambda cycle, msg: self.handle_now(cycle, logic, msg)), True
+            dst, function = (lambda cycle, msg: self.handle_now(cycle, logic, msg, last)), True
         self._routes_of.setdefault(src, {})[port] = (dst, latency_cycles, function)
 
     def target(self, src: str, port: str) -> tuple[Any, int, bool]:
         """The route of `src`'s `port`: (destination, latency in cycles, is a function)."""
         return self._routes_of[src][port]
 
-    def handle_now(self, cycle: int, logic: Any, msg: Any) -> None:
-        """`logic` handles `msg` now, as a batch of its own at `cycle` (an eager route)."""
+    def handle_now(self, cycle: int, logic: Any, msg: Any, last: bool = False) -> None:
+        """`logic` handles `msg` now, as a batch of its own at `cycle` (an eager route); if
+        it is the `last` act of the batch sending it, the engine moves on to it (nothing is
+        restored, and its own last act may hand work on: `claim_next`)."""
+        if last:
+            self.now, self.rank = cycle, logic.fast_rank
+            logic.handle([(None, msg)])
+            return
         now, rank, eager = self.now, self.rank, self._eager
         self.now, self.rank, self._eager = cycle, logic.fast_rank, True
         try:

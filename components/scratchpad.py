@@ -81,7 +81,8 @@ class ScratchpadLogic:
     """What the scratchpad does with each request (shared by the block and the fast path).
 
     Hooks: ``emit(port, cycle, message)`` (``broadcast``, ``responses``, ``dram_req``),
-    ``now_cycle()``, ``on_access(port, ready, start, end)``.
+    ``emit_last`` (the same, as the batch's last act), ``now_cycle()``,
+    ``on_access(port, ready, start, end)``.
     """
 
     def _init_logic(self, config: ScratchpadConfig) -> None:
@@ -95,6 +96,10 @@ class ScratchpadLogic:
 
     def emit(self, port: str, cycle: int, msg: Any) -> None:
         raise NotImplementedError
+
+    def emit_last(self, port: str, cycle: int, msg: Any) -> None:
+        """`emit`, as the batch's last act (a `FastEngine` may hand it on at once)."""
+        self.emit(port, cycle, msg)
 
     def now_cycle(self) -> int:
         raise NotImplementedError
@@ -139,6 +144,7 @@ class ScratchpadLogic:
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.now_cycle()
         counts = self.counts
+        last = batch[-1][1]
         for _key, msg in batch:
             if type(msg) is ScratchpadStage:
                 counts["stages"] += 1
@@ -148,7 +154,10 @@ class ScratchpadLogic:
                 self._staging[tag] = msg
                 self.on_track(msg, tag, False)
                 request = DramRequest(msg.address, False, msg.data_bytes, tag, "scratchpad")
-                self.emit("dram_req", now, request)
+                if msg is last:
+                    self.emit_last("dram_req", now, request)
+                else:
+                    self.emit("dram_req", now, request)
             elif type(msg) is DramResponse:
                 stage, end = self._staged(msg.tag, now)
                 broadcast = SceneBroadcast(stage.step, stage.address, stage.data_bytes)

@@ -1229,30 +1229,23 @@ class FastStreamControl:
                 if self.step_index < len(job.steps):
                     step = job.steps[self.step_index]
                     active = self.index % 2
-                    if step.scene_bytes:
-                        self.emit(
-                            "scratchpad",
-                            now,
-                            ScratchpadStage(step.step, step.scene_address, step.scene_bytes),
-                        )
                     self.sent_at = now
                     self.state = "kernel"
                     request = kernel_request(step)
-                    if step.ray_ids and self._hand_on(now, step, active, request):
-                        return
-                    self.emit("kernel", now, request)
-                    if step.ray_ids:  # one message for the step's gathers (one per group)
-                        self.emit(
-                            "afu",
-                            now,
-                            StepGathers(
+                    if not (step.ray_ids and self._hand_on(now, step, active, request)):
+                        self.emit("kernel", now, request)
+                        if step.ray_ids:  # one message for the step's gathers (one per group)
+                            gathers = StepGathers(
                                 step.step,
                                 step.slot_array(),
                                 active,
                                 step.operand_bytes,
                                 self.simd_width,
-                            ),
-                        )
+                            )
+                            self.emit("afu", now, gathers)
+                    if step.scene_bytes:  # the batch's last act (the system's route says so)
+                        stage = ScratchpadStage(step.step, step.scene_address, step.scene_bytes)
+                        self.emit("scratchpad", now, stage)
                     return
                 self.state = "swap"
                 self.wait_from = now

@@ -24,7 +24,7 @@ blocks' shared logics on a `FastEngine` (one event per SIMD group on the compute
 from __future__ import annotations
 
 import gc
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -32,7 +32,7 @@ import pandas as pd
 
 from components.afu import AddressFetchUnit, AfuConfig, FastAfu
 from components.dram import Dram, DramConfig
-from components.fast_dram import FastDram
+from components.fast_dram import DramDoor, FastDram
 from components.fast_pricing import GroupPricer
 from components.filter_accelerator import FilterEngine
 from components.interconnect import FastInterconnect, Interconnect, InterconnectConfig
@@ -390,19 +390,18 @@ def _fast_core(
     pricer.dram, pricer.fast_engine = dram, engine
     add(pricer.completions, "fills")
 
-    def route(src: str, port: str, dst: Any, latency: int, eager: bool = False) -> None:
-        engine.route(names[src], port, dst, latency, eager)
-
-    def to_dram(reply: Any) -> Callable[[int, Any], None]:
-        return lambda cycle, msg: dram.submit(cycle, msg, reply)
+    def route(
+        src: str, port: str, dst: Any, latency: int, eager: bool = False, last: bool = False
+    ) -> None:
+        engine.route(names[src], port, dst, latency, eager, last)
 
     route("afu", "to_buffer", ray_buffer, 1)
     for bank in range(configs.ray_buffer.banks):
         route("ray_buffer", f"bank_out{bank}", interconnect, 1)
     route("interconnect", "to_afu", afu, 1)
     route("ray_buffer", "acks", control, LINKS.acks_to_control)
-    route("ray_buffer", "dram_req", to_dram(ray_buffer), LINKS.to_dram)
-    route("scratchpad", "dram_req", to_dram(scratchpad), LINKS.to_dram)
+    route("ray_buffer", "dram_req", DramDoor(dram, ray_buffer), LINKS.to_dram)
+    route("scratchpad", "dram_req", DramDoor(dram, scratchpad), LINKS.to_dram)
     route("scratchpad", "broadcast", interconnect, LINKS.scratchpad_to_interconnect)
     for q in range(lanes):
         route("interconnect", f"lane{q}", compute.operand, LINKS.interconnect_to_lane)
@@ -410,8 +409,16 @@ def _fast_core(
     route("stream_control", "afu", afu, LINKS.control_to_afu)
     route("stream_control", "kernel", compute, LINKS.control_to_kernel)
     # a stage only opens its DRAM read (its serial, counts): it commutes with the answers and
-    # texture accesses the scratchpad handles before it is delivered
-    route("stream_control", "scratchpad", scratchpad, LINKS.control_to_scratchpad, eager=True)
+    # texture accesses the scratchpad handles before it is delivered; stream control sends it
+    # as its batch's last act (`FastStreamControl._advance`), so the read may be handed on
+    route(
+        "stream_control",
+        "scratchpad",
+        scratchpad,
+        LINKS.control_to_scratchpad,
+        eager=True,
+        last=True,
+    )
     route("kernel_control", "lane_out", interconnect, LINKS.lane_to_interconnect)
     route("kernel_control", "done", control, LINKS.kernel_to_control)
     pricer.completions.control = control

@@ -500,3 +500,48 @@ def test_a_batch_is_claimed_only_when_it_would_run_next() -> None:
     assert not engine.claim_next(6, a) and engine.claim_next(5, a)
     engine.run()
     assert c.seen == [(10, 2, "c10")]
+
+
+def test_an_eager_route_as_the_last_act_moves_the_engine_on_and_may_hand_on() -> None:
+    """A (rank 0) sends 7, as its batch's last act, on an eager `last` route to B (rank 1),
+    2 cycles on: B handles it at once, as of cycle 7, and the engine stays there (not restored
+    to A's cycle 5). B's own last act, `emit_last` on a function route whose target can
+    ``take``, hands 8 on at cycle 8, where it may claim C's batch (nothing is pending before
+    it). An ordinary function route, or one whose target cannot take, just calls it."""
+    engine = FastEngine()
+    a, b, c = (engine.add(_Seen(), name) for name in "abc")
+    for logic in (a, b, c):
+        logic.fast_engine = engine
+    handed: list[tuple[int, Any, bool]] = []
+
+    class _Door:
+        def __call__(self, cycle: int, msg: Any) -> None:
+            handed.append((cycle, msg, False))
+
+        def take(self, cycle: int, msg: Any) -> None:
+            claimed = engine.claim_next(cycle, c)
+            handed.append((cycle, msg, claimed))
+            if claimed:
+                c.handle([(None, msg)])
+
+    class _Handing(_Seen):
+        def handle(self, batch: list[tuple[Any, Any]]) -> None:
+            super().handle(batch)
+            self.emit_last("door", engine.now, batch[-1][1] + 1)
+
+    b = engine.add(_Handing(), "b2")
+    b.fast_engine = engine
+    engine.route("a", "out", b, 2, eager=True, last=True)
+    engine.route("b2", "door", _Door(), 1)
+    engine.push(5, a, 6)
+    engine.push(9, c, "later")
+    engine.run()
+    assert a.seen == [(5, 0, 6)]
+    assert b.seen == [(7, 3, 7)]  # as of cycle 7, its own rank
+    assert handed == [(8, 8, True)]  # C's batch of cycle 9 comes after
+    assert c.seen == [(8, 2, 8), (9, 2, "later")]
+    assert engine.outputs[("b2", "out")] == [(7, 8)]  # B's ordinary emit: unrouted
+    # with C's batch pending at cycle 20, one at 21 cannot be claimed (the door does not)
+    engine.push(20, c, "first")
+    b.emit_last("door", 20, 21)
+    assert handed[-1] == (21, 21, False)

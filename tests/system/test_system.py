@@ -211,15 +211,16 @@ def test_the_compiled_kernel_loop_gives_the_python_loops_cycles_counts_and_cause
 
 def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
     """Stream control's stages reach the fast scratchpad by an eager route (handled at once,
-    as of their delivery cycle; `FastEngine.route`) and the DRAM orders same-cycle requests by
-    their sending batch: the same cycles and counts as a batch of the scratchpad's own, on
-    one core, on two sharing the DRAM, and with misses to DRAM."""
+    as of their delivery cycle, as stream control's last act; `FastEngine.route`) and the
+    DRAM orders same-cycle requests by their sending batch: the same cycles and counts as a
+    batch of the scratchpad's own (whose last stage may still hand its read on), on one core,
+    on two sharing the DRAM, and with misses to DRAM."""
     from components.ray_buffer import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     route = FastEngine.route
 
-    def batched(engine, src, port, dst, latency_cycles=1, eager=False):
+    def batched(engine, src, port, dst, latency_cycles=1, eager=False, last=False):
         route(engine, src, port, dst, latency_cycles)
 
     for extra in ((), ("cores=2",), ("buffer_kb=2", "simd_width=16")):
@@ -233,10 +234,11 @@ def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
 def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
     """Batches taken straight from the batch before them when they would run next
     (`FastEngine.claim_next`): a step's gathers and kernel request from stream control
-    (`FastStreamControl._hand_on`), a stage's DRAM answer and then its broadcast from the
-    DRAM's batch (`FastScratchpad.take_answer`). The same cycles and counts as with every
-    message through the engine, on one core, on two sharing the DRAM, with misses to DRAM and
-    with the filter engine's addresses; and each hand-off is taken."""
+    (`FastStreamControl._hand_on`), its stage's DRAM read from the scratchpad
+    (`DramDoor.take`), the read's answer and then its broadcast from the DRAM's batch
+    (`FastScratchpad.take_answer`). The same cycles and counts as with every message through
+    the engine, on one core, on two sharing the DRAM, with misses to DRAM and with the filter
+    engine's addresses; and each hand-off is taken."""
     from components.ray_buffer import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
@@ -260,5 +262,5 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
         assert [list(c.kernel_causes.items()) for c in direct.cores] == [
             list(c.kernel_causes.items()) for c in plain.cores
         ], extra
-        assert taken == {"afu", "kernel_control", "scratchpad", "interconnect"}, extra
+        assert taken == {"afu", "kernel_control", "scratchpad", "interconnect", "dram"}, extra
         taken.clear()
