@@ -90,7 +90,9 @@ def logic_shares(arch: Any, job: Any) -> None:
     """Print the wall time each fast-path logic spends handling its batches, in one fast run
     (a batch an eager route delivers inside another's is its own logic's time, not the
     other's; so is work handed on at once, `FastEngine.claim_next`: the AFU's gathers, the
-    scratchpad's stage answers, the interconnect's broadcasts, counted as batches)."""
+    DRAM's stage reads, the scratchpad's stage answers, the interconnect's broadcasts, each
+    counted as a batch)."""
+    from components.fast_dram import FastDram
     from components.fast_pricing import GroupPricer
     from components.interconnect import FastInterconnect
     from components.ray_buffer import FastEngine
@@ -123,6 +125,7 @@ def logic_shares(arch: Any, job: Any) -> None:
     patched = [
         (FastEngine, "add", timed_add),
         (GroupPricer, "take_gathers", timed("afu", GroupPricer.take_gathers)),
+        (FastDram, "take_request", timed("dram", FastDram.take_request)),
         (FastScratchpad, "take_answer", timed("scratchpad", FastScratchpad.take_answer)),
         (
             FastInterconnect,
