@@ -369,7 +369,8 @@ class FastEngine:
     def handle_now(self, cycle: int, logic: Any, msg: Any, last: bool = False) -> None:
         """`logic` handles `msg` now, as a batch of its own at `cycle` (an eager route); if
         it is the `last` act of the batch sending it, the engine moves on to it (nothing is
-        restored, and its own last act may hand work on: `claim_next`)."""
+        restored, and its own last act may hand work on: `claim_next`; inside an eager
+        route's handling it may not, and that handling restores the cycle and rank)."""
         if last:
             self.now, self.rank = cycle, logic.fast_rank
             logic.handle([(None, msg)])

@@ -1101,7 +1101,7 @@ class FastStreamControl:
     """Stream control's protocol as a `FastEngine` logic (same order and latencies as
     `ReplayStreamControl`). A step's gathers go to the AFU as one `StepGathers`, or straight
     to its pricer with the kernel request to kernel control when their batches would run
-    next (`_hand_on`)."""
+    next (`_hand_on`); its stage goes last."""
 
     def __init__(self, core: int, queue: WorkQueue, simd_width: int, record_bytes: int) -> None:
         self.core = core
@@ -1163,11 +1163,13 @@ class FastStreamControl:
         self._advance(now)
 
     def _hand_on(self, now: int, step: StepJob, active: int, request: Any) -> bool:
-        """The step's gathers and kernel request, sent at `now` as the batch's last acts,
-        handed straight to the AFU's pricer and to kernel control when their batches would run
-        next (`FastEngine.claim_next`), the AFU's first: no `StepGathers`, and no wait in the
-        heap. False (nothing sent) if the AFU's batch would not run next or the routes do not
-        allow it; kernel control's request waits if its batch would not."""
+        """The step's gathers and kernel request, sent at `now` as the batch's last acts (but
+        for the step's stage, sent after them: it only opens a DRAM read, ordered by its own
+        delivery cycle and rank), handed straight to the AFU's pricer and to kernel control
+        when their batches would run next (`FastEngine.claim_next`), the AFU's first: no
+        `StepGathers`, and no wait in the heap. False (nothing sent) if the AFU's batch would
+        not run next or the routes do not allow it; kernel control's request waits if its
+        batch would not."""
         direct = self._direct
         if direct is None:
             direct = self._direct = self._direct_routes()

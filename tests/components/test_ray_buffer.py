@@ -545,3 +545,31 @@ def test_an_eager_route_as_the_last_act_moves_the_engine_on_and_may_hand_on() ->
     engine.push(20, c, "first")
     b.emit_last("door", 20, 21)
     assert handed[-1] == (21, 21, False)
+
+
+def test_an_eager_last_route_inside_an_eager_handling_is_not_last() -> None:
+    """A's batch sends on a plain eager route to B, whose handling sends on an eager `last`
+    route to C: C handles it at once, but it is not the last act of A's batch, so C may not
+    claim a batch, and A's cycle and rank are back after."""
+    engine = FastEngine()
+    a, b = (engine.add(_Seen(), name) for name in "ab")
+    claimed: list[bool] = []
+
+    class _Claiming(_Seen):
+        def handle(self, batch: list[tuple[Any, Any]]) -> None:
+            super().handle(batch)
+            claimed.append(engine.claim_next(engine.now + 1, a))
+
+    c = engine.add(_Claiming(), "c")
+    for logic in (a, b, c):
+        logic.fast_engine = engine
+    engine.route("a", "out", b, 1, eager=True)
+    engine.route("b", "out", c, 1, eager=True, last=True)
+    after: list[tuple[int, int]] = []
+    handle = a.handle
+    a.handle = lambda batch: (handle(batch), after.append((engine.now, engine.rank)))  # type: ignore[method-assign]
+    engine.push(5, a, 6)
+    engine.run()
+    assert (b.seen, c.seen) == ([(6, 1, 7)], [(7, 2, 8)])
+    assert claimed == [False]
+    assert after == [(5, 0)]
