@@ -340,23 +340,26 @@ class FastDram:
 
     def submit(self, cycle: int, request: DramRequest, reply: Any) -> None:
         self._check_arrival(cycle)
+        self._push_request(cycle, request, reply)
+
+    def take_request(self, cycle: int, request: DramRequest, reply: Any) -> None:
+        """`submit`, as the sending batch's last act: handled at once, as the DRAM's batch of
+        `cycle`, when that batch would run next (`FastEngine.claim_next`; the compiled front)."""
+        self._check_arrival(cycle)
+        engine = self.fast_engine
+        if self.front is not None and engine.claim_next(cycle, self):
+            self.front.call(cycle, False, request, reply, engine.horizon())
+        else:
+            self._push_request(cycle, request, reply)
+
+    def _push_request(self, cycle: int, request: DramRequest, reply: Any) -> None:
+        """`request` waits for the DRAM's batch of `cycle`."""
         # same-cycle arrivals in the order they were sent: by the sending batch's (cycle,
         # rank), then in sending order (an eager route's batch is as of its delivery)
         engine = self.fast_engine
         self._sent += 1
         key = (1, cycle, engine.now, engine.rank, self._sent)
         engine.push(cycle, self, ("request", request, reply), key)
-
-    def take_request(self, cycle: int, request: DramRequest, reply: Any) -> None:
-        """`submit`, as the sending batch's last act: handled at once, as the DRAM's batch of
-        `cycle`, when that batch would run next (`FastEngine.claim_next`; the compiled front)."""
-        engine = self.fast_engine
-        if self.front is not None:
-            self._check_arrival(cycle)
-            if engine.claim_next(cycle, self):
-                self.front.call(cycle, False, request, reply, engine.horizon())
-                return
-        self.submit(cycle, request, reply)
 
     def _check_arrival(self, cycle: int) -> None:
         """Raise if a request arriving at `cycle` comes too late: the cycle the engine was
@@ -520,14 +523,11 @@ class _CompiledFront:
         self.arrivals = np.zeros((16, 5), np.int64)  # `front_handle_arrivals`' table
 
     def handle(self, now: int, batch: list[tuple[Any, Any]], limit: int) -> None:
-        if len(batch) == 1:  # one request or one drive event (most batches): no list
+        if len(batch) == 1:  # one request or one drive event (most batches)
             item = batch[0][1]
-            if item[0] == "request":
-                self.call(now, False, item[1], item[2], limit)
-            else:
-                self.call(now, True, None, None, limit)
-            return
-        arrivals = [item for _, item in batch if item[0] == "request"]
+            arrivals = [item] if item[0] == "request" else []
+        else:
+            arrivals = [item for _, item in batch if item[0] == "request"]
         drive = len(arrivals) < len(batch)  # drive events sort first
         if len(arrivals) > 1:
             self._call_arrivals(now, drive, arrivals, limit)

@@ -904,17 +904,14 @@ class GroupPricer:
         as the message path's requests)."""
         if self.eager:
             self.take_gathers(request.step, request.slots, request.buffer, request.data_bytes, now)
-            return
-        self.compute.step_slots[request.step] = request.slots
-        self.compute.operand_bytes[request.step] = request.data_bytes
-        self._gathers_as_messages(request, now)
+        else:
+            self._gathers_as_messages(request, now)
 
     def take_gathers(self, step: int, slots: Any, buffer: int, data_bytes: int, now: int) -> None:
         """The AFU accepts the gathers of `step` (its `slots` in stream order, from `buffer`,
         `data_bytes` each) at `now`, with eager pricing: price them (ray engine) or keep them
         for the lanes' addresses (filter engine); tell kernel control the arrivals."""
-        self.compute.step_slots[step] = slots
-        self.compute.operand_bytes[step] = data_bytes
+        self._tell_compute(step, slots, data_bytes)
         groups = -(-len(slots) // self.lanes)
         if not self.ray_engine or self.simple:
             self.take_results(now)
@@ -960,10 +957,16 @@ class GroupPricer:
                 )  # fmt: skip
         self.compute.eager_operands(step, records[:groups])
 
+    def _tell_compute(self, step: int, slots: Any, data_bytes: int) -> None:
+        """Kernel control learns `step`'s slots in stream order and bytes per operand."""
+        self.compute.step_slots[step] = slots
+        self.compute.operand_bytes[step] = data_bytes
+
     def _gathers_as_messages(self, request: StepGathers, now: int) -> None:
         """The message path: one `AfuRequest` per SIMD group, as stream control's."""
         from components.afu import AfuRequest
 
+        self._tell_compute(request.step, request.slots, request.data_bytes)
         afu, lanes = self.afu, self.lanes
         ids = tuple(request.slots.tolist())
         for group in range(request.groups):

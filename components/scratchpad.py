@@ -141,6 +141,10 @@ class ScratchpadLogic:
         _start, end = self.reserve(end, stage.data_bytes)  # read it for the broadcast
         return stage, end
 
+    def _broadcast(self, stage: ScratchpadStage, end: int) -> None:
+        """`stage`'s record leaves for the interconnect at `end` (its read done)."""
+        self.emit("broadcast", end, SceneBroadcast(stage.step, stage.address, stage.data_bytes))
+
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.now_cycle()
         counts = self.counts
@@ -159,9 +163,7 @@ class ScratchpadLogic:
                 else:
                     self.emit("dram_req", now, request)
             elif type(msg) is DramResponse:
-                stage, end = self._staged(msg.tag, now)
-                broadcast = SceneBroadcast(stage.step, stage.address, stage.data_bytes)
-                self.emit("broadcast", end, broadcast)
+                self._broadcast(*self._staged(msg.tag, now))
             else:
                 counts["texture_accesses"] += 1
                 _start, end = self.reserve(now, msg.data_bytes)
@@ -247,14 +249,14 @@ class FastScratchpad(ScratchpadLogic):
         stage, end = self._staged(tag, cycle)
         interconnect, latency, function = engine.target(self.fast_name, "broadcast")
         at = end + latency
-        if function or not hasattr(interconnect, "take_broadcast"):
-            claimed = False
-        else:
-            claimed = engine.claim_next(at, interconnect)
-        if claimed:
+        if (
+            not function
+            and hasattr(interconnect, "take_broadcast")
+            and engine.claim_next(at, interconnect)
+        ):
             interconnect.take_broadcast(at)
         else:
-            self.emit("broadcast", end, SceneBroadcast(stage.step, stage.address, stage.data_bytes))
+            self._broadcast(stage, end)
         return True
 
 
