@@ -14,7 +14,7 @@ from typing import Any
 
 from components.dram import Dram, dram_config
 from components.dram_trace import TraceRequest, replay
-from streamray_des.block import Simulation
+from streamray_des.kernel.block import Simulation
 
 
 def random_trace(n: int, seed: int = 1) -> list[TraceRequest]:

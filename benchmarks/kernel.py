@@ -15,8 +15,8 @@ from typing import Any
 
 import simpy
 
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Message, message
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.link import Message, message
 
 
 @message

@@ -19,7 +19,7 @@ messages/s. `--profile` prints cProfile's top entries for each mode. A short fas
 the timed ones loads the fast path's numba functions (a one-off per process).
 
 Fast mode runs `--repeat` times: the first on a cold plan cache (kernel control compiles each
-new request's plan, then keeps it for the process: `streamray_des.replay._PlanCache`), the
+new request's plan, then keeps it for the process: `streamray_des.machine.replay._PlanCache`), the
 others warm, as every stream after the first of a sampled frame runs; it prints both, the
 warm figure as the median. The issue's targets were set where SimPy did 1.3M timeouts/s.
 The last column is the rate in those terms: group ops per SimPy timeout times 1.3M, each fast
@@ -45,9 +45,9 @@ import simpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from streamray_des.config import load_config
-from streamray_des.replay import stream_job, traced_workload
-from streamray_des.system import compute_params, microcode_for, run_machine
+from streamray_des.machine.config import load_config
+from streamray_des.machine.replay import stream_job, traced_workload
+from streamray_des.machine.system import compute_params, microcode_for, run_machine
 
 #: SimPy timeouts per second on the machine the issue's targets were set on.
 REFERENCE_TIMEOUTS = 1.3e6
@@ -95,8 +95,8 @@ def logic_shares(arch: Any, job: Any) -> None:
     from components.fast_dram import FastDram
     from components.fast_pricing import GroupPricer
     from components.interconnect import FastInterconnect
-    from components.ray_buffer import FastEngine
     from components.scratchpad import FastScratchpad
+    from streamray_des.kernel.fast_engine import FastEngine
 
     spent: dict[str, float] = {}
     batches: dict[str, int] = {}

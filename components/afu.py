@@ -37,25 +37,38 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from components.fast_pricing import TAKE_RESULTS, StepGathers
 from components.messages import AddressToAfu, LaneResult
-from components.ray_buffer import (
-    ArbitratedBlock,
-    BankRequest,
-    bank_of_slot,
-    count_probe,
-    home_lane_of_bank,
-    lane_of_element,
-)
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Message, message
-from streamray_des.model_errors import ModelError
-from streamray_des.params import Config, ConfigError, param
-from streamray_des.trace import Cause
+from components.ray_buffer import BankRequest, bank_of_slot, home_lane_of_bank, lane_of_element
+from streamray_des.kernel.arbitration import ArbitratedBlock
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.fast_engine import count_probe
+from streamray_des.kernel.link import Message, message
+from streamray_des.kernel.model_errors import ModelError
+from streamray_des.kernel.params import Config, ConfigError, param
+from streamray_des.kernel.trace import Cause
 
 MODES = ("sequential", "strided", "gather", "scatter")
+#: The AFU's wake-up item: take the results that have reached it (`GroupPricer.take_results`).
+TAKE_RESULTS = "take_results"
 #: Arbitration step of fill requests: after every filter step's own requests in a cycle.
 FILL_ORDER = 1 << 60
+
+
+class StepGathers:
+    """Fast path: one filter step's gathers for the AFU (one `AfuRequest` per SIMD group in
+    the message path): the step's slots in stream order, the buffer, bytes per element."""
+
+    __slots__ = ("buffer", "data_bytes", "groups", "slots", "step")
+
+    def __init__(self, step: int, slots: Any, buffer: int, data_bytes: int, lanes: int) -> None:
+        self.step = step
+        self.slots = slots
+        self.buffer = buffer
+        self.data_bytes = data_bytes
+        self.groups = -(-len(slots) // lanes)
+
+    def __repr__(self) -> str:
+        return f"StepGathers(step={self.step}, groups={self.groups}, buffer={self.buffer})"
 
 
 @message

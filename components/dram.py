@@ -21,16 +21,16 @@ from simpy.events import Event
 
 from components.dram_engine import (
     MAX_BANKS,
-    NEVER,
     AddressMapping,
     ChannelController,
     ChannelCounts,
     CompletionCallback,
 )
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Message, message
-from streamray_des.params import Config, ConfigError, param
-from streamray_des.trace import Cause
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.link import Message, message
+from streamray_des.kernel.params import Config, ConfigError, param
+from streamray_des.kernel.trace import Cause
 
 _DS3 = "DRAMsim3 DDR3_4Gb_x8_1600.ini"
 

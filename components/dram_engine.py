@@ -38,11 +38,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from streamray_des.kernel.clock import NEVER
+
 if TYPE_CHECKING:
     from components.dram import DramConfig
 
-#: A cycle later than any simulation reaches (used as "never").
-NEVER = 1 << 62
 #: Banks per channel (all ranks) at most: the controller keeps per-bank bit masks in int64.
 MAX_BANKS = 62
 

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from components.dram import DramConfig, DramResult, make_engine
-from components.dram_engine import NEVER
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.errors import BadInputError
 
 _READ_OPS = frozenset({"READ", "read", "P_MEM_RD", "P_LOCK_RD", "P_LOCK_WR"})
 _WRITE_OPS = frozenset({"WRITE", "write", "P_MEM_WR", "BOFF"})

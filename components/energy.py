@@ -45,8 +45,8 @@ from typing import Any
 import pandas as pd
 
 from components.kernel_schedule import ExecutionUnitsConfig
-from streamray_des.clock import Clock
-from streamray_des.params import Config, param
+from streamray_des.kernel.clock import Clock
+from streamray_des.kernel.params import Config, param
 
 #: Counter leaf name -> energy event. Lane-side memory ops (ops_load, ops_store,
 #: ops_scatter_gather, ops_address_send) are not here: the banks, scratchpad and interconnect

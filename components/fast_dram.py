@@ -36,7 +36,6 @@ from components.dram import (
     make_engine,
 )
 from components.dram_engine import (
-    NEVER,
     P_TOKEN,
     S_CYCLE,
     S_DONE,
@@ -46,7 +45,8 @@ from components.dram_engine import (
     _views,
     next_activity,
 )
-from streamray_des.model_errors import ModelError
+from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.model_errors import ModelError
 
 # `front`: the compiled front end's scalars, then the address decoding (offset bits, and a
 # position and mask per field: rank, bank, row, column).

@@ -7,8 +7,8 @@ FCFS; `MuxCalendar.take`: the first free slot at or after the cycle the transfer
 Here the whole chain of an element is booked at once, when its first hop is booked (the AFU
 accepting a gather, a lane issuing its result or address), on numpy arrays the fast path's
 logics share (`ArrayAguSchedule`, `ArrayBankSchedule`, `ArrayMuxCalendar`), by the numba
-functions below, with the link latencies of `streamray_des.replay.LINKS` (every memory-side
-link is one cycle).
+functions below. The ack and DRAM links' latencies come from the builder (the config's `links`);
+the memory side's own links (AFU -> bank -> interconnect -> AFU) are one cycle each.
 
 Exactness: bank ``b``'s requests all come from AGU ``b mod N`` (ray-engine placement, no bank
 copies), which issues them one at a time in order, so booking the port when the AGU books
@@ -41,12 +41,13 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from components.afu import TAKE_RESULTS, AfuRequest, StepGathers
+from components.dram import DramRequest
 from components.interconnect import RouteBooking
-from components.ray_buffer import home_lane_of_bank
+from components.ray_buffer import BankRequest, GroupAck, home_lane_of_bank
+from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.model_errors import ModelError
 
-NEVER = 1 << 62
-#: The AFU's wake-up item: take the results that have reached it (`GroupPricer.take_results`).
-TAKE_RESULTS = "take_results"
 #: Slots per mux kept in the ring (a booking this far ahead of the oldest live one overflows).
 RING_SLOTS = 1 << 16
 
@@ -670,23 +671,6 @@ def take_results_then_price_gathers(
 
 
 # =============================================================================== glue
-class StepGathers:
-    """Fast path: one filter step's gathers for the AFU (one `AfuRequest` per SIMD group in
-    the message path): the step's slots in stream order, the buffer, bytes per element."""
-
-    __slots__ = ("buffer", "data_bytes", "groups", "slots", "step")
-
-    def __init__(self, step: int, slots: Any, buffer: int, data_bytes: int, lanes: int) -> None:
-        self.step = step
-        self.slots = slots
-        self.buffer = buffer
-        self.data_bytes = data_bytes
-        self.groups = -(-len(slots) // lanes)
-
-    def __repr__(self) -> str:
-        return f"StepGathers(step={self.step}, groups={self.groups}, buffer={self.buffer})"
-
-
 class ArrayAguSchedule:
     """`AguSchedule` on a numpy array (shared with the numba pricing)."""
 
@@ -813,9 +797,6 @@ class FillCompletions:
         return (-1, group, lane, 2, msg.tag[0])
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
-        from components.ray_buffer import GroupAck
-        from streamray_des.replay import LINKS
-
         now = self.fast_engine.now
         pricer = self.pricer
         schedule = pricer.ray_buffer.schedule
@@ -831,7 +812,8 @@ class FillCompletions:
                 self.left[tag] = left
             else:
                 del self.left[tag]
-                self.fast_engine.push(end + LINKS.acks_to_control, self.control, GroupAck(tag))
+                ack_at = end + pricer.acks_latency
+                self.fast_engine.push(ack_at, self.control, GroupAck(tag))
 
 
 class GroupPricer:
@@ -845,8 +827,19 @@ class GroupPricer:
     """
 
     def __init__(
-        self, afu: Any, ray_buffer: Any, interconnect: Any, compute: Any, result_bytes: int
+        self,
+        afu: Any,
+        ray_buffer: Any,
+        interconnect: Any,
+        compute: Any,
+        result_bytes: int,
+        *,
+        acks_latency: int,
+        to_dram_latency: int,
     ) -> None:
+        #: Cycles of the ray buffer -> stream control link (a group's `GroupAck`) and of the
+        #: ray buffer -> DRAM link (the builder passes the config's `links` section).
+        self.acks_latency, self.to_dram_latency = acks_latency, to_dram_latency
         config = interconnect.config
         lanes = self.lanes = config.simd_width
         self.banks = ray_buffer.config.banks
@@ -964,8 +957,6 @@ class GroupPricer:
 
     def _gathers_as_messages(self, request: StepGathers, now: int) -> None:
         """The message path: one `AfuRequest` per SIMD group, as stream control's."""
-        from components.afu import AfuRequest
-
         self._tell_compute(request.step, request.slots, request.data_bytes)
         afu, lanes = self.afu, self.lanes
         ids = tuple(request.slots.tolist())
@@ -996,8 +987,6 @@ class GroupPricer:
         ready: int,
     ) -> None:
         """A capacity miss goes on as the message path's `BankRequest`, at its AGU's cycle."""
-        from components.ray_buffer import BankRequest
-
         afu = self.afu
         via = -1
         if self.simple and home_lane_of_bank(slot % self.banks, self.lanes) != lane:
@@ -1014,9 +1003,6 @@ class GroupPricer:
         """The AFU accepts a fill group at `now`: each record's address from its bank's AGU,
         its DRAM read issued when the buffer has the request (a record beyond the buffer's
         capacity stays in DRAM), its write when the DRAM answers (`FillCompletions`)."""
-        from components.dram import DramRequest
-        from streamray_des.replay import LINKS
-
         afu, counts = self.afu, self.ray_buffer.counts
         afu.counts["groups"] += 1
         slots = request.elements()
@@ -1035,7 +1021,7 @@ class GroupPricer:
                 address = config.record_address(request.buffer, slot)
                 tag = (request.tag, request.group, k % lanes, request.buffer, slot)
                 read = DramRequest(address, False, request.data_bytes, tag, "rb")
-                dram.submit(at_buffer + LINKS.to_dram, read, completions)
+                dram.submit(at_buffer + self.to_dram_latency, read, completions)
             else:
                 counts["misses"] += 1
                 completions.left[request.tag] -= 1
@@ -1044,11 +1030,9 @@ class GroupPricer:
         self.counts[A_COMPUTED] += n
         self.counts[A_BANK_REQUESTS] += n
         if not completions.left[request.tag]:
-            from components.ray_buffer import GroupAck
-
             del completions.left[request.tag]
             ack = GroupAck(request.tag)
-            self.fast_engine.push(done + LINKS.acks_to_control, completions.control, ack)
+            self.fast_engine.push(done + self.acks_latency, completions.control, ack)
 
     # -- scene broadcasts (interconnect)
     def broadcast(self, now: int) -> None:
@@ -1170,8 +1154,6 @@ class GroupPricer:
 
     def merge_counts(self) -> None:
         """Add the priced elements' counts to the AFU's, ray buffer's, interconnect's own."""
-        from streamray_des.model_errors import ModelError
-
         self.take_results(NEVER)
         counts = self.counts.tolist()
         if counts[OVERFLOW] or self.ray_buffer.schedule.counts[OVERFLOW]:
@@ -1195,7 +1177,6 @@ __all__ = [
     "ArrayMuxCalendar",
     "FillCompletions",
     "GroupPricer",
-    "StepGathers",
     "book_broadcast",
     "book_route",
     "price_addresses",

@@ -63,10 +63,10 @@ from simpy.events import Event
 
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig, list_schedule
 from components.messages import AddressToAfu, LaneOperand, LaneResult
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Message, message
-from streamray_des.params import Config, param
-from streamray_des.trace import Cause
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.link import Message, message
+from streamray_des.kernel.params import Config, param
+from streamray_des.kernel.trace import Cause
 
 #: Op kinds a lane counts (one counter each, ``ops_<kind>``): the kernel DAGs' kinds plus the
 #: address arithmetic of the filter-engine placement.

@@ -43,18 +43,13 @@ from components.messages import (
     SceneBroadcast,
     TimedLaneOperand,
 )
-from components.ray_buffer import (
-    ArbitratedBlock,
-    BankData,
-    ReservationTimeline,
-    bank_of_slot,
-    count_probe,
-    home_lane_of_bank,
-)
-from streamray_des.block import Block, Simulation
-from streamray_des.model_errors import ModelError
-from streamray_des.params import Config, ConfigError, param
-from streamray_des.trace import Cause
+from components.ray_buffer import BankData, bank_of_slot, home_lane_of_bank
+from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.fast_engine import count_probe
+from streamray_des.kernel.model_errors import ModelError
+from streamray_des.kernel.params import Config, ConfigError, param
+from streamray_des.kernel.trace import Cause
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 The **micro-code store** (`MicroCodeStore`) holds, for each kernel, its phases and each phase's
 schedule on one lane's units, derived at construction by list scheduling the kernel's dataflow
-graph (`components.kernel_schedule`, graphs from `workloads.kernel_catalogue`); no cycle count
+graph (`components.kernel_schedule`, graphs from `components.kernel_catalogue`); no cycle count
 is typed in. All N lanes run one micro-code in lock step, so a kernel whose elements take
 different paths (outcomes) runs, per phase, the micro-code of its costliest path (largest II,
 then latency): the lanes on a shorter path are predicated off. The partition phase's cycles
@@ -62,13 +62,13 @@ from components.kernel_schedule import (
     list_schedule,
 )
 from components.messages import KernelDone, KernelRequest, MaskedKernelRequest
-from streamray_des.block import Block, Simulation
-from streamray_des.errors import BadInputError
-from streamray_des.model_errors import ModelError
-from streamray_des.params import Config, param
-from streamray_des.trace import Cause
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.model_errors import ModelError
+from streamray_des.kernel.params import Config, param
+from streamray_des.kernel.trace import Cause
 
-#: When each phase runs (as in workloads.kernel_catalogue.PHASE_APPLIES_TO).
+#: When each phase runs (as in components.kernel_catalogue.PHASE_APPLIES_TO).
 PHASE_APPLIES_TO: dict[str, str] = {
     "setup": "step",
     "test": "input",
@@ -479,12 +479,12 @@ class MicroCodeStore:
         kernels: Iterable[str] | None = None,
         forwarding_slack_cycles: int = 1,
     ) -> MicroCodeStore:
-        """From `workloads.kernel_catalogue` (all kernels, or the named ones).
+        """From `components.kernel_catalogue` (all kernels, or the named ones).
 
         Each kernel's micro-code is the masked union of all its paths (``union_dag``): a group
         whose lanes take different paths steps through each, the other lanes masked off.
         """
-        from workloads import kernel_catalogue as catalogue
+        from components import kernel_catalogue as catalogue
 
         names = list(kernels) if kernels is not None else list(catalogue.KERNELS)
         dags = {k: {"union": catalogue.union_dag(k)} for k in names}

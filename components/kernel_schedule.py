@@ -41,9 +41,9 @@ from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
-from streamray_des.choices import IntegerUnits
-from streamray_des.errors import BadInputError
-from streamray_des.params import Config, param
+from components.choices import IntegerUnits
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.params import Config, param
 
 INTEGER_UNIT_PLACEMENTS: tuple[str, ...] = ("ray_engine", "filter_engine")
 
@@ -84,7 +84,7 @@ class ExecutionUnitsConfig(Config):
 
     Counts are units per lane; latencies are core clock cycles from issue to a usable result.
     Each field's metadata holds its unit and the one-line reason for its default. Unit mixes
-    are sized against the op mixes `workloads.kernel_catalogue` measures.
+    are sized against the op mixes `components.kernel_catalogue` measures.
     """
 
     add_sub_units: int = param(

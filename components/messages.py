@@ -7,7 +7,7 @@ block's module lives in that module. Sizes are the bytes a message occupies on a
 
 from __future__ import annotations
 
-from streamray_des.link import Message, message
+from streamray_des.kernel.link import Message, message
 
 
 @message
@@ -15,7 +15,7 @@ class KernelRequest(Message):
     """Stream control asks kernel control to run `kernel` over one filter step's elements."""
 
     step: int  # filter-step id (index in the workload)
-    kernel: str  # kernel name from workloads.kernel_catalogue (box_test, triangle_test, ...)
+    kernel: str  # kernel name from components.kernel_catalogue (box_test, triangle_test, ...)
     n_elements: int  # rays entering the step
     n_active: int  # rays the step's partition keeps active (from the workload record)
 
@@ -112,7 +112,7 @@ class TimedLaneOperand(LaneOperand):
     """A `LaneOperand` that says why it was late: the largest stall on its way to the lane.
 
     ``cause`` is ``"bank_conflict"``, ``"interconnect_conflict"`` or ``"dram_wait"`` (the
-    `streamray_des.trace.Cause` value of the biggest wait the element met), or ``""`` when it
+    `streamray_des.kernel.trace.Cause` value of the biggest wait the element met), or ``""`` when it
     met none. The filter accelerators record their operand stall under it.
     """
 

@@ -30,29 +30,22 @@ both use it, so they agree by construction.
 
 from __future__ import annotations
 
-import bisect
-import heapq
-from collections import deque
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import simpy
-from simpy.events import Event
-
 from components.dram import DramRequest, DramResponse
-from components.dram_engine import NEVER
-from streamray_des.block import Block, Simulation
-from streamray_des.link import InPort, Message, OutPort, message
-from streamray_des.model_errors import ModelError
-from streamray_des.params import Config, ConfigError, param
-from streamray_des.trace import Cause
+from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.fast_engine import count_probe
+from streamray_des.kernel.link import Message, message
+from streamray_des.kernel.model_errors import ModelError
+from streamray_des.kernel.params import Config, ConfigError, param
+from streamray_des.kernel.trace import Cause
 from workloads.ray_layout import RAY_RECORD_BYTES
 
 #: Bytes of DRAM address space reserved for each buffer's ray records (64 MiB: 699,050 slots).
 RAY_REGION_BYTES = 1 << 26
-#: SimPy priority of end-of-cycle arbitration: after every normal event of the same cycle.
-END_OF_CYCLE_PRIORITY = 2
 
 
 # =============================================================================== geometry
@@ -79,393 +72,6 @@ def lane_of_element(element: int, lanes: int) -> int:
 def accesses_for(data_bytes: int, bank_width_bytes: int) -> int:
     """Bank accesses needed to move `data_bytes` through a port `bank_width_bytes` wide."""
     return max(1, -(-data_bytes // bank_width_bytes))
-
-
-# =============================================================================== kernel helpers
-def end_of_cycle(env: simpy.Environment) -> Event:
-    """An event processed after every normal event of the current cycle (for arbitration).
-
-    Blocks that arbitrate among same-cycle requests wait on it, so that every message arriving
-    in this cycle (on any link, even of latency 0) is seen before the choice is made.
-    """
-    event = Event(env)
-    event._ok = True
-    event._value = None
-    env.schedule(event, priority=END_OF_CYCLE_PRIORITY)  # type: ignore[arg-type]
-    return event
-
-
-def _interval_start(item: list[Any]) -> int:
-    return int(item[0])
-
-
-def _interval_end(item: list[Any]) -> int:
-    return int(item[1])
-
-
-class ReservationTimeline:
-    """Busy intervals of one resource reserved ahead of time, recorded once they are past.
-
-    `reserve` books [start, end) as busy; `waited` relabels the booked cycles a request spent
-    waiting as `cause` (a conflict: the resource was busy with someone else). Intervals reach
-    the block's `Timeline` (counters and, when tracing, intervals) when the cycle passes, with
-    idle gaps between them recorded as `Cause.IDLE`.
-    """
-
-    __slots__ = ("_env", "_pending", "_recorded_until", "timeline")
-
-    def __init__(self, block: Block) -> None:
-        self.timeline = block.timeline
-        self._env = block.env
-        self._pending: list[list[Any]] = []  # [start, end, cause], sorted, disjoint
-        self._recorded_until = 0
-
-    def reserve(self, start: int, end: int) -> None:
-        """Book [start, end) as busy; record it when `end` has passed."""
-        pending = self._pending
-        if pending and pending[-1][1] == start and pending[-1][2] is Cause.BUSY:
-            pending[-1][1] = end  # continues the last booking
-        elif not pending or pending[-1][0] <= start:
-            pending.append([start, end, Cause.BUSY])
-        else:
-            bisect.insort(pending, [start, end, Cause.BUSY], key=_interval_start)
-        self._env.timeout(end - int(self._env.now)).callbacks.append(self._flush)
-
-    def waited(self, ready: int, start: int, cause: Cause) -> None:
-        """A request ready at `ready` got the resource only at `start`: label [ready, start)."""
-        if start <= ready:
-            return
-        pending = self._pending
-        first = bisect.bisect_right(pending, ready, key=_interval_end)
-        last = first
-        replaced: list[list[Any]] = []
-
-        def put(begin: int, end: int, state: Cause) -> None:
-            if replaced and replaced[-1][1] == begin and replaced[-1][2] is state:
-                replaced[-1][1] = end  # merge: the relabelled run stays one interval
-            else:
-                replaced.append([begin, end, state])
-
-        while last < len(pending) and pending[last][0] < start:
-            begin, end, state = pending[last]
-            if state is cause:
-                put(begin, end, state)
-            else:
-                if begin < ready:
-                    put(begin, ready, state)
-                put(max(begin, ready), min(end, start), cause)
-                if end > start:
-                    put(start, end, state)
-            last += 1
-        pending[first:last] = replaced
-
-    def _flush(self, _event: Event | None = None) -> None:
-        now = int(self._env.now)
-        pending = self._pending
-        count = 0
-        for begin, end, state in pending:
-            if end > now:
-                break
-            if begin > self._recorded_until:
-                self.timeline.record(self._recorded_until, begin, Cause.IDLE)
-            self.timeline.record(begin, end, state)
-            self._recorded_until = end
-            count += 1
-        if count:
-            del pending[:count]
-
-
-class ArbitratedBlock(Block):
-    """A block that collects every message arriving in a cycle and handles them in key order.
-
-    Subclasses list their in-ports in `arbitrated_ports` and implement `handle(batch)`, where
-    `batch` holds (key, message) pairs sorted by key; `key_of` gives a message's key. They may
-    schedule internal work for a later cycle with `at(cycle, key, item)` (it joins that cycle's
-    batch) and timed sends with `send_at(port, cycle, message)` (sent in order, waiting when the
-    link is full). Every handled action lies at least one cycle ahead, so no same-cycle order
-    between blocks matters.
-    """
-
-    arbitrated_ports: list[InPort]
-
-    def start_arbitration(self) -> None:
-        """Start the arbitration process (call in the processes phase)."""
-        self._internal: list[tuple[int, Any, int, Any]] = []
-        self._internal_seq = 0
-        self._outboxes: dict[str, tuple[OutPort, deque[Any], list[Event | None]]] = {}
-        self.process(self._arbitrate(), "arbitrate")
-
-    key_of: Callable[[Any], Any]  # a message's arbitration key (subclass)
-    handle: Callable[[list[tuple[Any, Any]]], None]  # one cycle's sorted batch (subclass)
-
-    def at(self, cycle: int, key: Any, item: Any) -> None:
-        """Add `item` (with sort `key`) to the batch of cycle `cycle` (> now)."""
-        if cycle <= self.now:
-            raise ModelError(f"{self.full_name}: internal work scheduled at {cycle} <= now")
-        self._internal_seq += 1
-        heapq.heappush(self._internal, (cycle, key, self._internal_seq, item))
-        if self._wake is not None and not self._wake.triggered:
-            self._wake.succeed()
-
-    def send_at(self, port: OutPort, cycle: int, msg: Any) -> None:
-        """Send `msg` on `port` at `cycle` (>= now), after the port's earlier messages."""
-        delay = cycle - self.now
-        if delay < 0:
-            raise ModelError(f"{self.full_name}: send scheduled in the past ({cycle})")
-        self.env.timeout(delay, msg).callbacks.append(lambda event: self._enqueue(port, event))
-
-    def _enqueue(self, port: OutPort, event: Event) -> None:
-        box = self._outboxes.get(port.name)
-        if box is None:
-            box = (port, deque(), [None])
-            self._outboxes[port.name] = box
-            self.process(self._sender(box), f"send_{port.name}")
-        box[1].append(event._value)
-        kick = box[2][0]
-        if kick is not None and not kick.triggered:
-            kick.succeed()
-
-    def _sender(
-        self, box: tuple[OutPort, deque[Any], list[Event | None]]
-    ) -> Generator[Event, Any, None]:
-        port, queue, kick = box
-        while True:
-            while not queue:
-                event = Event(self.env)
-                kick[0] = event
-                yield event
-            yield port.send(queue.popleft())
-
-    def _arbitrate(self) -> Generator[Event, Any, None]:
-        ports = [port for port in self.arbitrated_ports if port.connected]
-        self._wake: Event | None = None
-        env = self.env
-        while True:
-            waits: list[Event] = [port.arrival() for port in ports]
-            if self._internal:
-                waits.append(env.timeout(self._internal[0][0] - self.now))
-            else:
-                self._wake = Event(env)
-                waits.append(self._wake)
-            yield env.any_of(waits)
-            self._wake = None
-            yield end_of_cycle(env)
-            now = self.now
-            batch: list[tuple[Any, Any]] = []
-            for port in ports:
-                while port.pending:
-                    msg = port.try_recv()
-                    batch.append((self.key_of(msg), msg))
-            internal = self._internal
-            while internal and internal[0][0] <= now:
-                _cycle, key, _seq, item = heapq.heappop(internal)
-                batch.append((key, item))
-            if batch:
-                batch.sort(key=lambda pair: pair[0])
-                self.handle(batch)
-
-
-def count_probe(counts: dict[str, int], name: str) -> Callable[[], float]:
-    """A probe function reading ``counts[name]`` at export time."""
-    return lambda: counts[name]
-
-
-class FastEngine:
-    """The fast path's event loop: block logics without SimPy, batched exactly as the blocks.
-
-    Each logic (registered with `add`) gets the hooks ``at``, ``emit``, ``emit_last`` and
-    ``now_cycle``.
-    Messages a logic emits on a routed port reach the destination logic ``latency`` cycles
-    later; every (cycle, logic) batch is handled in key order, as `ArbitratedBlock` does.
-    Unrouted emits are collected in `outputs[(logic name, port)]` as (cycle, message).
-
-    Pending work is kept per cycle (a heap of cycles, each holding one arrival-ordered list per
-    logic): batches run in (cycle, registration order), ties within a batch in arrival order,
-    which is the order a heap of (cycle, rank, sequence) entries would give, at one list append
-    per message.
-
-    A route may be *eager* (`route`): its messages are handled by the destination at once, as
-    a batch of their own at the delivery cycle (`now` and `rank` read the delivery cycle and
-    the destination's rank meanwhile), not in the destination's batch of that cycle. That is
-    the same only for a message whose handling commutes with everything else the destination
-    handles from the cycle it is sent to its delivery; the route's caller says so.
-
-    A batch's last act may hand a logic its next batch directly (`claim_next`): when a batch
-    of that logic at that cycle would be the next to run, the engine moves on to it and the
-    caller has the logic handle it at once, without a message or a wait in the heap (the same
-    order by construction). A logic's ``emit_last`` is such an act on a function route whose
-    target can ``take`` it (a `components.fast_dram.DramDoor`); an eager route may be its
-    sender's last act too (`route`'s `last`).
-    """
-
-    def __init__(self) -> None:
-        self.now = 0
-        self.rank = -1  # the rank of the logic whose batch is being handled
-        self._cycles: list[int] = []
-        self._pending: dict[int, dict[int, list[tuple[Any, Any]]]] = {}
-        self._logics: list[Any] = []
-        self._lookahead: list[int] = []  # per rank: the logic's ``lookahead`` (cycles)
-        self._routes_of: dict[str, dict[str, tuple[Any, int, bool]]] = {}
-        self.outputs: dict[tuple[str, str], list[tuple[int, Any]]] = {}
-        self.max_cycles = 10**9  # `run`'s guard
-        self._eager = False  # an eager route's message is being handled
-
-    def add(self, logic: Any, name: str) -> Any:
-        """Register `logic` under `name`; returns it."""
-        logic.fast_rank = len(self._logics)
-        self._logics.append(logic)
-        self._lookahead.append(getattr(logic, "lookahead", 0))
-        logic.fast_name = name
-        routes = self._routes_of.setdefault(name, {})
-        push = self.push
-        outputs = self.outputs
-
-        def emit(port: str, cycle: int, msg: Any) -> None:
-            target = routes.get(port)
-            if target is None:
-                outputs.setdefault((name, port), []).append((cycle, msg))
-                return
-            dst, latency, function = target
-            if function:
-                dst(cycle + latency, msg)
-            else:
-                push(cycle + latency, dst, msg)
-
-        def emit_last(port: str, cycle: int, msg: Any) -> None:
-            target = routes.get(port)
-            if target is not None and target[2] and hasattr(target[0], "take"):
-                target[0].take(cycle + target[1], msg)
-            else:
-                emit(port, cycle, msg)
-
-        logic.at = lambda cycle, key, item: push(cycle, logic, item, key)
-        logic.emit = emit
-        logic.emit_last = emit_last
-        logic.now_cycle = lambda: self.now
-        return logic
-
-    def route(
-        self,
-        src: str,
-        port: str,
-        dst: Any,
-        latency_cycles: int = 1,
-        eager: bool = False,
-        last: bool = False,
-    ) -> None:
-        """Messages `src` emits on `port` reach logic `dst` after `latency_cycles` (`eager`:
-        handled at once, as of then; `last`: also as the sender's last act, so the engine
-        moves on to it; the class docstring says when that is the same)."""
-        function = callable(dst) and not hasattr(dst, "handle")
-        if eager:
-            logic = dst
-            dst, function = (lambda cycle, msg: self.handle_now(cycle, logic, msg, last)), True
-        self._routes_of.setdefault(src, {})[port] = (dst, latency_cycles, function)
-
-    def target(self, src: str, port: str) -> tuple[Any, int, bool]:
-        """The route of `src`'s `port`: (destination, latency in cycles, is a function)."""
-        return self._routes_of[src][port]
-
-    def handle_now(self, cycle: int, logic: Any, msg: Any, last: bool = False) -> None:
-        """`logic` handles `msg` now, as a batch of its own at `cycle` (an eager route); if
-        it is the `last` act of the batch sending it, the engine moves on to it (nothing is
-        restored, and its own last act may hand work on: `claim_next`; inside an eager
-        route's handling it may not, and that handling restores the cycle and rank)."""
-        if last:
-            self.now, self.rank = cycle, logic.fast_rank
-            logic.handle([(None, msg)])
-            return
-        now, rank, eager = self.now, self.rank, self._eager
-        self.now, self.rank, self._eager = cycle, logic.fast_rank, True
-        try:
-            logic.handle([(None, msg)])
-        finally:
-            self.now, self.rank, self._eager = now, rank, eager
-
-    def claim_next(self, cycle: int, logic: Any) -> bool:
-        """Called as the last act of the batch being handled: if a batch of `logic` at
-        `cycle` would be the next to run (nothing pending at an earlier cycle, nor at `cycle`
-        for `logic`'s rank or a lower one), move on to it (`now` and `rank` read it) and
-        return True: the caller then has `logic` handle it at once. False (nothing changed)
-        otherwise, during an eager route's handling (its sender's batch outlives it) and past
-        `run`'s guard (`run` reports it)."""
-        if self._eager or cycle > self.max_cycles:
-            return False
-        cycles, pending = self._cycles, self._pending
-        rank = logic.fast_rank
-        while cycles:
-            first = cycles[0]
-            by_logic = pending[first]
-            if by_logic:
-                if cycle > first or (cycle == first and rank >= min(by_logic)):
-                    return False
-                break
-            heapq.heappop(cycles)  # a handled cycle's empty entry (as `run` drops it)
-            del pending[first]
-        self.now, self.rank = cycle, rank
-        return True
-
-    def push(self, cycle: int, logic: Any, item: Any, key: Any = None) -> None:
-        """Deliver `item` to `logic` in the batch of `cycle` (sort key: `key`, else its
-        ``key_of(item)``, asked only if the batch holds more than one item: a logic's key of
-        an item must not change while the item waits)."""
-        by_logic = self._pending.get(cycle)
-        if by_logic is None:  # a new cycle (most pushes)
-            self._pending[cycle] = {logic.fast_rank: [(key, item)]}
-            heapq.heappush(self._cycles, cycle)
-            return
-        entries = by_logic.get(logic.fast_rank)
-        if entries is None:
-            by_logic[logic.fast_rank] = [(key, item)]
-        else:
-            entries.append((key, item))
-
-    def horizon(self) -> int:
-        """The earliest cycle anything still pending can make reach the logic asking (`NEVER`
-        if none): min over pending batches of their cycle + their logic's ``lookahead``, the
-        cycles (at least 0) from handling a batch to the earliest arrival it can cause there.
-        With every lookahead 0 it is the earliest cycle with a batch still to run, the current
-        cycle included. One pass over the heap's cycles, in its order (the first is the
-        earliest, so a later cycle past the answer so far costs one comparison; a few cycles
-        are pending at a time, so this beats pruning the heap's subtrees)."""
-        pending, lookahead = self._pending, self._lookahead
-        best = NEVER
-        for cycle in self._cycles:
-            if cycle < best:
-                for rank in pending[cycle]:  # only the current cycle's dict can be empty
-                    if cycle + lookahead[rank] < best:
-                        best = cycle + lookahead[rank]
-        return best
-
-    def run(self, max_cycles: int = 10**9) -> int:
-        """Process every batch in cycle order; returns the last cycle handled."""
-        cycles = self._cycles
-        pending = self._pending
-        logics = self._logics
-        self.max_cycles = max_cycles
-        while cycles:
-            cycle = cycles[0]
-            by_logic = pending[cycle]
-            if not by_logic:
-                heapq.heappop(cycles)
-                del pending[cycle]
-                continue
-            if cycle > max_cycles:
-                raise ModelError(f"fast path still busy at the guard of {max_cycles} cycles")
-            self.now = cycle
-            rank = self.rank = min(by_logic)
-            batch = by_logic.pop(rank)
-            logic = logics[rank]
-            if len(batch) > 1:
-                key_of = logic.key_of
-                batch = [(key_of(item) if key is None else key, item) for key, item in batch]
-                batch.sort(key=_batch_key)
-            logic.handle(batch)
-        return self.now
-
-
-def _batch_key(pair: tuple[Any, Any]) -> Any:
-    return pair[0]
 
 
 # =============================================================================== messages
@@ -958,24 +564,18 @@ def bank_conflict_cycles(
 
 
 __all__ = [
-    "END_OF_CYCLE_PRIORITY",
-    "ArbitratedBlock",
     "BankData",
     "BankPort",
     "BankRequest",
     "BankSchedule",
-    "FastEngine",
     "FastRayBuffer",
     "GroupAck",
     "RayBuffer",
     "RayBufferConfig",
     "RayBufferLogic",
-    "ReservationTimeline",
     "accesses_for",
     "bank_conflict_cycles",
     "bank_of_slot",
-    "count_probe",
-    "end_of_cycle",
     "expected_hit_rate",
     "home_lane_of_bank",
     "lane_of_element",

@@ -24,12 +24,13 @@ from typing import Any
 
 from components.dram import DramRequest, DramResponse
 from components.messages import SceneBroadcast
-from components.ray_buffer import ArbitratedBlock, ReservationTimeline, count_probe
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Message, message
-from streamray_des.model_errors import ModelError
-from streamray_des.params import Config, param
-from streamray_des.trace import Cause
+from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.fast_engine import count_probe
+from streamray_des.kernel.link import Message, message
+from streamray_des.kernel.model_errors import ModelError
+from streamray_des.kernel.params import Config, param
+from streamray_des.kernel.trace import Cause
 
 
 @message

@@ -17,15 +17,15 @@ is not overlapped (nothing to compute yet): its cycles are ``DRAM_WAIT``.
 
 Also here: `MemoryLinks` / `wire_memory_side` (how a builder joins AFU, ray buffer and
 interconnect) and `FastMemorySide`, the transaction-level path that runs the same block logics
-without SimPy (`components.ray_buffer.FastEngine`), and `double_buffer_cycles`, the
+without SimPy (`streamray_des.kernel.fast_engine.FastEngine`), and `double_buffer_cycles`, the
 stream-level fast rule.
 """
 
 from __future__ import annotations
 
 from collections.abc import Generator, Sequence
-from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
 from simpy.events import Event
 
@@ -33,14 +33,12 @@ from components.afu import ActiveBuffer, AddressFetchUnit, AfuConfig, AfuRequest
 from components.dram import DramRequest, DramResponse
 from components.interconnect import FastInterconnect, Interconnect, InterconnectConfig
 from components.messages import KernelDone, KernelRequest
-from components.ray_buffer import FastEngine, FastRayBuffer, GroupAck, RayBuffer, RayBufferConfig
+from components.ray_buffer import FastRayBuffer, GroupAck, RayBuffer, RayBufferConfig
 from components.scratchpad import ScratchpadStage
-from streamray_des.block import Block, Simulation
-from streamray_des.params import Config, param
-from streamray_des.trace import Cause
-
-if TYPE_CHECKING:
-    from streamray_des.config import CoreConfig
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.fast_engine import FastEngine
+from streamray_des.kernel.params import Config, param
+from streamray_des.kernel.trace import Cause
 
 
 # =============================================================================== wiring
@@ -187,11 +185,6 @@ class StreamControlConfig(Config):
     record_bytes: int = param(
         96, "bytes per ray record", "RayBufferConfig.record_bytes: moved whole by a fill", min=16
     )
-
-    @classmethod
-    def from_core(cls, core: CoreConfig, **overrides: Any) -> StreamControlConfig:
-        """This block's config from the core parameters."""
-        return replace(cls(), simd_width=core.simd_width, **overrides)
 
 
 class StreamControl(Block):

@@ -9,7 +9,7 @@ import pandas as pd
 
 from experiments.output import ci_text, paper_lookup, paper_table
 from experiments.runner import PAPER_SCENES, Point, Runner, point
-from streamray_des.frame_estimate import FrameEstimate
+from streamray_des.analysis.frame_estimate import FrameEstimate
 
 SIMD_WIDTHS: tuple[int, ...] = (8, 12, 16)
 STREAM_SIZES: tuple[str, ...] = ("32x32", "64x64")

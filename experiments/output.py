@@ -111,8 +111,7 @@ def experiment_main(
     import matplotlib
 
     matplotlib.use("Agg")
-    from experiments.report import settings_for
-    from experiments.runner import Runner
+    from experiments.runner import Runner, settings_for
 
     doc = (sys.modules[run.__module__].__doc__ or "").strip().splitlines()
     parser = argparse.ArgumentParser(description=doc[0] if doc else None)

@@ -14,14 +14,13 @@ import json
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
 from experiments.output import ExperimentResult, markdown_table
 from experiments.runner import Runner, Settings
-from streamray_des.config import load_config
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.machine.config import load_config
 
 #: `--tables` keys -> experiment modules, in the order the report shows them.
 EXPERIMENTS: dict[str, str] = {
@@ -98,7 +97,7 @@ def write_report(
     planned: int,
 ) -> Path:
     """``out/report.md`` from the finished experiments."""
-    from streamray_des.sweep import code_version
+    from streamray_des.analysis.provenance import code_version
 
     version = code_version()
     arch = load_config()
@@ -135,7 +134,7 @@ def write_report(
         f"integer units in the `{arch.core.integer_units}`.",
         "- Intervals are 95% (two-phase sampling: many streams traced, a few of them "
         "simulated, each total a ratio estimate on a figure known from the trace; "
-        "streamray_des/frame_estimate.py, experiments/README.md). Ratios between "
+        "streamray_des/analysis/frame_estimate.py, experiments/README.md). Ratios between "
         "configurations are paired on the same simulated streams.",
         "- Nothing is tuned to the paper: where the model disagrees, the section says so and "
         "gives the likely cause.",
@@ -146,10 +145,3 @@ def write_report(
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
-
-
-def settings_for(quick: bool, workers: int, seed: int) -> Settings:
-    """The quick or full `Settings` with the given workers and seed."""
-    from experiments.runner import FULL, QUICK
-
-    return replace(QUICK if quick else FULL, workers=workers, seed=seed)

@@ -1,6 +1,6 @@
 """Frame estimates for the experiments: many configurations, the same sampled streams.
 
-Every experiment asks for frame estimates (`streamray_des.frame_estimate`) at a set of
+Every experiment asks for frame estimates (`streamray_des.analysis.frame_estimate`) at a set of
 `Point`s (a scene and `--set` overrides). The runner groups the points by *population* (scene
 and stream size: the filter sequence does not depend on the machine) and samples it in two
 phases. The first phase traces `Settings.first_phase` streams (a stratified sample) and keeps
@@ -37,9 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from streamray_des.auxiliary import StepProfile, step_profile
-from streamray_des.config import ArchConfig, load_config
-from streamray_des.frame_estimate import (
+from streamray_des.analysis.auxiliary import StepProfile, step_profile
+from streamray_des.analysis.frame_estimate import (
     FirstPhase,
     FrameEstimate,
     FramePopulation,
@@ -55,6 +54,7 @@ from streamray_des.frame_estimate import (
     stream_windows,
     traced_population,
 )
+from streamray_des.machine.config import ArchConfig, load_config
 from workloads.utilization import LaneTally
 
 #: The paper's scenes, in its tables' order.
@@ -438,3 +438,8 @@ def point(
     base = (f"simd_width={simd}", f"stream_size={stream}")
     kept = tuple(o for o in extra if _arch(preset, (*base, o)) != _arch(preset, base))
     return Point(scene, (*base, *kept), preset)
+
+
+def settings_for(quick: bool, workers: int, seed: int) -> Settings:
+    """The quick or full `Settings` with the given workers and seed."""
+    return replace(QUICK if quick else FULL, workers=workers, seed=seed)

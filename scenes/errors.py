@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 
 
 class SceneError(BadInputError):

@@ -34,7 +34,8 @@ COUNTING_JOB = """
 import os, signal, time, uuid
 from pathlib import Path
 
-from streamray_des import sweep
+from streamray_des.analysis import provenance
+from streamray_des.cli import sweep_engine as sweep
 
 
 def run(task):
@@ -55,12 +56,12 @@ DRIVER = """
 import dataclasses, os, sys
 
 import counting_job
-from streamray_des import sweep
+from streamray_des.cli import sweep_engine as sweep
 from streamray_des.cli import main
 
 if __name__ == "__main__":
     os.environ["SWEEP_PARENT"] = str(os.getpid())
-    sweep._source_digest = lambda: "pinned-for-the-test"
+    provenance._source_digest = lambda: "pinned-for-the-test"
     sweep.JOBS["dram"] = dataclasses.replace(sweep.JOBS["dram"], run=counting_job.run)
     sys.exit(main(sys.argv[1:]))
 """

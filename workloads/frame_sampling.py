@@ -33,7 +33,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.tracer import PassResult, StreamTracer, Tile, image_tiles
 
 T = TypeVar("T")

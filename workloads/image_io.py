@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 
 SRGB_LINEAR_THRESHOLD = 0.0031308  # linear value where the sRGB curve switches to the power law
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

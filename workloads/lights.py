@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from scenes.model import Scene
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads import rng
 from workloads.materials.frame import dot
 

@@ -9,7 +9,7 @@ column        dtype   meaning
 ============  ======  =====================================================================
 generation    int64   breadth-first generation of the stream (0 = camera rays)
 stage         int64   `Stage`: traversal (box tests), intersection (triangle tests), shading
-kernel        int64   `Kernel` (names match `workloads.kernel_catalogue.KERNELS`)
+kernel        int64   `Kernel` (names match `components.kernel_catalogue.KERNELS`)
 object        int64   box_test: BVH node index; triangle_test: the triangle's BVH *slot*
                       (scene triangle = ``bvh.prim_order[slot]``, vertices at
                       ``bvh.triangles[slot]``); Lambertian, dielectric and coupled shaders:
@@ -62,7 +62,7 @@ class Stage(IntEnum):
 
 
 class Kernel(IntEnum):
-    """Kernel of a filter step; `KERNEL_NAMES[k]` is the `workloads.kernel_catalogue` name."""
+    """Kernel of a filter step; `KERNEL_NAMES[k]` is the `components.kernel_catalogue` name."""
 
     BOX_TEST = 0
     TRIANGLE_TEST = 1

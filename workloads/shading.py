@@ -60,7 +60,7 @@ import numpy as np
 from numba import njit
 
 from scenes.model import Scene
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads import lights as light_sampling
 from workloads.lights import A_EMISSION, A_LIGHT_OF_LOCAL, A_UNIT_NORMAL, LightSet
 from workloads.materials import coupled, dielectric, lambert

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.workload_format import (
     _PREAMBLE,
     ACTIVE_DTYPE,

@@ -19,10 +19,10 @@ from components.interconnect import InterconnectConfig
 from components.messages import AddressToAfu
 from components.ray_buffer import BankRequest, RayBufferConfig
 from components.stream_control import FastMemorySide, build_memory_side
-from streamray_des.block import Block, Simulation
-from streamray_des.model_errors import CycleLimitError, ModelError
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink, Source
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.model_errors import CycleLimitError, ModelError
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink, Source
 
 LANES = 4
 

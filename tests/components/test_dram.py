@@ -29,12 +29,13 @@ from components.dram import (
     dram_config,
     make_engine,
 )
-from components.dram_engine import ACT, NEVER, PRE, RD, REF, WR
+from components.dram_engine import ACT, PRE, RD, REF, WR
 from components.dram_trace import TraceError, TraceRequest, parse_trace_lines, read_trace, replay
 from streamray_des import cli
-from streamray_des.block import Simulation
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink, Source
+from streamray_des.kernel.block import Simulation
+from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink, Source
 
 DATA = Path(__file__).parent / "data"
 SMALL_TRACE = DATA / "dram_small.trace"
@@ -146,7 +147,7 @@ def test_bad_configuration_names_the_field(changes: dict[str, Any], field: str) 
 
 
 def test_every_parameter_has_unit_and_reason() -> None:
-    from streamray_des.params import describe
+    from streamray_des.kernel.params import describe
 
     docs = describe(dram_config())
     assert len(docs) > 30
@@ -1001,7 +1002,7 @@ def test_block_timeline_and_statistics() -> None:
 
 
 def test_block_run_is_guarded_against_hangs() -> None:
-    from streamray_des.model_errors import CycleLimitError
+    from streamray_des.kernel.model_errors import CycleLimitError
 
     sim = Simulation()
     config = NO_REFRESH
@@ -1058,7 +1059,7 @@ def test_writes_through_ports_and_bad_requests() -> None:
 
 @pytest.mark.parametrize("core_mhz", [500, 750, 333])
 def test_clock_crossing_matches_the_kernel_clock(core_mhz: int) -> None:
-    from streamray_des.clock import Clock
+    from streamray_des.kernel.clock import Clock
 
     core, dram = Clock(core_mhz), Clock.from_period_ns(1.25)
     clocks = DramClocks(core_mhz, 1.25)

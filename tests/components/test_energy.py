@@ -25,10 +25,10 @@ from components.energy import (
 from components.kernel_control import ComputeParams, MicroCodeStore, build_compute_side
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
 from components.messages import KernelRequest
-from streamray_des.block import Simulation
-from streamray_des.clock import Clock
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink, Source
+from streamray_des.kernel.block import Simulation
+from streamray_des.kernel.clock import Clock
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink, Source
 
 # Round numbers for hand-working: no scaling, FP add 1 pJ, FP mul 2 pJ, SRAM 64-bit reads of
 # 8 KB 16 pJ / 32 KB 32 pJ / 1 MB 160 pJ, leakage 10 mW/mm^2.
@@ -123,7 +123,7 @@ def test_memory_side_areas_by_hand():
 
 
 def test_energy_inputs_from_the_architecture_config():
-    from streamray_des.config import load_config
+    from streamray_des.machine.config import load_config
 
     arch = load_config(overrides=["simd_width=8", "buffer_kb=256", "interconnect=full"])
     inputs = energy_inputs(arch)

@@ -10,8 +10,8 @@ import pytest
 
 from components.dram import DramRequest, DramResponse, dram_config
 from components.fast_dram import FastDram
-from components.ray_buffer import FastEngine
-from streamray_des.model_errors import ModelError
+from streamray_des.kernel.fast_engine import FastEngine
+from streamray_des.kernel.model_errors import ModelError
 
 #: A few rows and columns, so that row hits, conflicts, merges and write-buffer hits occur.
 SMALL = {"rows": 16, "columns": 64}

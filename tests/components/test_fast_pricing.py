@@ -264,7 +264,8 @@ def test_fill_reads_dram_then_writes_each_record_and_acks_the_group() -> None:
     from types import SimpleNamespace
 
     from components.afu import AfuConfig, AfuRequest, FastAfu
-    from components.ray_buffer import FastEngine, FastRayBuffer, RayBufferConfig
+    from components.ray_buffer import FastRayBuffer, RayBufferConfig
+    from streamray_des.kernel.fast_engine import FastEngine
 
     engine = FastEngine()
     afu = engine.add(FastAfu(AfuConfig(simd_width=2, banks=2)), "afu")
@@ -272,7 +273,7 @@ def test_fill_reads_dram_then_writes_each_record_and_acks_the_group() -> None:
     logic = InterconnectLogic()
     logic._init_logic(InterconnectConfig(simd_width=2, banks=2))
     compute = SimpleNamespace(use_pricer=lambda _pricer: None)  # no kernel control here
-    pricer = fp.GroupPricer(afu, buffer, logic, compute, 16)
+    pricer = fp.GroupPricer(afu, buffer, logic, compute, 16, acks_latency=1, to_dram_latency=1)
     pricer.dram, pricer.fast_engine = _Dram(engine), engine
     engine.add(pricer.completions, "fills")
     control = engine.add(_Control(), "control")

@@ -25,9 +25,9 @@ from components.kernel_control import (
 )
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
 from components.messages import KernelDone, LaneOperand, LaneResult, MaskedKernelRequest
-from streamray_des.block import Simulation
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink, Source
+from streamray_des.kernel.block import Simulation
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink, Source
 
 ONE_COMPARATOR = ExecutionUnitsConfig(comparator_units=1)
 TWO_COMPARATORS = ExecutionUnitsConfig(comparator_units=2)

@@ -30,12 +30,12 @@ from components.messages import (
     LaneOperand,
     MaskedKernelRequest,
 )
-from streamray_des.block import Simulation
-from streamray_des.errors import BadInputError
-from streamray_des.link import message
-from streamray_des.model_errors import CycleLimitError
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink, Source
+from streamray_des.kernel.block import Simulation
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.link import message
+from streamray_des.kernel.model_errors import CycleLimitError
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink, Source
 
 # One adder, one multiplier, two comparators (so a coherent group partitions at II 2).
 UNITS = ExecutionUnitsConfig(add_sub_units=1, mul_units=1, comparator_units=2)
@@ -330,7 +330,7 @@ def test_filter_engine_placement_sends_addresses_one_group_ahead():
 
 
 def test_compute_params_from_the_architecture_config():
-    from streamray_des.config import load_config
+    from streamray_des.machine.config import load_config
 
     arch = load_config(overrides=["simd_width=16", "integer_units=filter_engine"])
     params = ComputeParams.from_arch(arch)
@@ -575,7 +575,7 @@ def test_catalogue_kernels_fast_and_detailed_agree(integer_units, partition_sche
     assert sink.log == expected
     # The micro-code comes from the schedules, e.g. box_test's test phase is the list
     # scheduler's (II, latency) for the union of its paths.
-    from workloads.kernel_catalogue import union_schedule
+    from components.kernel_catalogue import union_schedule
 
     union = union_schedule("box_test", None, params.units, integer_units).phase("test")
     code = microcode["box_test"].phase("test")

@@ -18,7 +18,7 @@ from components.kernel_schedule import (
     list_schedule,
     schedule_kernel,
 )
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 
 # One unit of everything; the latencies the hand-worked examples use.
 ONE_EACH = ExecutionUnitsConfig(
@@ -219,14 +219,14 @@ def test_schedule_respects_dependences_and_unit_counts(case):
 
 
 def _kernel_cases():
-    from workloads import kernel_catalogue as kc
+    from components import kernel_catalogue as kc
 
     return [(name, outcome) for name in kc.KERNELS for outcome in kc.outcomes(name)]
 
 
 @pytest.mark.parametrize(("name", "outcome"), _kernel_cases())
 def test_filter_engine_address_placement_is_slower_for_every_gathering_kernel(name, outcome):
-    from workloads import kernel_catalogue as kc
+    from components import kernel_catalogue as kc
 
     ray = kc.kernel_schedule(name, outcome, integer_units="ray_engine")
     filt = kc.kernel_schedule(name, outcome, integer_units="filter_engine")
@@ -242,7 +242,7 @@ def test_filter_engine_address_placement_is_slower_for_every_gathering_kernel(na
 
 @pytest.mark.parametrize(("name", "outcome"), _kernel_cases())
 def test_catalogue_schedules_respect_dependences_and_units(name, outcome):
-    from workloads import kernel_catalogue as kc
+    from components import kernel_catalogue as kc
 
     units = ExecutionUnitsConfig()
     nodes = add_address_arithmetic(kc.kernel_dag(name, outcome), "filter_engine")

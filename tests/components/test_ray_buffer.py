@@ -11,11 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from components.dram import DramRequest, DramResponse
-from components.dram_engine import NEVER
 from components.ray_buffer import (
     BankData,
     BankRequest,
-    FastEngine,
     FastRayBuffer,
     GroupAck,
     RayBuffer,
@@ -27,10 +25,12 @@ from components.ray_buffer import (
     lane_of_element,
     row_of_slot,
 )
-from streamray_des.block import Block, Simulation
-from streamray_des.model_errors import CycleLimitError, UnansweredRequestError
-from streamray_des.params import ConfigError
-from streamray_des.testing import Source
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.fast_engine import FastEngine
+from streamray_des.kernel.model_errors import CycleLimitError, UnansweredRequestError
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Source
 
 
 class FixedDram(Block):

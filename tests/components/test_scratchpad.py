@@ -20,10 +20,10 @@ from components.scratchpad import (
     ScratchpadStage,
     scratchpad_cycles,
 )
-from streamray_des.block import Block, Simulation
-from streamray_des.model_errors import CycleLimitError
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink, Source
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.model_errors import CycleLimitError
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink, Source
 
 
 class FixedDram(Block):

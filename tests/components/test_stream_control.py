@@ -23,10 +23,10 @@ from components.stream_control import (
     build_memory_side,
     double_buffer_cycles,
 )
-from streamray_des.block import Block, Simulation
-from streamray_des.model_errors import CycleLimitError, UnansweredRequestError
-from streamray_des.params import ConfigError
-from streamray_des.testing import Sink
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.model_errors import CycleLimitError, UnansweredRequestError
+from streamray_des.kernel.params import ConfigError
+from streamray_des.kernel.testing import Sink
 
 LANES = 2
 

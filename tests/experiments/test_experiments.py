@@ -14,9 +14,9 @@ import experiments.runner as runner_module
 from experiments.output import ExperimentResult, markdown_table, paper_lookup, paper_table
 from experiments.report import EXPERIMENTS, parse_tables, reproduce
 from experiments.runner import Runner, Settings, point
+from streamray_des.analysis.frame_estimate import WindowPlan
 from streamray_des.cli import main
-from streamray_des.errors import BadInputError
-from streamray_des.frame_estimate import WindowPlan
+from streamray_des.kernel.errors import BadInputError
 from tests.system.conftest import assert_agrees_with_truth
 
 TINY = Settings(

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from streamray_des.block import Block, Simulation
-from streamray_des.model_errors import WiringError
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.model_errors import WiringError
 
 
 def test_full_names_follow_hierarchy():

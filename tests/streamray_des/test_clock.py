@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from streamray_des.clock import Clock
+from streamray_des.kernel.clock import Clock
 
 
 def test_core_clock_conversions():

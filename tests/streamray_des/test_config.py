@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from streamray_des.config import (
+from streamray_des.kernel.params import ConfigError, describe, resolve_dotted
+from streamray_des.machine.config import (
     PRESETS,
     SHORT_NAMES,
     ArchConfig,
@@ -14,7 +15,6 @@ from streamray_des.config import (
     load_config,
     preset,
 )
-from streamray_des.params import ConfigError, describe, resolve_dotted
 
 
 def test_paper_preset_is_table_2():

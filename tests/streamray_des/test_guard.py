@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import simpy
 
-from streamray_des.block import Block, Simulation
-from streamray_des.guard import run_until_done
-from streamray_des.model_errors import CycleLimitError, DeadlockError
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.guard import run_until_done
+from streamray_des.kernel.model_errors import CycleLimitError, DeadlockError
 
 
 def ticker(env, period):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import streamray_des
 
-GUIDE = Path(streamray_des.__file__).parent / "KERNEL.md"
+GUIDE = Path(streamray_des.__file__).parent / "kernel" / "KERNEL.md"
 
 
 def test_kernel_md_example_runs():

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 import pytest
 
 from components.messages import KernelRequest, MaskedKernelRequest
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Link, Message, message
-from streamray_des.model_errors import MessageTypeError, UnconnectedPortError, WiringError
-from streamray_des.testing import Line, Sink, Source, Word
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.link import Link, Message, message
+from streamray_des.kernel.model_errors import MessageTypeError, UnconnectedPortError, WiringError
+from streamray_des.kernel.testing import Line, Sink, Source, Word
 
 
 def run_pair(messages, *, latency, width=None, capacity=None, count=None, gap=0):

@@ -7,8 +7,8 @@ from typing import Literal
 
 import pytest
 
-from streamray_des.errors import BadInputError
-from streamray_des.params import (
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.params import (
     Config,
     ConfigError,
     apply_overrides,

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from streamray_des.block import Block, Simulation
-from streamray_des.link import Message, RequestTracker, message
-from streamray_des.model_errors import DoubleAnswerError, UnansweredRequestError
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.link import Message, RequestTracker, message
+from streamray_des.kernel.model_errors import DoubleAnswerError, UnansweredRequestError
 
 
 @message

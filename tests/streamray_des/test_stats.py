@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from streamray_des.block import Block, Simulation
+from streamray_des.kernel.block import Block, Simulation
 
 
 def test_counters_export_with_hierarchical_names():

@@ -14,10 +14,11 @@ from typing import Any
 
 import pytest
 
-from streamray_des import sweep as sweep_module
+import streamray_des
+from streamray_des.analysis import provenance
 from streamray_des.cli import main
-from streamray_des.errors import BadInputError
-from streamray_des.sweep import (
+from streamray_des.cli import sweep_engine as sweep_module
+from streamray_des.cli.sweep_engine import (
     JOBS,
     PointTask,
     ResultStore,
@@ -29,6 +30,7 @@ from streamray_des.sweep import (
     run_sweep,
     write_atomic,
 )
+from streamray_des.kernel.errors import BadInputError
 
 TRACE = Path(__file__).parents[1] / "components" / "data" / "dram_small.trace"
 
@@ -200,8 +202,8 @@ def test_equal_configs_share_one_result(tmp_path: Path) -> None:
 
 
 def test_code_version_hashes_the_package_sources() -> None:
-    version = sweep_module.code_version()
-    assert version["version"] == sweep_module.__version__
+    version = provenance.code_version()
+    assert version["version"] == streamray_des.__version__
     assert len(version["source_sha256"]) == 64
 
 

@@ -14,11 +14,11 @@ from fractions import Fraction
 import pandas as pd
 import pytest
 
-from streamray_des import timeline as tl
-from streamray_des.block import Simulation
-from streamray_des.clock import Clock
-from streamray_des.errors import BadInputError
-from streamray_des.testing import Source
+from streamray_des.analysis import timeline as tl
+from streamray_des.kernel.block import Simulation
+from streamray_des.kernel.clock import Clock
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.testing import Source
 
 #: (block, start, end, state), cycles; lane1 has a gap [7, 11); lane10 is idle throughout.
 ROWS = [
@@ -455,7 +455,7 @@ def test_real_dram_run_exports_consistently(tmp_path):
     ]
     source = Source(sim, "source", requests)
     dram = Dram(sim, "dram", DramConfig())
-    from streamray_des.testing import Sink
+    from streamray_des.kernel.testing import Sink
 
     sink = Sink(sim, "sink", count=len(requests))
     sim.connect(source.out, dram.requests, latency_cycles=1)
@@ -479,9 +479,9 @@ def test_real_dram_run_exports_consistently(tmp_path):
 @pytest.fixture(scope="module")
 def machine_run():
     """A tiny whole machine (one core, N = 8, one 8x8 cornell stream), every block traced."""
-    from streamray_des.config import load_config
-    from streamray_des.replay import stream_job, traced_workload
-    from streamray_des.system import run_detailed
+    from streamray_des.machine.config import load_config
+    from streamray_des.machine.replay import stream_job, traced_workload
+    from streamray_des.machine.system import run_detailed
 
     arch = load_config(None, overrides=["stream_size=8x8", "cores=1", "simd_width=8", "banks=8"])
     source = traced_workload("cornell", (8, 8), width=8, height=8, spp=1, simd_width=8)

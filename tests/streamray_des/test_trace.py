@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from streamray_des.block import Block, Simulation
-from streamray_des.trace import Cause
+from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.trace import Cause
 
 
 class Worker(Block):

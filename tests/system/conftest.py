@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-from streamray_des.replay import StreamJob, stream_job, traced_workload
+from streamray_des.machine.replay import StreamJob, stream_job, traced_workload
 from workloads.utilization import LaneTally
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from components.kernel_control import plan_request, useful_lane_cycles
-from streamray_des.auxiliary import (
+from streamray_des.analysis.auxiliary import (
     STAGES,
     StepProfile,
     auxiliary,
@@ -14,11 +14,15 @@ from streamray_des.auxiliary import (
     step_costs,
     step_profile,
 )
-from streamray_des.config import load_config
-from streamray_des.frame_estimate import kernel_issue_costs, measure_stream, secondary_useful
-from streamray_des.replay import StepJob, kernel_request, stream_job, traced_workload
-from streamray_des.system import compute_params, microcode_for
-from streamray_des.trace import Cause
+from streamray_des.analysis.frame_estimate import (
+    kernel_issue_costs,
+    measure_stream,
+    secondary_useful,
+)
+from streamray_des.kernel.trace import Cause
+from streamray_des.machine.config import load_config
+from streamray_des.machine.replay import StepJob, kernel_request, stream_job, traced_workload
+from streamray_des.machine.system import compute_params, microcode_for
 from workloads.recorder import KERNEL_NAMES
 from workloads.workload_format import FIRST_SECONDARY_GENERATION
 

@@ -8,9 +8,9 @@ import itertools
 
 import pytest
 
-from streamray_des.config import load_config
-from streamray_des.results import summarize
-from streamray_des.system import run_machine
+from streamray_des.analysis.results import summarize
+from streamray_des.machine.config import load_config
+from streamray_des.machine.system import run_machine
 from tests.system.conftest import tiny_jobs
 
 SIDE = 8

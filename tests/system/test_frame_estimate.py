@@ -10,9 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from streamray_des.cli import main
-from streamray_des.config import load_config
-from streamray_des.frame_estimate import (
+from streamray_des.analysis.frame_estimate import (
     STAGES,
     FramePopulation,
     StratifiedSampler,
@@ -23,7 +21,9 @@ from streamray_des.frame_estimate import (
     total_interval,
     traced_population,
 )
-from streamray_des.params import apply_overrides
+from streamray_des.cli import main
+from streamray_des.kernel.params import apply_overrides
+from streamray_des.machine.config import load_config
 
 
 def _population(seed: int = 1) -> list[np.ndarray]:
@@ -206,9 +206,9 @@ def test_simulate_cli_rejects_bad_target(capsys: Any) -> None:
 @pytest.mark.slow
 def test_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> None:
     """cornell 64x64 at 4 spp, 32x32 streams: 16 streams (4 tiles x 4 samples), one core."""
-    from streamray_des.replay import stream_job, traced_workload
-    from streamray_des.results import summarize
-    from streamray_des.system import run_machine
+    from streamray_des.analysis.results import summarize
+    from streamray_des.machine.replay import stream_job, traced_workload
+    from streamray_des.machine.system import run_machine
 
     arch = apply_overrides(load_config(None), ["core.stream_size=32x32", "core.cores=1"])
     frame = {"width": 64, "height": 64, "spp": 4}

@@ -7,9 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from streamray_des.config import load_config
-from streamray_des.errors import BadInputError
-from streamray_des.frame_estimate import (
+from streamray_des.analysis.frame_estimate import (
     STAGES,
     StreamWindows,
     WindowPlan,
@@ -20,6 +18,8 @@ from streamray_des.frame_estimate import (
     window_bounds,
     window_edges,
 )
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.machine.config import load_config
 from tests.system.conftest import assert_agrees_with_truth, tiny_jobs
 
 SHADING = STAGES.index("shading")
@@ -116,12 +116,12 @@ def test_windowed_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> N
     """cornell 64x64 at 4 spp, 32x32 streams (16 streams), one core: every stream simulated
     whole against every stream measured on a few sampled windows (the second stage alone;
     the first, over streams, is validated in test_frame_estimate.py)."""
-    from streamray_des.frame_estimate import (
+    from streamray_des.analysis.frame_estimate import (
         estimate_frame,
         traced_population,
         windowed_population,
     )
-    from streamray_des.params import apply_overrides
+    from streamray_des.kernel.params import apply_overrides
 
     arch = apply_overrides(load_config(None), ["core.stream_size=32x32", "core.cores=1"])
     frame = {"width": 64, "height": 64, "spp": 4}

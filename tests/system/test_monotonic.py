@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from streamray_des.config import load_config
-from streamray_des.system import run_machine
+from streamray_des.machine.config import load_config
+from streamray_des.machine.system import run_machine
 from tests.system.conftest import tiny_jobs
 
 SIDE = 8

@@ -8,9 +8,9 @@ import math
 import pytest
 
 from components.energy import energy_inputs, total_energy_pj
-from streamray_des.config import load_config
-from streamray_des.results import _core_counters, summarize
-from streamray_des.system import run_machine
+from streamray_des.analysis.results import _core_counters, summarize
+from streamray_des.machine.config import load_config
+from streamray_des.machine.system import run_machine
 from tests.system.conftest import tiny_jobs, tiny_tally
 
 SIDE = 8  # 8x8-pixel frames in 8x8 streams: small enough for the default suite
@@ -127,7 +127,7 @@ def test_a_warm_plan_cache_and_a_shared_one_change_no_count() -> None:
     """Kernel control's compiled plans are shared by every run and core of the process
     (`replay._PLAN_CACHES`): a run on a cold cache, on a cache another workload warmed, and
     on one a second core shares give the same cycles and counts for the same streams."""
-    from streamray_des import replay
+    from streamray_des.machine import replay
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     others = tiny_jobs("cornell", SIDE, spp=1, seed=5)
@@ -152,7 +152,7 @@ def test_driving_the_dram_ahead_to_the_horizon_changes_no_count(monkeypatch) -> 
     lookaheads the system builder gives them. With every lookahead 0 it is driven only up to
     the next pending batch (an event per activity beyond): same cycles and counts, on one
     core and on two sharing the DRAM, and for the Python front end (two channels) too."""
-    from components.ray_buffer import FastEngine
+    from streamray_des.kernel.fast_engine import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     add = FastEngine.add
@@ -190,10 +190,11 @@ def test_driving_the_dram_ahead_to_the_horizon_changes_no_count(monkeypatch) -> 
 def test_the_compiled_kernel_loop_gives_the_python_loops_cycles_counts_and_causes(
     monkeypatch, extra: tuple[str, ...]
 ) -> None:
-    """Kernel control runs a request's groups in a compiled loop (`streamray_des.kernel_loop`)
-    when its plan sends no lane addresses; the same rules in Python are the reference: equal
-    cycles, counters, and stall causes in the same order, with misses, waits and two cores."""
-    from streamray_des.replay import FastCompute
+    """Kernel control runs a request's groups in a compiled loop
+    (`streamray_des.machine.kernel_loop`) when its plan sends no lane addresses; the same rules
+    in Python are the reference: equal cycles, counters, and stall causes in the same order,
+    with misses, waits and two cores."""
+    from streamray_des.machine.replay import FastCompute
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     runs = []
@@ -215,7 +216,7 @@ def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
     DRAM orders same-cycle requests by their sending batch: the same cycles and counts as a
     batch of the scratchpad's own (whose last stage may still hand its read on), on one core,
     on two sharing the DRAM, and with misses to DRAM."""
-    from components.ray_buffer import FastEngine
+    from streamray_des.kernel.fast_engine import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     route = FastEngine.route
@@ -239,7 +240,7 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
     (`FastScratchpad.take_answer`). The same cycles and counts as with every message through
     the engine, on one core, on two sharing the DRAM, with misses to DRAM and with the filter
     engine's addresses; and each hand-off is taken."""
-    from components.ray_buffer import FastEngine
+    from streamray_des.kernel.fast_engine import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     claim = FastEngine.claim_next

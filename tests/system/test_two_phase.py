@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from streamray_des.frame_estimate import (
+from streamray_des.analysis.frame_estimate import (
     StratifiedSampler,
     interval,
     stratified_total,

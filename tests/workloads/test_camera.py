@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from scenes.model import Camera
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads import rng
 from workloads.camera import camera_basis, generate_rays, sample_primary_rays
 

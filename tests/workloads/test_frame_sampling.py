@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.frame_sampling import (
     choose_tiles,
     default_tile_count,

@@ -9,7 +9,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.image_io import (
     SRGB_LINEAR_THRESHOLD,
     encode_png,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from scenes.model import Camera, Light, Material, Scene
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads import rng
 from workloads.lights import NO_LIGHT, LightSet
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from scenes.model import Material
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads import materials
 from workloads.materials import coupled, dielectric, lambert
 from workloads.materials.chi2 import (

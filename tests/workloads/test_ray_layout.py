@@ -101,6 +101,6 @@ def test_regions_do_not_overlap_and_ids_are_checked() -> None:
 
 
 def test_kernel_names_match_the_catalogue() -> None:
-    from workloads.kernel_catalogue import KERNELS
+    from components.kernel_catalogue import KERNELS
 
     assert list(KERNEL_NAMES) == list(KERNELS)

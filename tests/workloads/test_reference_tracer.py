@@ -10,9 +10,9 @@ import pytest
 from scenes.builder import SceneBuilder
 from scenes.geometry import quad_triangles, sphere_triangles
 from scenes.model import Camera, Material, RenderSettings
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.reference_tracer import ReferenceTracer, render_reference
-from workloads.tracer import render
+from workloads.render_modes import render
 
 
 def corner_form_factor(a: float, b: float, h: float) -> float:

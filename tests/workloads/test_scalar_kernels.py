@@ -10,7 +10,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from workloads import kernel_catalogue as kc
+from components import kernel_catalogue as kc
 from workloads import scalar_kernels as sk
 from workloads.op_counting import KernelMemory, Trace
 

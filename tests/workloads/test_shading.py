@@ -123,7 +123,7 @@ def test_light_sampler_matches_the_light_set():
 
 
 def test_an_unknown_material_type_is_bad_input():
-    from streamray_des.errors import BadInputError
+    from streamray_des.kernel.errors import BadInputError
 
     scene = single_material_scene(Material("odd", "lambert", albedo=(0.5, 0.5, 0.5)))
     scene.materials = (replace(scene.materials[0], type="velvet"),)
@@ -237,7 +237,7 @@ def test_indirect_continuations_carry_albedo_over_the_choice_probability():
 
 
 def test_kernel_enumeration_matches_the_kernel_catalogue():
-    from workloads.kernel_catalogue import KERNELS
+    from components.kernel_catalogue import KERNELS
 
     assert set(KERNEL_NAMES) == set(KERNELS)
     for kernel in Kernel:

@@ -12,7 +12,8 @@ from scenes.builder import SceneBuilder
 from scenes.geometry import box_triangles, quad_triangles, sphere_triangles
 from scenes.model import Camera, Material, RenderSettings
 from workloads.recorder import KERNEL_NAMES, Stage
-from workloads.tracer import StreamTracer, Tile, image_tiles, render
+from workloads.render_modes import render
+from workloads.tracer import StreamTracer, Tile, image_tiles
 
 
 def furnace_scene(material: Material, subdivisions: int = 2):

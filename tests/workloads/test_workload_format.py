@@ -19,7 +19,7 @@ from workload_strategies import chained_stream_steps, random_stream_steps, strea
 
 from scenes import load_scene
 from scenes.model import RenderSettings
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.bvh import build_bvh
 from workloads.recorder import KERNEL_NAMES, RecordBuffer
 from workloads.stream import FLAG_SHADOW, I_FLAGS, RayStream

@@ -15,7 +15,7 @@ from workload_strategies import random_stream_steps
 
 from scenes import load_scene
 from scenes.model import RenderSettings
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.ray_queries import any_hit, closest_hit
 from workloads.recorder import RecordBuffer
 from workloads.stream import (

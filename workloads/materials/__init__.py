@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scenes.model import Material
-from streamray_des.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError
 from workloads.materials import coupled, dielectric, lambert
 from workloads.materials.bsdf_sample import (
     LOBE_DELTA,

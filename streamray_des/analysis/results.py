@@ -1,0 +1,406 @@
+"""Results of one simulated run, as pandas DataFrames (also written as CSV and JSON).
+
+Definitions (see also `streamray_des/machine/SYSTEM.md`):
+- **cycles**: core cycles until the last core's stream control has received its last
+  `KernelDone` (trailing write-backs that nothing waits for are not counted).
+- **busy / stall cycles**: per core, every cycle up to ``cycles`` is exactly one of: *busy*
+  (kernel control issuing useful work, including micro-code decode), or a stall by cause:
+  ``partition`` (comparator partition and register-file spills), ``kernel_dependency``
+  (draining a phase and the barrier), ``bank_conflict`` / ``interconnect_conflict`` /
+  ``dram_wait`` (the lanes waiting for operands, by their largest wait; ``dram_wait`` also
+  counts the first, unoverlapped fill), ``buffer_swap_wait`` (the next stream's fill not done
+  at the boundary) and ``idle`` (stream-control sequencing between steps, and a core's time
+  after it ran out of streams). Machine figures sum over cores, so busy + Σ stalls =
+  cores × cycles.
+- **stall-adjusted SIMD utilisation** per stage (T/I/S, secondary rays as in Table 4):
+  useful lane-cycles / offered lane-cycles, where useful = Σ over the stage's SIMD groups of
+  (elements in the group × its issue cycles) for the kernels' own work (not partition, spill
+  or barrier), and offered = N × the cycles the stage's steps held kernel control (request
+  accepted to `KernelDone`). With no stalls and no partition it equals the oracle
+  Σ n_in / Σ N·⌈n_in/N⌉ of `workloads.utilization`.
+- **op mix** (Table 6): the lanes' executed ops: load, store, scatter_gather, partition and
+  compute (+/−, ×, 1/x, √x, bit masking, compares); address arithmetic is not an op here
+  ("subsumed by load and store operations").
+- **energy**: `components.energy.energy_by_block` over each core's counters (dynamic +
+  leakage from area), plus the DRAM's own IDD energy; power per core excludes the DRAM.
+- **rays/s, fps**: the machine's throughput with every core working as the cores that got
+  streams did: time = Σ over cores of the cycle each finished / cores (= ``cycles`` when the
+  queue kept every core busy; with fewer streams than cores, the idle cores are assumed to
+  work in parallel, at no extra DRAM contention). rays/s = traced rays (every generation) /
+  time; a frame of ``frame.width_px × frame.height_px × frame.samples_per_pixel`` camera rays
+  takes time × frame camera rays / simulated camera rays. Power per core is the mean over the
+  cores that got streams.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from components.energy import energy_by_block, energy_inputs
+from components.kernel_control import plan_request, useful_lane_cycles
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.trace import Cause
+from streamray_des.machine.replay import (
+    StreamJob,
+    WorkloadSource,
+    kernel_request,
+    stream_job,
+)
+from streamray_des.machine.system import MachineRun, compute_params, microcode_for, run_machine
+from workloads.recorder import STAGE_NAMES as STAGES
+from workloads.utilization import LaneTally
+from workloads.workload_format import FIRST_SECONDARY_GENERATION
+
+STALL_CAUSES: tuple[str, ...] = tuple(c.value for c in Cause if c is not Cause.BUSY)
+COMPUTE_KINDS: tuple[str, ...] = ("add_sub", "mul", "reciprocal", "sqrt", "bitmask", "compare")
+OP_MIX_KINDS: tuple[str, ...] = ("load", "store", "compute", "scatter_gather", "partition")
+
+
+@dataclass
+class SimulationResult:
+    """One run's figures (the `--json` contract) and its tables (`frames`)."""
+
+    scene: str
+    mode: str
+    config: dict[str, Any]
+    streams_simulated: int
+    streams_total: int
+    cycles: int
+    busy_cycles: int
+    stall_cycles: dict[str, int]
+    utilization: dict[str, float]
+    oracle_utilization: dict[str, float]
+    op_mix: dict[str, float]
+    buffer_hit_rate: float
+    energy_pj: float
+    power_mw_per_core: float
+    fps: float
+    rays_per_second: float
+    seconds: float
+    op_counts: dict[str, int] = field(default_factory=dict)
+    frames: dict[str, pd.DataFrame] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of `streamray simulate --json` (DESIGN.md keys, and a few more)."""
+        return {
+            "scene": self.scene,
+            "config": self.config,
+            "mode": self.mode,
+            "streams_simulated": self.streams_simulated,
+            "streams_total": self.streams_total,
+            "cycles": self.cycles,
+            "busy_cycles": self.busy_cycles,
+            "stall_cycles": self.stall_cycles,
+            "utilization": self.utilization,
+            "oracle_utilization": self.oracle_utilization,
+            "op_mix": self.op_mix,
+            "buffer_hit_rate": self.buffer_hit_rate,
+            "energy_pj": self.energy_pj,
+            "power_mw_per_core": self.power_mw_per_core,
+            "fps": self.fps,
+            "rays_per_second": self.rays_per_second,
+            "seconds": self.seconds,
+            "op_counts": self.op_counts,
+        }
+
+    def write(self, directory: str | Path) -> list[Path]:
+        """Write every table as ``<name>.csv`` and the figures as ``result.json``."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name, frame in self.frames.items():
+            path = out / f"{name}.csv"
+            frame.to_csv(path, index=False)
+            written.append(path)
+        path = out / "result.json"
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        written.append(path)
+        return written
+
+
+def _core_counters(counters: pd.DataFrame, prefix: str) -> pd.DataFrame:
+    """One core's counters with its prefix stripped (links and the DRAM left out)."""
+    names = counters["name"].astype(str)
+    keep = ~names.str.startswith("link.") & ~names.str.startswith("dram.")
+    if prefix:
+        keep &= names.str.startswith(prefix)
+    frame = counters[keep].copy()
+    frame["name"] = frame["name"].astype(str).str.slice(len(prefix))
+    return frame
+
+
+def _counter_sum(counters: pd.DataFrame, suffix: str) -> float:
+    names = counters["name"].astype(str)
+    return float(counters.loc[names.str.endswith(suffix), "value"].sum())
+
+
+def stage_lane_cycles(run: MachineRun) -> pd.DataFrame:
+    """Per stage and ray class: steps, SIMD groups, useful and offered lane-cycles."""
+    params = compute_params(run.arch)
+    microcode = microcode_for(params)
+    lanes = params.simd_width
+    rows: dict[tuple[str, str], list[int]] = {}
+    for core in run.cores:
+        for step, sent, received in core.log.steps:
+            held = run.arch.links.kernel_hold_cycles(sent, received)
+            phases = plan_request(kernel_request(step), microcode[step.kernel], params)
+            groups = sum(len(phase.groups) for phase in phases)
+            useful = useful_lane_cycles(phases, len(step.ray_ids))
+            classes = ["all"]
+            if step.generation >= FIRST_SECONDARY_GENERATION:
+                classes.append("secondary")
+            for rays in classes:
+                row = rows.setdefault((STAGES[step.stage], rays), [0, 0, 0, 0])
+                row[0] += 1
+                row[1] += groups
+                row[2] += useful
+                row[3] += lanes * held
+    table = []
+    for rays in ("all", "secondary"):
+        for stage in STAGES:
+            steps, groups, useful, offered = rows.get((stage, rays), [0, 0, 0, 0])
+            table.append(
+                (stage, rays, steps, groups, useful, offered, useful / offered if offered else 1.0)
+            )
+    return pd.DataFrame(
+        table,
+        columns=[
+            "stage",
+            "rays",
+            "steps",
+            "groups",
+            "useful_lane_cycles",
+            "offered_lane_cycles",
+            "utilization",
+        ],
+    )
+
+
+def summarize(
+    run: MachineRun,
+    *,
+    scene: str,
+    streams_total: int,
+    oracle: LaneTally | None = None,
+) -> SimulationResult:
+    """Turn a `MachineRun` into figures and tables (definitions in the module docstring)."""
+    arch = run.arch
+    clock = arch.clock()
+    cycles = run.cycles
+    seconds = clock.cycles_to_seconds(cycles)
+    counters = run.counters
+    lanes = arch.core.simd_width
+
+    # -- busy and stalls, per core
+    core_rows: list[list[Any]] = []
+    stall_rows = []
+    totals: dict[str, int] = dict.fromkeys(STALL_CAUSES, 0)
+    busy_total = 0
+    for core in run.cores:
+        causes = dict(core.kernel_causes)
+        busy = causes.pop(Cause.BUSY.value, 0)
+        causes[Cause.DRAM_WAIT.value] = (
+            causes.get(Cause.DRAM_WAIT.value, 0) + core.log.first_fill_wait
+        )
+        causes[Cause.BUFFER_SWAP_WAIT.value] = (
+            causes.get(Cause.BUFFER_SWAP_WAIT.value, 0) + core.log.swap_wait
+        )
+        accounted = busy + sum(causes.values())
+        causes[Cause.IDLE.value] = causes.get(Cause.IDLE.value, 0) + cycles - accounted
+        busy_total += busy
+        for cause, value in causes.items():
+            totals[cause] = totals.get(cause, 0) + value
+            block = (
+                "stream_control"
+                if cause in (Cause.BUFFER_SWAP_WAIT.value, Cause.IDLE.value)
+                else "kernel_control"
+            )
+            if value:
+                stall_rows.append((core.core, block, cause, value))
+        core_counters = _core_counters(counters, core.prefix)
+        for block, counter, cause in (
+            ("ray_buffer", "ray_buffer.conflict_wait_cycles", Cause.BANK_CONFLICT.value),
+            (
+                "interconnect",
+                "interconnect.conflict_wait_cycles",
+                Cause.INTERCONNECT_CONFLICT.value,
+            ),
+        ):
+            waited = _counter_sum(core_counters, counter)
+            if waited:
+                stall_rows.append((core.core, block, cause + "_request_cycles", int(waited)))
+        core_rows.append(
+            [core.core, len(core.log.streams), len(core.log.steps), core.log.finish, busy]
+        )
+
+    # -- utilisation
+    stages = stage_lane_cycles(run)
+    secondary = stages[stages.rays == "secondary"].set_index("stage")
+    utilization = {s: float(secondary["utilization"][s]) for s in STAGES}
+    oracle_util = oracle.utilization(lanes, "secondary") if oracle is not None else {}
+    if oracle is not None:
+        stages["oracle_utilization"] = [
+            oracle.utilization(lanes, rays)[stage]
+            for stage, rays in zip(stages.stage, stages.rays, strict=True)
+        ]
+
+    # -- op mix and hit rate
+    op_counts = {
+        kind: int(_counter_sum(counters, f".ops_{kind}"))
+        for kind in (*COMPUTE_KINDS, "load", "store", "scatter_gather", "partition")
+    }
+    mix_counts = {
+        "load": op_counts["load"],
+        "store": op_counts["store"],
+        "compute": sum(op_counts[k] for k in COMPUTE_KINDS),
+        "scatter_gather": op_counts["scatter_gather"],
+        "partition": op_counts["partition"],
+    }
+    total_ops = sum(mix_counts.values())
+    op_mix = {k: (v / total_ops if total_ops else 0.0) for k, v in mix_counts.items()}
+    hits = _counter_sum(counters, "ray_buffer.hits")
+    misses = _counter_sum(counters, "ray_buffer.misses")
+    hit_rate = hits / (hits + misses) if hits + misses else 1.0
+
+    # -- energy
+    inputs = energy_inputs(arch)
+    energy_frames = []
+    for core, row in zip(run.cores, core_rows, strict=True):
+        frame = energy_by_block(
+            _core_counters(counters, core.prefix),
+            cycles,
+            clock,
+            table=inputs.table,
+            areas=inputs.areas,
+            config=inputs.config,
+        )
+        frame.insert(0, "core", core.core)
+        energy_frames.append(frame)
+        row.append(float(frame["energy_pj"].sum()))
+        row.append(float(frame["energy_pj"].sum()) * 1e-9 / seconds if seconds else 0.0)
+    names = counters["name"].astype(str)
+    dram_counters = counters[names.str.startswith("dram.")]
+    dram_frame = energy_by_block(
+        dram_counters, cycles, clock, table=inputs.table, config=inputs.config
+    )
+    dram_frame.insert(0, "core", -1)
+    energy = pd.concat([*energy_frames, dram_frame], ignore_index=True)
+    energy_pj = float(energy["energy_pj"].sum())
+    cores_frame = pd.DataFrame(
+        core_rows,
+        columns=[
+            "core",
+            "streams",
+            "steps",
+            "finish_cycles",
+            "busy_cycles",
+            "energy_pj",
+            "power_mw",
+        ],
+    )
+    working = cores_frame[cores_frame["streams"] > 0]
+    power_per_core = float(working["power_mw"].mean()) if len(working) else 0.0
+
+    # -- throughput: every core working as the ones that got streams did
+    rays = sum(core.log.rays for core in run.cores)
+    primary = sum(core.log.primary_rays for core in run.cores)
+    core_seconds = sum(clock.cycles_to_seconds(core.log.finish) for core in run.cores)
+    machine_seconds = core_seconds / arch.core.cores
+    rays_per_second = rays / machine_seconds if machine_seconds else 0.0
+    frame_seconds = machine_seconds * arch.frame.primary_rays / primary if primary else 0.0
+    fps = 1.0 / frame_seconds if frame_seconds else 0.0
+
+    stall_cycles = {k: int(v) for k, v in totals.items()}
+    summary = pd.DataFrame(
+        [
+            {
+                "scene": scene,
+                "mode": run.mode,
+                "cores": arch.core.cores,
+                "simd_width": lanes,
+                "cycles": cycles,
+                "busy_cycles": busy_total,
+                "seconds": seconds,
+                "streams_simulated": sum(len(c.log.streams) for c in run.cores),
+                "streams_total": streams_total,
+                "rays": rays,
+                "rays_per_second": rays_per_second,
+                "fps": fps,
+                "buffer_hit_rate": hit_rate,
+                "energy_pj": energy_pj,
+                "power_mw_per_core": power_per_core,
+            }
+        ]
+    )
+    frames = {
+        "summary": summary,
+        "stages": stages,
+        "stalls": pd.DataFrame(stall_rows, columns=["core", "block", "cause", "cycles"]),
+        "op_mix": pd.DataFrame(
+            [(k, mix_counts[k], op_mix[k]) for k in OP_MIX_KINDS],
+            columns=["category", "ops", "fraction"],
+        ),
+        "energy": energy,
+        "cores": cores_frame,
+        "counters": counters,
+    }
+    return SimulationResult(
+        scene=scene,
+        mode=run.mode,
+        config=arch.to_dict(),
+        streams_simulated=sum(len(c.log.streams) for c in run.cores),
+        streams_total=streams_total,
+        cycles=cycles,
+        busy_cycles=busy_total,
+        stall_cycles=stall_cycles,
+        utilization=utilization,
+        oracle_utilization=oracle_util,
+        op_mix=op_mix,
+        buffer_hit_rate=hit_rate,
+        energy_pj=energy_pj,
+        power_mw_per_core=power_per_core,
+        fps=fps,
+        rays_per_second=rays_per_second,
+        seconds=seconds,
+        op_counts=op_counts,
+        frames=frames,
+    )
+
+
+def simulate_workload(
+    source: WorkloadSource,
+    arch: Any,
+    *,
+    mode: str = "fast",
+    streams: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> SimulationResult:
+    """Replay the first `streams` streams of `source` (all if None) on `arch` in `mode`."""
+    if streams is not None and streams < 1:
+        raise BadInputError(None, "--streams", f"must be >= 1, got {streams}")
+    lanes = arch.core.simd_width
+    tally = LaneTally((lanes,))
+    jobs: list[StreamJob] = []
+    base = 0
+    for steps in source.streams:
+        if streams is not None and len(jobs) >= streams:
+            break
+        tally.add(steps)
+        job = stream_job(steps, source.address_map, base)
+        base += len(job.steps)
+        jobs.append(job)
+        if progress is not None:
+            progress(1)
+    if not jobs:
+        raise BadInputError(source.scene, "streams", "the workload holds no streams")
+    run = run_machine(arch, jobs, mode)
+    return summarize(run, scene=source.scene, streams_total=source.streams_total, oracle=tally)
+
+
+__all__ = ["SimulationResult", "simulate_workload", "stage_lane_cycles", "summarize"]

@@ -1,0 +1,84 @@
+"""`streamray dram TRACE`: replay a DRAMsim3 text trace through the DRAM model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from components.dram import DRAM_PRESETS, DramConfig, dram_preset
+from components.dram_trace import replay_file
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.params import apply_overrides, merge_mapping, read_toml
+
+NAME = "dram"
+HELP = "replay a DRAMsim3 trace (0xADDRESS READ|WRITE CYCLE) through the DRAM model"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("trace", metavar="TRACE", help="trace file, one request per line")
+    parser.add_argument(
+        "--config",
+        default="DDR3_4Gb_x8_1600",
+        metavar="NAME",
+        help=f"DRAM preset ({', '.join(DRAM_PRESETS)}) or a TOML file of DRAM parameters "
+        "(default: DDR3_4Gb_x8_1600)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one DRAM parameter (e.g. --set tREFI=6240); repeatable",
+    )
+    parser.add_argument(
+        "--cycles",
+        type=int,
+        metavar="N",
+        help="run exactly N DRAM cycles, like DRAMsim3's -c (default: until every request "
+        "is answered)",
+    )
+    parser.add_argument("--json", metavar="OUT", help="also write the figures to this JSON file")
+
+
+def resolve_config(name: str, overrides: list[str]) -> DramConfig:
+    """The preset called `name`, or the defaults overlaid with the TOML file `name` (its keys
+    at the top level, or in a single ``[dram]`` table)."""
+    if name in DRAM_PRESETS:
+        config = dram_preset(name)
+    elif name.endswith(".toml"):
+        data = read_toml(name)
+        if set(data) == {"dram"} and isinstance(data["dram"], dict):
+            # an architecture file's [dram] table
+            config = merge_mapping(dram_preset("DDR3_4Gb_x8_1600"), data["dram"], name, "dram.")
+        else:
+            config = merge_mapping(dram_preset("DDR3_4Gb_x8_1600"), data, name)
+    else:
+        known = ", ".join(DRAM_PRESETS)
+        raise BadInputError("--config", name, f"unknown DRAM configuration (known: {known})")
+    return apply_overrides(config, overrides) if overrides else config
+
+
+def run(args: argparse.Namespace) -> int:
+    config = resolve_config(args.config, args.set)
+    if args.cycles is not None and args.cycles < 1:
+        raise BadInputError("--cycles", None, f"must be a whole number >= 1, got {args.cycles}")
+    result = replay_file(args.trace, config, args.cycles)
+    figures = result.summary()
+    figures["trace"] = str(args.trace)
+    figures["config"] = config.to_dict()
+    figures["config_name"] = args.config
+    print(f"trace                 {args.trace}  ({args.config}, {config.mode})")
+    print(f"reads completed       {result.reads}")
+    print(f"writes completed      {result.writes}")
+    print(f"average read latency  {result.average_read_latency_cycles:.2f} DRAM cycles")
+    print(f"read row-hit rate     {result.read_row_hit_rate:.4f}")
+    print(f"write row-hit rate    {result.write_row_hit_rate:.4f}")
+    print(f"bandwidth             {result.bandwidth_gbps:.3f} GB/s over {result.cycles} cycles")
+    print(f"energy                {result.energy_pj:.1f} pJ")
+    if args.json:
+        try:
+            Path(args.json).write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+        except OSError as error:
+            raise BadInputError(args.json, None, f"cannot write: {error.strerror}") from None
+    return 0

@@ -1,0 +1,100 @@
+"""`streamray raycast SCENE --rays rays.npy --out hits.npz`: closest hits of a batch of rays.
+
+``rays.npy`` is float64 (M, 8): origin xyz, direction xyz (any nonzero length), tmin, tmax
+(tmax may be +inf). ``hits.npz`` holds ``t`` (float64, inf on a miss) and ``prim`` (int64, -1
+on a miss), the triangle's index in the scene's file order. Prints the ray count, the fraction
+that hit, the BVH build time and the trace speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from streamray_des.kernel.errors import BadInputError
+
+NAME = "raycast"
+HELP = "trace a .npy batch of rays against a scene; write closest hits (t, prim) to a .npz"
+
+#: Columns of a ray record in the rays file.
+RAY_COLUMNS = 8
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", metavar="SCENE", help="built-in name, .toml scene or mesh file")
+    parser.add_argument(
+        "--rays",
+        required=True,
+        type=Path,
+        help="float64 (M, 8) .npy: origin, direction, tmin, tmax",
+    )
+    parser.add_argument("--out", required=True, type=Path, help="output .npz with t and prim")
+    parser.add_argument("--leaf-size", type=int, default=4, help="most triangles per BVH leaf")
+    parser.add_argument("--bins", type=int, default=16, help="SAH bins per axis")
+
+
+def load_rays(path: Path) -> np.ndarray:
+    """The rays of a .npy file as (M, 8) float64; `BadInputError` naming the file otherwise."""
+    from workloads.ray_queries import validate_rays
+
+    if not path.is_file():
+        raise BadInputError(path, None, "no such file")
+    try:
+        rays = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as error:
+        raise BadInputError(path, None, f"not a readable .npy array ({error})") from None
+    if not isinstance(rays, np.ndarray):
+        raise BadInputError(path, None, "not a single .npy array")
+    if rays.dtype != np.float64:
+        raise BadInputError(path, "dtype", f"must be float64, got {rays.dtype}")
+    if rays.ndim != 2 or rays.shape[1] != RAY_COLUMNS:
+        raise BadInputError(path, "shape", f"must be (M, {RAY_COLUMNS}), got {rays.shape}")
+    try:
+        return validate_rays(rays)
+    except ValueError as error:
+        raise BadInputError(path, None, str(error)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    # Scene loading and the compiled kernels are imported here, so `streamray --help` stays fast.
+    from scenes import load_scene
+    from workloads.bvh import build_bvh
+    from workloads.ray_queries import closest_hit
+
+    rays = load_rays(args.rays)
+    if not args.out.parent.is_dir():
+        raise BadInputError(args.out, None, "its directory does not exist")
+    if args.leaf_size < 1:
+        raise BadInputError(None, "--leaf-size", "must be >= 1")
+    if args.bins < 2:
+        raise BadInputError(None, "--bins", "must be >= 2")
+    scene = load_scene(args.scene)
+
+    start = time.perf_counter()
+    bvh = build_bvh(scene.triangles, max_leaf_size=args.leaf_size, bin_count=args.bins)
+    build_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    hits = closest_hit(bvh, rays)
+    trace_seconds = time.perf_counter() - start
+
+    try:
+        with args.out.open("wb") as handle:  # exactly this path (np.savez would append .npz)
+            np.savez(handle, t=hits.t, prim=hits.prim)
+    except OSError as error:
+        raise BadInputError(args.out, None, f"cannot write: {error.strerror or error}") from None
+
+    ray_total = rays.shape[0]
+    hit_fraction = float(np.mean(hits.prim >= 0)) if ray_total else 0.0
+    speed = ray_total / trace_seconds / 1e6 if trace_seconds > 0 else float("inf")
+    print(f"rays:         {ray_total:,d}")
+    print(f"hit fraction: {hit_fraction:.4f}")
+    print(
+        f"build:        {build_seconds:.3f} s ({scene.triangle_count:,d} triangles, "
+        f"{bvh.node_total:,d} nodes)"
+    )
+    print(f"trace:        {speed:.2f} Mrays/s ({trace_seconds:.3f} s)")
+    print(f"wrote {args.out}")
+    return 0

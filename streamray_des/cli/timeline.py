@@ -1,0 +1,225 @@
+"""`streamray timeline SCENE`: where the cycles go, block by block, in a short detailed run.
+
+Replays the first `--streams` streams (default 1) of the workload `streamray simulate` would
+replay (same scene and machine options; the default frame is smaller, 32x32 at 1 spp) in
+detailed mode with every block traced,
+prints the simulate summary, and writes a Gantt chart (`--out`), optionally a stall-breakdown
+chart (`--stalls`), a VCD file (`--vcd`) and a Perfetto trace (`--perfetto`), all over the
+cycle window `--window START:END` (default: the whole run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import sys
+from pathlib import Path
+
+from streamray_des.cli.simulate import add_machine_arguments
+from streamray_des.kernel.errors import BadInputError
+
+NAME = "timeline"
+HELP = "trace a short detailed run: Gantt chart, stall breakdown, VCD (GTKWave), Perfetto JSON"
+
+#: The frame traced by default: one short stream (1024 rays), so the detailed run takes
+#: seconds to a minute and the traces stay small (`simulate`'s default frame is 64x64).
+TIMELINE_FRAME = (32, 32, 1)
+
+EPILOG = """\
+opening the outputs:
+  --out/--stalls PNG  any image viewer (the format follows the suffix: .png, .svg, .pdf)
+  --vcd t.vcd         gtkwave t.vcd  (state codes: 0 idle, 1 busy, 2 bank_conflict,
+                      3 interconnect_conflict, 4 dram_wait, 5 kernel_dependency, 6 partition,
+                      7 buffer_swap_wait; also in the file's $comment); per link a
+                      `depth` signal: messages held + senders waiting
+  --perfetto t.json   drag the file onto https://ui.perfetto.dev (or chrome://tracing)
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    add_machine_arguments(parser)
+    parser.add_argument(
+        "--streams",
+        type=int,
+        default=1,
+        metavar="K",
+        help="simulate the first K streams (default 1)",
+    )
+    parser.add_argument(
+        "--width",
+        type=int,
+        default=TIMELINE_FRAME[0],
+        help=f"traced frame width, pixels (default {TIMELINE_FRAME[0]})",
+    )
+    parser.add_argument(
+        "--height",
+        type=int,
+        default=TIMELINE_FRAME[1],
+        help=f"traced frame height, pixels (default {TIMELINE_FRAME[1]})",
+    )
+    parser.add_argument(
+        "--spp",
+        type=int,
+        default=TIMELINE_FRAME[2],
+        help=f"traced samples per pixel (default {TIMELINE_FRAME[2]})",
+    )
+    parser.add_argument(
+        "--max-depth", type=int, default=None, help="most bounces per path (default the scene's)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="tracer random seed")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="PNG",
+        help="Gantt chart, one row per block, coloured by state",
+    )
+    parser.add_argument(
+        "--stalls",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="stall-breakdown chart: cycles by cause per block, over the window",
+    )
+    parser.add_argument(
+        "--vcd",
+        type=Path,
+        default=None,
+        metavar="VCD",
+        help="value-change dump: a state signal per block and a queue depth per link, for GTKWave",
+    )
+    parser.add_argument(
+        "--perfetto",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="Chrome/Perfetto trace-event JSON, for ui.perfetto.dev",
+    )
+    parser.add_argument(
+        "--window",
+        default=None,
+        metavar="START:END",
+        help="cycle window [START, END); either side may be empty (default all)",
+    )
+    parser.add_argument(
+        "--all-blocks",
+        action="store_true",
+        help="also chart blocks idle throughout the window (hidden by default)",
+    )
+    parser.add_argument(
+        "--perfetto-idle",
+        action="store_true",
+        help="also put idle intervals in the Perfetto trace (gaps by default)",
+    )
+    parser.add_argument(
+        "--blocks",
+        action="append",
+        default=[],
+        metavar="PATTERN",
+        help="only blocks whose full name matches (fnmatch, repeatable: 'filter_engine.*')",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from streamray_des.analysis import timeline
+    from streamray_des.analysis.results import summarize
+    from streamray_des.cli.simulate import format_summary, workload_source
+    from streamray_des.machine.config import load_config
+    from streamray_des.machine.replay import StreamJob, stream_job
+    from streamray_des.machine.system import run_detailed
+    from workloads.utilization import LaneTally
+
+    if args.streams < 1:
+        raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
+    window = timeline.parse_window(args.window)
+    arch = load_config(args.config, overrides=args.overrides)
+    source = workload_source(args, arch)
+    tally = LaneTally((arch.core.simd_width,))
+    jobs: list[StreamJob] = []
+    base = 0
+    for steps in source.streams:
+        if len(jobs) >= args.streams:
+            break
+        tally.add(steps)
+        job = stream_job(steps, source.address_map, base)
+        base += len(job.steps)
+        jobs.append(job)
+    if not jobs:
+        raise BadInputError(source.scene, "streams", "the workload holds no streams")
+    print(
+        f"simulating {len(jobs)} stream(s) of {source.scene} in detailed mode, tracing every "
+        "block ...",
+        file=sys.stderr,
+        flush=True,
+    )
+    machine = run_detailed(arch, jobs, trace=True)
+    result = summarize(
+        machine, scene=source.scene, streams_total=source.streams_total, oracle=tally
+    )
+    print(format_summary(result))
+
+    intervals = machine.intervals
+    assert intervals is not None  # detailed runs always carry their intervals
+    if args.blocks:
+        names = intervals["block"].unique()
+        chosen = {n for n in names if any(fnmatch.fnmatchcase(n, p) for p in args.blocks)}
+        if not chosen:
+            raise BadInputError(
+                None, "--blocks", f"no block matches {', '.join(args.blocks)} (e.g. {names[0]})"
+            )
+        intervals = intervals[intervals["block"].isin(chosen)].reset_index(drop=True)
+    clock = arch.clock()
+    start, end = window.resolve(intervals)
+    if start >= int(intervals["end"].max()):
+        raise BadInputError(
+            None, "--window", f"starts at {start} but the run ends at cycle {machine.cycles}"
+        )
+    span = timeline.Window(start, end)
+    heading = (
+        f"{source.scene}: {len(jobs)} of {source.streams_total} stream(s), detailed mode, "
+        f"N = {arch.core.simd_width}, {arch.core.cores} core(s), {clock}"
+    )
+    written: list[str] = []
+    figure = timeline.plot_gantt(
+        intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
+    )
+    written.append(f"Gantt chart     {timeline.save_figure(figure, args.out)}")
+    if args.stalls is not None:
+        breakdown = timeline.interval_breakdown(intervals, span)
+        if not args.all_blocks:
+            breakdown = breakdown.loc[
+                timeline.active_blocks(timeline.clip_intervals(intervals, span))
+            ]
+        figure = timeline.plot_stalls(
+            breakdown, title=f"{heading}\ntime by state per block over {span.label(intervals)}"
+        )
+        written.append(f"stall chart     {timeline.save_figure(figure, args.stalls)}")
+    levels = timeline.busy_count_levels(intervals)
+    if machine.levels is not None and len(machine.levels):
+        import pandas as pd
+
+        levels = pd.concat([levels, machine.levels], ignore_index=True)
+    if args.vcd is not None:
+        args.vcd.parent.mkdir(parents=True, exist_ok=True)
+        timeline.write_vcd(args.vcd, intervals, clock, levels=levels, window=span)
+        written.append(f"VCD             {args.vcd}  (gtkwave {args.vcd})")
+    if args.perfetto is not None:
+        timeline.write_perfetto(
+            args.perfetto,
+            intervals,
+            clock,
+            levels=levels,
+            window=span,
+            include_idle=args.perfetto_idle,
+            name=source.scene,
+        )
+        written.append(f"Perfetto trace  {args.perfetto}  (open in https://ui.perfetto.dev)")
+    print(
+        f"timeline of {span.label(intervals)} "
+        f"({clock.cycles_to_ns(end - start) / 1000:,.3f} us at {clock}):"
+    )
+    for line in written:
+        print(f"  {line}")
+    return 0

@@ -1,1 +1,0 @@
-"""One module per `streamray` subcommand (see `streamray_des.cli.COMMAND_MODULES`)."""

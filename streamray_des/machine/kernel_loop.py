@@ -1,0 +1,225 @@
+"""Kernel control's group loop on the fast path, compiled: one call runs a kernel request's
+phases (`streamray_des.machine.replay.FastCompute`'s rules) until the request ends or waits for a
+group's operands, booking each group's results on the memory side's arrays as it goes
+(`components.fast_pricing.route_results`).
+
+It serves the requests whose plans send no addresses from the lanes, with the memory side
+pricing eagerly (`GroupPricer.eager`); `FastCompute` runs the others itself, by the same rules
+in Python (the reference the compiled loop is tested against, tests/system/test_system.py).
+
+A plan is two arrays (`plan_arrays`): one row per group issue, in phase order, and one row per
+phase. The step's operand records are rows [operands arrived, latest arrival (cycle), lowest
+lane arriving then, cause code] (`components.fast_pricing.CAUSE_NAMES`; code 0: no wait
+named, the accelerator's ``operand_wait_cause``). Cycles are core cycles throughout.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from components.fast_pricing import route_results
+
+# `entries[k]`: one group issue of the plan, phases in order.
+E_GROUP, E_ELEMENTS, E_NEEDS, E_II, E_SPAN, E_MASK = range(6)
+N_ENTRY = 6
+# `phases[p]`: its first entry, the entry after its last, its spill pass (cycles).
+P_START, P_STOP, P_SPILL = range(3)
+
+# `state`: where the request stands (kept between calls while it waits), the machine's
+# constants, then the cycles added per cause code since `FastCompute.settle` last folded them
+# into its `by_cause` (from K_CAUSES), then the log of cause codes seen for the first time
+# (from K_FIRSTS).
+(
+    K_PHASE,  # the phase it is in
+    K_ENTRY,  # the entry it is at (index into `entries`)
+    K_T,  # the cycle the next group may issue at
+    K_PHASE_END,  # the latest end of the phase's groups so far (-1: none yet)
+    K_STEP,  # the request's step (stamped on its results)
+    K_WAIT_GROUP,  # the group it waits for, and its elements (WAITING)
+    K_WAIT_ELEMENTS,
+    K_SEEN,  # bit mask of the cause codes seen so far (a FastCompute's lifetime)
+    K_SYNC,  # the barrier's sync cycles
+    K_LANES,  # SIMD width
+    K_BANKS,  # ray-buffer banks
+    K_DELAY,  # the interconnect's hop delay (cycles)
+    K_RESIDENT,  # ray slots held in the buffer (a result to a slot beyond is a miss)
+) = range(13)
+# cause codes: the operand causes 0..3 (records' codes), the phases' barriers, and the
+# operand stall counter (a count, not a cause)
+CAUSE_DEPENDENCY = 4
+CAUSE_STALL = 5
+N_CAUSES = 6
+K_CAUSES = 13
+K_FIRSTS = K_CAUSES + N_CAUSES
+N_STATE = K_FIRSTS + N_CAUSES
+
+DONE, WAITING = 0, 1
+
+
+def plan_arrays(phases: list[tuple[list[tuple[Any, ...]], int]]) -> tuple[Any, Any] | None:
+    """`entries` and `phases` of a plan's (group entries, spill cycles) pairs, or None if a
+    group sends addresses (those requests stay in Python)."""
+    rows: list[list[int]] = []
+    spans: list[list[int]] = []
+    for groups, spill in phases:
+        start = len(rows)
+        for group, elements, needs, ii, span, address_group, _n, _offsets, issue in groups:
+            if address_group >= 0:
+                return None
+            rows.append([group, elements, int(bool(needs)), ii, span, int(bool(issue.mask))])
+        spans.append([start, len(rows), spill])
+    entries = np.array(rows, dtype=np.int64).reshape(len(rows), N_ENTRY)
+    return entries, np.array(spans, dtype=np.int64).reshape(len(spans), 3)
+
+
+@njit(cache=True, inline="always")
+def _add_cause(state: Any, n_firsts: int, code: int, cycles: int) -> int:
+    """Add `cycles` to cause `code`; log the code the first time it is seen. Returns the new
+    length of the log."""
+    state[K_CAUSES + code] += cycles
+    bit = 1 << code
+    if not state[K_SEEN] & bit:
+        state[K_SEEN] |= bit
+        state[K_FIRSTS + n_firsts] = code
+        n_firsts += 1
+    return n_firsts
+
+
+@njit(cache=True)
+def run_groups(
+    entries: Any,
+    phases: Any,
+    state: Any,
+    start: int,
+    now: int,
+    records: Any,
+    scratch: Any,
+    slots: Any,
+    has_slots: bool,
+    booked: Any,
+    counts: Any,
+    lane_results: Any,
+    routes: Any,
+    lengths: Any,
+    pending: Any,
+    pending_count: int,
+    misses: Any,
+) -> tuple[int, int, int, int, int]:
+    """Run the request of `state` from cycle `now` (`FastCompute._advance`'s loop); if
+    `start` >= 0, a new request of step `start` whose first group may issue at `now`.
+
+    A group needing operands issues once `records` holds all of them, at their latest arrival
+    (the stall is its record's cause's); its ray ids are then those of its slots, and its
+    results (a masked group) are routed at its end into `pending` from row `pending_count`.
+    A result group whose results hold misses is logged in `misses` as (group, first row, row
+    after its last). ``scratch[:lanes]`` holds a group's ray ids; ``scratch[lanes + g]`` the
+    elements whose ray ids group g's operands brought.
+
+    Returns (DONE or WAITING, the cycle reached, the new pending row count, misses logged,
+    cause codes logged). WAITING leaves the group waited for in `state`.
+    """
+    lanes = state[K_LANES]
+    ids, recorded = scratch[:lanes], scratch[lanes:]
+    if start >= 0:
+        state[K_PHASE] = state[K_ENTRY] = 0
+        state[K_T], state[K_PHASE_END], state[K_STEP] = now, -1, start
+        recorded[:] = 0
+    phase, k, t = state[K_PHASE], state[K_ENTRY], state[K_T]
+    phase_end = state[K_PHASE_END]
+    step, sync = state[K_STEP], state[K_SYNC]
+    banks, delay, resident = state[K_BANKS], state[K_DELAY], state[K_RESIDENT]
+    n_misses = n_firsts = 0
+    n_slots = slots.shape[0]
+    while True:
+        if t > now:
+            now = t
+        if phase >= phases.shape[0]:
+            state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
+            return DONE, now, pending_count, n_misses, n_firsts
+        if k < phases[phase, P_START]:
+            k = phases[phase, P_START]
+        stop = phases[phase, P_STOP]
+        while k < stop:
+            group, elements = entries[k, E_GROUP], entries[k, E_ELEMENTS]
+            if t > now:
+                now = t
+            if entries[k, E_NEEDS]:
+                if (
+                    group >= records.shape[0]
+                    or records[group, 0] == 0
+                    or records[group, 0] < elements
+                ):
+                    state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
+                    state[K_PHASE_END] = phase_end
+                    state[K_WAIT_GROUP], state[K_WAIT_ELEMENTS] = group, elements
+                    return WAITING, now, pending_count, n_misses, n_firsts
+                if records[group, 1] > now:
+                    now = records[group, 1]
+                code = records[group, 3]
+                records[group, 0], records[group, 1] = 0, -1
+                records[group, 2], records[group, 3] = 0, 0
+                stall = now - t
+                if stall:
+                    n_firsts = _add_cause(state, n_firsts, code, stall)
+                    state[K_CAUSES + CAUSE_STALL] += stall
+                recorded[group] = elements
+            end = now + entries[k, E_SPAN]
+            if end > phase_end:
+                phase_end = end
+            if entries[k, E_MASK]:
+                known = recorded[group]
+                recorded[group] = 0
+                begin = group * lanes
+                if known >= elements and has_slots and begin + elements <= n_slots:
+                    for lane in range(elements):
+                        ids[lane] = slots[begin + lane]
+                else:
+                    for lane in range(elements):
+                        ids[lane] = begin + lane
+                    if has_slots:
+                        for lane in range(min(known, n_slots - begin)):
+                            ids[lane] = slots[begin + lane]
+                first = pending_count
+                pending_count, missing = route_results(
+                    booked, counts, lane_results, routes, lengths, ids, elements, step,
+                    group, end, banks, delay, pending, pending_count, resident,
+                )  # fmt: skip
+                if missing:
+                    misses[n_misses, 0] = group
+                    misses[n_misses, 1] = first
+                    misses[n_misses, 2] = pending_count
+                    n_misses += 1
+            t = now + entries[k, E_II]
+            k += 1
+        # the phase's barrier: drain, spill pass, sync
+        wait = phase_end - t + sync
+        if wait:
+            n_firsts = _add_cause(state, n_firsts, CAUSE_DEPENDENCY, wait)
+        t = phase_end + phases[phase, P_SPILL] + sync
+        phase_end = -1
+        state[K_PHASE_END] = -1
+        phase += 1
+
+
+__all__ = [
+    "CAUSE_DEPENDENCY",
+    "CAUSE_STALL",
+    "DONE",
+    "K_BANKS",
+    "K_CAUSES",
+    "K_DELAY",
+    "K_FIRSTS",
+    "K_LANES",
+    "K_RESIDENT",
+    "K_SYNC",
+    "K_WAIT_ELEMENTS",
+    "K_WAIT_GROUP",
+    "N_CAUSES",
+    "N_STATE",
+    "WAITING",
+    "plan_arrays",
+    "run_groups",
+]
