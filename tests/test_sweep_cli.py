@@ -34,7 +34,6 @@ COUNTING_JOB = """
 import os, signal, time, uuid
 from pathlib import Path
 
-from streamray_des.analysis import provenance
 from streamray_des.cli import sweep_engine as sweep
 
 
@@ -56,6 +55,7 @@ DRIVER = """
 import dataclasses, os, sys
 
 import counting_job
+from streamray_des.analysis import provenance
 from streamray_des.cli import sweep_engine as sweep
 from streamray_des.cli import main
 
