@@ -2,11 +2,12 @@
 
 The detailed blocks move one message per element: AGU -> bank port -> mux route -> lane, and
 lane -> mux route -> AGU -> bank port for a result. Every hop books its resource with the
-blocks' own rules (`AguSchedule.reserve`: busy-until; `BankSchedule.reserve`: busy-until,
-FCFS; `MuxCalendar.take`: the first free slot at or after the cycle the transfer is ready).
+blocks' own rules (`AguSchedule.reserve`: busy-until; `components.ray_buffer.book_bank_port`,
+the bank-port rule itself, called here on the ray buffer's own port calendar; `MuxCalendar.take`:
+the first free slot at or after the cycle the transfer is ready).
 Here the whole chain of an element is booked at once, when its first hop is booked (the AFU
 accepting a gather, a lane issuing its result or address), on numpy arrays the fast path's
-logics share (`ArrayAguSchedule`, `ArrayBankSchedule`, `ArrayMuxCalendar`), by the numba
+logics share (`ArrayAguSchedule`, `BankSchedule.ports`, `ArrayMuxCalendar`), by the numba
 functions below. The ack and DRAM links' latencies come from the builder (the config's `links`);
 the memory side's own links (AFU -> bank -> interconnect -> AFU) are one cycle each.
 
@@ -25,9 +26,8 @@ Under ``simple`` a read whose bank is not its lane's own is copied through the l
 which also serves its own direct reads, so booking a chain at once would take the lane's
 bank before reads that are ready earlier. A step's gathers are therefore booked access by
 access in (cycle, element) order (`price_gathers_in_order`, the ray buffer's batch order),
-and every bank booking of the run (results, fills, misses too) goes on a calendar
-(`fit_bank`: the first free cycles at or after ready, so a gap left by a booking made for a
-later cycle can still be used; in ready order it is busy-until). Lane-sent addresses with
+and a bank's calendar lets a gap left by a booking made for a later cycle still be used (in
+ready order, the calendar is busy-until). Lane-sent addresses with
 bank copies (``simple`` with ``filter_engine``) stay on the message path.
 
 Counts (AFU, ray buffer, interconnect energy activities) are those the message path would
@@ -44,7 +44,13 @@ from numba import njit
 from components.afu import TAKE_RESULTS, AfuRequest, StepGathers
 from components.dram import DramRequest
 from components.interconnect import RouteBooking
-from components.ray_buffer import BankRequest, GroupAck, home_lane_of_bank
+from components.ray_buffer import (
+    PORT_CALENDAR_CYCLES,
+    BankRequest,
+    GroupAck,
+    book_bank_port,
+    home_lane_of_bank,
+)
 from streamray_des.kernel.clock import NEVER
 from streamray_des.kernel.model_errors import ModelError
 
@@ -145,45 +151,14 @@ def book_broadcast(booked: Any, counts: Any, ready: int) -> None:
 
 
 @njit(cache=True, inline="always")
-def reserve_bank(
-    bank_free: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
+def book_bank(
+    ports: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
 ) -> tuple[int, int]:
-    """`BankSchedule.reserve` plus the buffer's access counts: (end cycle, waited cycles)."""
-    start = max(ready, bank_free[buffer, bank])
-    end = start + occupancy
-    bank_free[buffer, bank] = end
-    counts[R_BANK_ACCESSES] += 1
-    counts[R_CONFLICT] += start - ready
-    return end, start - ready
-
-
-#: Cycles per bank kept in the ring of `fit_bank` (a booking this far ahead overflows).
-BANK_RING_SLOTS = 1 << 13
-
-
-@njit(cache=True, inline="always")
-def fit_bank(
-    ring: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
-) -> tuple[int, int]:
-    """`reserve_bank` on a calendar: the first `occupancy` free cycles of the bank at or
-    after `ready` (a gap left by a booking made earlier for a later cycle can be used).
-    ``ring[buffer, bank, c % W]`` holds ``c + 1`` when cycle ``c`` is booked. Booked in
-    ready order, it gives `reserve_bank`'s cycles. Returns (end cycle, waited cycles)."""
-    mask = ring.shape[2] - 1
-    start = ready
-    k = 0
-    while k < occupancy:
-        cycle = start + k
-        held = ring[buffer, bank, cycle & mask]
-        if held == cycle + 1:
-            start = cycle + 1
-            k = 0
-            continue
-        if held > cycle + 1:
-            counts[OVERFLOW] += 1
-        k += 1
-    for cycle in range(start, start + occupancy):
-        ring[buffer, bank, cycle & mask] = cycle + 1
+    """`components.ray_buffer.book_bank_port` plus the buffer's access counts: (end cycle,
+    waited cycles); an aliased calendar is counted in ``OVERFLOW`` (the run then fails)."""
+    start, aliased = book_bank_port(ports, buffer, bank, ready, occupancy)
+    if aliased:
+        counts[OVERFLOW] += 1
     counts[R_BANK_ACCESSES] += 1
     counts[R_CONFLICT] += start - ready
     return start + occupancy, start - ready
@@ -209,7 +184,7 @@ def _cause(bank_wait: int, mux_wait: int) -> int:
 
 @njit(cache=True, inline="always")
 def _read_chain(
-    bank_free: Any,
+    ports: Any,
     booked: Any,
     counts: Any,
     routes: Any,
@@ -227,13 +202,13 @@ def _read_chain(
     """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause)."""
     bank = slot % banks
     counts[R_HITS] += 1
-    end, wait = reserve_bank(bank_free, counts, buffer, bank, at_buffer, occupancy)
+    end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy)
     source = bank
     if simple and bank % lanes != lane:  # copy into the lane's own bank, read it there
         counts[R_COPIES] += 1
-        end, more = reserve_bank(bank_free, counts, buffer, lane, end, occupancy)
+        end, more = book_bank(ports, counts, buffer, lane, end, occupancy)
         wait += more
-        end, more = reserve_bank(bank_free, counts, buffer, lane, end, occupancy)
+        end, more = book_bank(ports, counts, buffer, lane, end, occupancy)
         wait += more
         source = lane
     arrival, mux_wait = book_route(booked, counts, routes, lengths, source, lane, end + 1, delay)
@@ -290,7 +265,7 @@ def _gather_address(
 @njit(cache=True, inline="always")
 def price_gathers(
     agu_free: Any,
-    bank_free: Any,
+    ports: Any,
     booked: Any,
     counts: Any,
     lane_operands: Any,
@@ -327,7 +302,7 @@ def price_gathers(
             missing += 1
             continue
         arrival, cause = _read_chain(
-            bank_free, booked, counts, routes, lengths, slot, lane, ready + 1,
+            ports, booked, counts, routes, lengths, slot, lane, ready + 1,
             buffer, occupancy, banks, lanes, simple, delay,
         )  # fmt: skip
         lane_operands[lane] += 1
@@ -380,7 +355,7 @@ CYCLE_SHIFT = 24
 @njit(cache=True)
 def price_gathers_in_order(
     agu_free: Any,
-    ring: Any,
+    ports: Any,
     booked: Any,
     counts: Any,
     lane_operands: Any,
@@ -405,7 +380,7 @@ def price_gathers_in_order(
     reads too. Each access is booked when it is ready, in (cycle, element) order (the ray
     buffer's batch order), so the port order is the message path's for the step's gathers.
     Stages: 0 first read, 1 copy in, 2 copy out, 3 the route to the lane (at the cycle the
-    data reaches the interconnect). Banks are booked on `fit_bank`'s calendar `ring` (what
+    data reaches the interconnect). Banks are booked on their port calendar (`book_bank`: what
     the step's accesses cannot order among the results, fills and misses booked at other
     moments, a gap can still take). `heap` and `waits` hold an entry per element."""
     _clear_records(records, slots.shape[0], lanes)
@@ -435,7 +410,7 @@ def price_gathers_in_order(
             lane_operands[lane] += 1
             _note(records, i // lanes, arrival + 1, lane, _cause(waits[i], mux_wait))
             continue
-        end, wait = fit_bank(ring, counts, buffer, bank if stage == 0 else lane, cycle, occupancy)
+        end, wait = book_bank(ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy)
         waits[i] += wait
         if stage == 0 and copied:
             counts[R_COPIES] += 1
@@ -450,7 +425,7 @@ def price_gathers_in_order(
 @njit(cache=True)
 def price_addresses(
     agu_free: Any,
-    bank_free: Any,
+    ports: Any,
     booked: Any,
     counts: Any,
     lane_operands: Any,
@@ -500,7 +475,7 @@ def price_addresses(
             miss_ready[lane] = ready
             continue
         arrival, cause = _read_chain(
-            bank_free, booked, counts, routes, lengths, slot, lane, ready + 1,
+            ports, booked, counts, routes, lengths, slot, lane, ready + 1,
             buffer, occupancy, banks, lanes, simple, delay,
         )  # fmt: skip
         lane_operands[lane] += 1
@@ -551,7 +526,7 @@ def route_results(
 @njit(cache=True, inline="always")
 def write_results(
     agu_free: Any,
-    bank_free: Any,
+    ports: Any,
     counts: Any,
     pending: Any,
     count: int,
@@ -565,14 +540,13 @@ def write_results(
     agu_cycles: int,
     computed: bool,
     misses: Any,
-    ring: Any,
     order: Any,
 ) -> tuple[int, int]:
     """The AFU takes the pending results that reached it by `until`, in (arrival, sending)
     order (its arbitration order): the AGU (the lane's own under ``simple``, else the bank's
     home), then the write into `buffer` (through the lane's own bank under ``simple`` when the
     slot's bank is another's). Capacity misses go to `misses` as rows [AGU ready, slot, lane,
-    step, group]; under ``simple`` the banks are booked on `fit_bank`'s calendar `ring`.
+    step, group].
     `order` (an entry per pending row) is scratch. Returns (rows still pending, misses)."""
     # the rows taken, by arrival then sending (row) order: an insertion sort, in place (the
     # rows come nearly in arrival order; numpy's selection and sort allocated five arrays)
@@ -606,14 +580,11 @@ def write_results(
             continue
         counts[R_HITS] += 1
         at = ready + 1
-        if simple:  # on the calendar; through the lane's bank when the slot's is another's
-            if bank % lanes != lane:  # into the lane's bank, out, then to its own
-                at, _w = fit_bank(ring, counts, buffer, lane, at, occupancy)
-                at, _w = fit_bank(ring, counts, buffer, lane, at, occupancy)
-                counts[R_COPIES] += 1
-            fit_bank(ring, counts, buffer, bank, at, occupancy)
-        else:
-            reserve_bank(bank_free, counts, buffer, bank, at, occupancy)
+        if simple and bank % lanes != lane:  # into the lane's bank, out, then to its own
+            at, _w = book_bank(ports, counts, buffer, lane, at, occupancy)
+            at, _w = book_bank(ports, counts, buffer, lane, at, occupancy)
+            counts[R_COPIES] += 1
+        book_bank(ports, counts, buffer, bank, at, occupancy)
     if taken:  # compact, keeping the sending order
         kept = 0
         for row in range(count):
@@ -629,7 +600,7 @@ def write_results(
 @njit(cache=True)
 def take_results_then_price_gathers(
     agu_free: Any,
-    bank_free: Any,
+    ports: Any,
     booked: Any,
     counts: Any,
     lane_operands: Any,
@@ -651,7 +622,6 @@ def take_results_then_price_gathers(
     result_buffer: int,
     result_occupancy: int,
     misses: Any,
-    ring: Any,
     order: Any,
 ) -> tuple[int, int, int]:
     """`write_results` of the results that reached the AFU by `now` (into `result_buffer`, the
@@ -659,11 +629,11 @@ def take_results_then_price_gathers(
     (from `buffer`), in one call. Returns (rows still pending, write misses, missing
     gathers)."""
     count, missed = write_results(
-        agu_free, bank_free, counts, pending, count, now, result_buffer, result_occupancy,
-        resident, banks, lanes, False, agu_cycles, True, misses, ring, order,
+        agu_free, ports, counts, pending, count, now, result_buffer, result_occupancy,
+        resident, banks, lanes, False, agu_cycles, True, misses, order,
     )  # fmt: skip
     missing = price_gathers(
-        agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots, now,
+        agu_free, ports, booked, counts, lane_operands, routes, lengths, slots, now,
         buffer, occupancy, resident, banks, lanes, False, delay, agu_cycles, records,
         miss_ready,
     )  # fmt: skip
@@ -686,44 +656,6 @@ class ArrayAguSchedule:
         end = start + self.cycles
         self.free_at[lane] = end
         return start, end
-
-
-class ArrayBankSchedule:
-    """`BankSchedule` on a numpy array (shared with the numba pricing)."""
-
-    __slots__ = ("_occupancy", "_resident", "calendar", "config", "counts", "free_at", "ring")
-
-    def __init__(self, config: Any, calendar: bool = False) -> None:
-        self.config = config
-        self.free_at = np.zeros((2, config.banks), dtype=np.int64)
-        #: `fit_bank`'s calendar, which every booking then uses (``simple``); else busy-until
-        self.ring = np.zeros((2, config.banks, BANK_RING_SLOTS if calendar else 0), np.int64)
-        self.calendar = calendar
-        self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)  # `fit_bank`'s (only OVERFLOW read)
-        self._occupancy: dict[int, int] = {}
-        self._resident = config.resident_slots
-
-    def occupancy(self, data_bytes: int) -> int:
-        """Port cycles of one access of `data_bytes` (memoised)."""
-        cycles = self._occupancy.get(data_bytes)
-        if cycles is None:
-            cycles = self._occupancy[data_bytes] = self.config.occupancy_cycles(data_bytes)
-        return cycles
-
-    def reserve(self, buffer: int, bank: int, ready: int, data_bytes: int) -> tuple[int, int]:
-        """Book bank `bank` of `buffer` for an access ready at `ready`: (start, end) cycles."""
-        occupancy = self.occupancy(data_bytes)
-        if self.calendar:
-            end, wait = fit_bank(self.ring, self.counts, buffer, bank, ready, occupancy)
-            return ready + wait, end
-        start = max(ready, int(self.free_at[buffer, bank]))
-        end = start + occupancy
-        self.free_at[buffer, bank] = end
-        return start, end
-
-    def resident(self, slot: int) -> bool:
-        """Whether `slot` is held in the buffer (else it lives in DRAM only)."""
-        return slot < self._resident
 
 
 #: Cleared rings of finished runs, by lanes (`ArrayMuxCalendar.release`).
@@ -780,7 +712,7 @@ class FillCompletions:
     """A `FastEngine` logic: the DRAM's answers to fill reads priced by `GroupPricer.fill`.
 
     Each writes its record into its bank of the idle buffer (the ray buffer's port rule,
-    `ArrayBankSchedule.reserve`) and, the last of its group, acknowledges the group to
+    `BankSchedule.reserve`) and, the last of its group, acknowledges the group to
     stream control (`GroupAck`), as `RayBufferLogic._dram_done` and `_finish` do."""
 
     at: Any
@@ -852,14 +784,13 @@ class GroupPricer:
         self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)
         afu.agus = ArrayAguSchedule(lanes, afu.config.agu_cycles_per_address)
         self.simple = config.interconnect == "simple"
-        ray_buffer.schedule = ArrayBankSchedule(ray_buffer.config, calendar=self.simple)
         interconnect.calendar = ArrayMuxCalendar(
             lanes, config.interconnect_delay_cycles, self.counts
         )
         afu.pricer = self
         interconnect.pricer = self
         self.agu_free = afu.agus.free_at
-        self.bank_free = ray_buffer.schedule.free_at
+        self.ports = ray_buffer.schedule.ports
         self.booked = interconnect.calendar.booked
         self.delay = config.interconnect_delay_cycles
         self.agu_cycles = afu.config.agu_cycles_per_address
@@ -922,7 +853,7 @@ class GroupPricer:
                 self._heap = np.empty(2 * len(slots), dtype=np.int64)
                 self._waits = np.empty(2 * len(slots), dtype=np.int64)
             missing = price_gathers_in_order(
-                self.agu_free, self.ray_buffer.schedule.ring, self.booked, self.counts,
+                self.agu_free, self.ports, self.booked, self.counts,
                 self.lane_operands, routes, lengths, slots, now, buffer, occupancy,
                 self.resident,
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
@@ -932,12 +863,12 @@ class GroupPricer:
             self._room_for_misses()
             active = self.afu.active_buffer
             self.pending_count, missed, missing = take_results_then_price_gathers(
-                self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
+                self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
                 routes, lengths, slots, now, buffer, occupancy, self.resident,
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
                 self.pending, self.pending_count, active,
                 self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses,
-                self.ray_buffer.schedule.ring, self._taking,
+                self._taking,
             )  # fmt: skip
             if missed:
                 self._send_write_misses(active, missed)
@@ -1080,7 +1011,7 @@ class GroupPricer:
         buffer = self.afu.active_buffer
         data_bytes = self.compute.operand_bytes.get(step, 32)
         price_addresses(
-            self.agu_free, self.bank_free, self.booked, self.counts, self.lane_operands,
+            self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
             self.lane_addresses, routes, lengths, order_lane, order_access, order_offset,
             slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes),
             self.resident, self.banks, lanes, self.simple, self.delay, self.agu_cycles,
@@ -1139,10 +1070,10 @@ class GroupPricer:
         self._room_for_misses()
         buffer = self.afu.active_buffer
         self.pending_count, missed = write_results(
-            self.agu_free, self.bank_free, self.counts, self.pending, self.pending_count, until,
+            self.agu_free, self.ports, self.counts, self.pending, self.pending_count, until,
             buffer, self.ray_buffer.schedule.occupancy(self.result_bytes), self.resident,
             self.banks, self.lanes, self.simple, self.agu_cycles, self.ray_engine, self.misses,
-            self.ray_buffer.schedule.ring, self._taking,
+            self._taking,
         )  # fmt: skip
         self._send_write_misses(buffer, missed)
 
@@ -1156,11 +1087,11 @@ class GroupPricer:
         """Add the priced elements' counts to the AFU's, ray buffer's, interconnect's own."""
         self.take_results(NEVER)
         counts = self.counts.tolist()
-        if counts[OVERFLOW] or self.ray_buffer.schedule.counts[OVERFLOW]:
+        if counts[OVERFLOW]:
             raise ModelError(
                 f"fast path: mux or bank bookings spanned more than {RING_SLOTS} or "
-                f"{BANK_RING_SLOTS} cycles (raise components.fast_pricing.RING_SLOTS or "
-                "BANK_RING_SLOTS)"
+                f"{PORT_CALENDAR_CYCLES} cycles (raise components.fast_pricing.RING_SLOTS or "
+                "components.ray_buffer.PORT_CALENDAR_CYCLES)"
             )
         blocks = {"afu": self.afu, "ray_buffer": self.ray_buffer, "interconnect": self.interconnect}
         for block, name, index in COUNT_NAMES:
@@ -1173,16 +1104,15 @@ __all__ = [
     "CAUSE_NAMES",
     "COUNT_NAMES",
     "ArrayAguSchedule",
-    "ArrayBankSchedule",
     "ArrayMuxCalendar",
     "FillCompletions",
     "GroupPricer",
+    "book_bank",
     "book_broadcast",
     "book_route",
     "price_addresses",
     "price_gathers",
     "reserve_agu",
-    "reserve_bank",
     "route_results",
     "take_results_then_price_gathers",
     "take_slot",

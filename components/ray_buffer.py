@@ -24,8 +24,9 @@ uniformly spread accesses (`expected_hit_rate`): capacity against working set, n
 constant. Miss data returns through its bank's port (one access occupancy) before it leaves
 for the interconnect.
 
-`BankSchedule` holds the busy-until arithmetic; the block and the fast (transaction-level) path
-both use it, so they agree by construction.
+The port rule is `book_bank_port`, written once: the block books through `BankSchedule`, and
+the fast path's compiled pricing (`components.fast_pricing`) calls the same function on the
+same calendar array.
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+import numpy as np
+from numba import njit
 
 from components.dram import DramRequest, DramResponse
 from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
@@ -203,28 +207,76 @@ def expected_hit_rate(config: RayBufferConfig, working_set_records: int) -> floa
     return min(1.0, config.resident_slots / working_set_records)
 
 
-# =============================================================================== schedule
-class BankSchedule:
-    """Busy-until state of every bank port of both buffers (the timing rule, shared)."""
+# =============================================================================== the bank-port rule
+#: Cycles each bank port's calendar holds (`book_bank_port`): bookings of one port more than
+#: this far apart alias, which a host refuses (detailed) or counts as an overflow (fast).
+PORT_CALENDAR_CYCLES = 1 << 13
 
-    __slots__ = ("_occupancy", "_resident", "config", "free_at")
+
+@njit(cache=True, inline="always")
+def book_bank_port(
+    ports: Any, buffer: int, bank: int, ready: int, occupancy: int
+) -> tuple[int, bool]:
+    """The bank-port rule, the one definition both fidelities call (detailed mode through
+    `BankSchedule`, fast mode from its compiled pricing).
+
+    A bank has one port (Table 2: single-ported banks). An access ready at `ready` holds it for
+    `occupancy` consecutive cycles (`RayBufferConfig.occupancy_cycles`: not pipelined), from the
+    first cycle at or after `ready` that starts such a free run. ``ports[buffer, bank, c % W]``
+    holds ``c + 1`` while cycle ``c`` is booked (a calendar of W cycles). Accesses booked in
+    ready order, as the blocks book them, are served first come, first served (busy-until); an
+    access booked after one ready later may use a gap left before it. Returns (start cycle,
+    whether a booking W or more cycles away aliased the calendar).
+    """
+    mask = ports.shape[2] - 1
+    start = ready
+    aliased = False
+    k = 0
+    while k < occupancy:
+        cycle = start + k
+        held = ports[buffer, bank, cycle & mask]
+        if held == cycle + 1:
+            start = cycle + 1
+            k = 0
+            continue
+        if held > cycle + 1:
+            aliased = True
+        k += 1
+    for cycle in range(start, start + occupancy):
+        ports[buffer, bank, cycle & mask] = cycle + 1
+    return start, aliased
+
+
+class BankSchedule:
+    """The bank ports of both buffers: their calendar (`book_bank_port`) and the cycles an
+    access of a given size holds a port. One schedule serves both fidelities; the fast path's
+    compiled pricing books on the same `ports` array."""
+
+    __slots__ = ("_occupancy", "_resident", "config", "ports")
 
     def __init__(self, config: RayBufferConfig) -> None:
         self.config = config
-        self.free_at = [[0] * config.banks for _ in range(2)]
+        self.ports = np.zeros((2, config.banks, PORT_CALENDAR_CYCLES), dtype=np.int64)
         self._occupancy: dict[int, int] = {}  # data bytes -> port cycles (memoised)
         self._resident = config.resident_slots
 
+    def occupancy(self, data_bytes: int) -> int:
+        """Cycles one access of `data_bytes` holds its bank port (memoised)."""
+        cycles = self._occupancy.get(data_bytes)
+        if cycles is None:
+            cycles = self._occupancy[data_bytes] = self.config.occupancy_cycles(data_bytes)
+        return cycles
+
     def reserve(self, buffer: int, bank: int, ready: int, data_bytes: int) -> tuple[int, int]:
         """Book bank `bank` of `buffer` for an access ready at `ready`: (start, end) cycles."""
-        occupancy = self._occupancy.get(data_bytes)
-        if occupancy is None:
-            occupancy = self._occupancy[data_bytes] = self.config.occupancy_cycles(data_bytes)
-        free = self.free_at[buffer]
-        start = max(ready, free[bank])
-        end = start + occupancy
-        free[bank] = end
-        return start, end
+        occupancy = self.occupancy(data_bytes)
+        start, aliased = book_bank_port(self.ports, buffer, bank, ready, occupancy)
+        if aliased:
+            raise ModelError(
+                f"ray buffer: bank {bank} booked {PORT_CALENDAR_CYCLES} or more cycles apart "
+                "(raise components.ray_buffer.PORT_CALENDAR_CYCLES)"
+            )
+        return start, start + occupancy
 
     def resident(self, slot: int) -> bool:
         """Whether `slot` is held in the buffer (else it lives in DRAM only)."""
@@ -564,6 +616,7 @@ def bank_conflict_cycles(
 
 
 __all__ = [
+    "PORT_CALENDAR_CYCLES",
     "BankData",
     "BankPort",
     "BankRequest",
@@ -576,6 +629,7 @@ __all__ = [
     "accesses_for",
     "bank_conflict_cycles",
     "bank_of_slot",
+    "book_bank_port",
     "expected_hit_rate",
     "home_lane_of_bank",
     "lane_of_element",

@@ -10,10 +10,15 @@ from components.interconnect import InterconnectConfig, InterconnectLogic, MuxCa
 
 def _state(lanes: int, banks: int) -> tuple:
     agu_free = np.zeros(lanes, dtype=np.int64)
-    bank_free = np.zeros((2, banks), dtype=np.int64)
+    ports = np.zeros((2, banks, 64), dtype=np.int64)  # each bank port's calendar
     booked = np.zeros((64, lanes, 2), dtype=np.int64)  # (held, next free) per slot
     counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
-    return agu_free, bank_free, booked, counts
+    return agu_free, ports, booked, counts
+
+
+def busy_until(ports: np.ndarray, buffer: int) -> list[int]:
+    """Per bank of `buffer`, the cycle after its last booked one (0: never booked)."""
+    return ports[buffer].max(axis=1).tolist()
 
 
 def _routes(lanes: int, banks: int, variant: str = "neighbours") -> tuple:
@@ -81,33 +86,33 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     element 1 (lane 1): AGU [1,2), buffer at 3, port [4,6) (1 cycle waited), mux 1 at 7 -> 8,
     lane at 9: the group's last arrival, its cause the bank conflict.
     """
-    agu_free, bank_free, booked, counts = _state(2, 2)
+    agu_free, ports, booked, counts = _state(2, 2)
     (routes, lengths), _ = _routes(2, 2)
     lane_operands = np.zeros(2, dtype=np.int64)
     records = np.full((1, 4), 99, dtype=np.int64)  # rows are set by the call
     miss = np.zeros(2, dtype=np.int64)
     slots = np.array([0, 2], dtype=np.int64)
     missing = fp.price_gathers(
-        agu_free, bank_free, booked, counts, lane_operands, routes, lengths, slots,
+        agu_free, ports, booked, counts, lane_operands, routes, lengths, slots,
         0, 0, 2, 1000, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
     assert missing == 0
     assert records.tolist() == [[2, 9, 1, fp.CAUSE_BANK]]
     assert miss.tolist() == [-1, -1]
     assert agu_free.tolist() == [2, 0]
-    assert bank_free[0].tolist() == [6, 0]
+    assert busy_until(ports, 0) == [6, 0]
     assert booked[5, 0, 0] == 5 + 1 and booked[7, 1, 0] == 7 + 1
     assert counts[fp.R_CONFLICT] == 1 and counts[fp.R_HITS] == 2
     assert counts[fp.A_COMPUTED] == 2 and counts[fp.I_OPERANDS] == 2
 
 
 def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
-    agu_free, bank_free, booked, counts = _state(2, 2)
+    agu_free, ports, booked, counts = _state(2, 2)
     (routes, lengths), _ = _routes(2, 2)
     records = np.array([[0, -1, 0, 0]], dtype=np.int64)
     miss = np.zeros(2, dtype=np.int64)
     missing = fp.price_gathers(
-        agu_free, bank_free, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
+        agu_free, ports, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
         np.array([0, 5], dtype=np.int64), 0, 0, 2, 4, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
     assert missing == 1
@@ -117,29 +122,30 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     assert counts[fp.R_HITS] == 1 and counts[fp.A_BANK_REQUESTS] == 2
 
 
-def test_fit_bank_fills_a_gap_and_in_ready_order_is_reserve_bank() -> None:
+def test_a_bank_port_fills_a_gap_and_in_ready_order_is_busy_until() -> None:
     ring = np.zeros((2, 1, 16), dtype=np.int64)
     counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
-    assert fp.fit_bank(ring, counts, 0, 0, 10, 2) == (12, 0)  # [10, 12)
-    assert fp.fit_bank(ring, counts, 0, 0, 4, 2) == (6, 0)  # [4, 6): the gap before 10
-    assert fp.fit_bank(ring, counts, 0, 0, 9, 2) == (14, 3)  # 10 is taken: [12, 14)
-    assert fp.fit_bank(ring, counts, 0, 0, 7, 3) == (10, 0)  # [7, 10) fits before 10
+    assert fp.book_bank(ring, counts, 0, 0, 10, 2) == (12, 0)  # [10, 12)
+    assert fp.book_bank(ring, counts, 0, 0, 4, 2) == (6, 0)  # [4, 6): the gap before 10
+    assert fp.book_bank(ring, counts, 0, 0, 9, 2) == (14, 3)  # 10 is taken: [12, 14)
+    assert fp.book_bank(ring, counts, 0, 0, 7, 3) == (10, 0)  # [7, 10) fits before 10
     assert counts[fp.R_BANK_ACCESSES] == 4 and counts[fp.R_CONFLICT] == 3
     assert counts[fp.OVERFLOW] == 0
-    fp.fit_bank(ring, counts, 1, 0, 4, 1)  # buffer 1 has its own calendar
+    fp.book_bank(ring, counts, 1, 0, 4, 1)  # buffer 1 has its own calendar
     assert counts[fp.R_CONFLICT] == 3
     in_order = np.zeros((2, 1, 64), dtype=np.int64)
-    free = np.zeros((2, 1), dtype=np.int64)
+    free = 0  # busy-until, by hand: start = max(ready, free), free = start + 2
     for ready in (0, 1, 1, 6, 7, 20, 20):
-        expected = fp.reserve_bank(free, counts, 0, 0, ready, 2)
-        assert fp.fit_bank(in_order, counts, 0, 0, ready, 2) == expected
+        start = max(ready, free)
+        free = start + 2
+        assert fp.book_bank(in_order, counts, 0, 0, ready, 2) == (free, start - ready)
 
 
-def test_fit_bank_counts_a_ring_overflow() -> None:
+def test_a_bank_port_calendar_counts_an_overflow() -> None:
     ring = np.zeros((2, 1, 16), dtype=np.int64)
     counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
-    fp.fit_bank(ring, counts, 0, 0, 16 + 3, 1)  # same ring entry as cycle 3
-    fp.fit_bank(ring, counts, 0, 0, 3, 1)
+    fp.book_bank(ring, counts, 0, 0, 16 + 3, 1)  # same ring entry as cycle 3
+    fp.book_bank(ring, counts, 0, 0, 3, 1)
     assert counts[fp.OVERFLOW] == 1
 
 
@@ -193,7 +199,7 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
 def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     """Lanes 0, 1 send results for slots 1, 0 at 10: mux 1 / mux 0 at 11 -> 12, AFU at 13;
     AGU 1 / AGU 0 [13,14), ports of bank 1 / bank 0 [15,17)."""
-    agu_free, bank_free, booked, counts = _state(2, 2)
+    agu_free, ports, booked, counts = _state(2, 2)
     _, (routes, lengths) = _routes(2, 2)
     pending = np.zeros((4, 5), dtype=np.int64)
     count, missing = fp.route_results(
@@ -204,11 +210,11 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     assert pending[:2].tolist() == [[13, 1, 0, 7, 3], [13, 0, 1, 7, 3]]
     misses = np.zeros((4, 5), dtype=np.int64)
     order = np.zeros(4, dtype=np.int64)
-    args = (0, 2, 1000, 2, 2, False, 1, True, misses, np.zeros((2, 2, 0), np.int64), order)
-    assert fp.write_results(agu_free, bank_free, counts, pending, count, 12, *args) == (2, 0)
-    assert fp.write_results(agu_free, bank_free, counts, pending, count, 13, *args) == (0, 0)
+    args = (0, 2, 1000, 2, 2, False, 1, True, misses, order)
+    assert fp.write_results(agu_free, ports, counts, pending, count, 12, *args) == (2, 0)
+    assert fp.write_results(agu_free, ports, counts, pending, count, 13, *args) == (0, 0)
     assert agu_free.tolist() == [14, 14]
-    assert bank_free[0].tolist() == [17, 17]
+    assert busy_until(ports, 0) == [17, 17]
     assert counts[fp.I_RESULTS] == 2 and counts[fp.R_BANK_ACCESSES] == 2
 
 
@@ -216,15 +222,13 @@ def test_the_afu_takes_results_by_arrival_then_sending_order_and_keeps_the_rest(
     """Six pending rows (arrival cycles 9, 5, 12, 5, 7, 9; slot = row); taken by cycle 9, all
     misses (nothing resident), so `misses` lists them in the order taken: by arrival, ties
     in row order: rows 1, 3, 4, 0, 5. Row 2 stays, alone and first."""
-    agu_free, bank_free, _booked, counts = _state(2, 2)
+    agu_free, ports, _booked, counts = _state(2, 2)
     arrivals = [9, 5, 12, 5, 7, 9]
     pending = np.array([[a, row, row % 2, 0, 0] for row, a in enumerate(arrivals)], np.int64)
     misses = np.zeros((6, 5), dtype=np.int64)
     order = np.full(6, -1, dtype=np.int64)
-    ring = np.zeros((2, 2, 0), np.int64)
     left, missed = fp.write_results(
-        agu_free, bank_free, counts, pending, 6, 9, 0, 2, 0, 2, 2, False, 1, True, misses,
-        ring, order,
+        agu_free, ports, counts, pending, 6, 9, 0, 2, 0, 2, 2, False, 1, True, misses, order,
     )  # fmt: skip
     assert (left, missed) == (1, 5)
     assert misses[:5, 1].tolist() == [1, 3, 4, 0, 5]
@@ -285,6 +289,6 @@ def test_fill_reads_dram_then_writes_each_record_and_acks_the_group() -> None:
     base = buffer.config.record_address(1, 0)
     assert pricer.dram.requests == [(3, base), (3, base + 96)]
     assert control.acks == [(20, 7)]
-    assert buffer.schedule.free_at[1].tolist() == [19, 19]
+    assert busy_until(buffer.schedule.ports, 1) == [19, 19]
     assert buffer.counts["hits"] == 2 and buffer.counts["bank_accesses"] == 2
     assert afu.counts["groups"] == 1

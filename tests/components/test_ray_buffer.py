@@ -12,8 +12,10 @@ from hypothesis import strategies as st
 
 from components.dram import DramRequest, DramResponse
 from components.ray_buffer import (
+    PORT_CALENDAR_CYCLES,
     BankData,
     BankRequest,
+    BankSchedule,
     FastRayBuffer,
     GroupAck,
     RayBuffer,
@@ -28,7 +30,7 @@ from components.ray_buffer import (
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.clock import NEVER
 from streamray_des.kernel.fast_engine import FastEngine
-from streamray_des.kernel.model_errors import CycleLimitError, UnansweredRequestError
+from streamray_des.kernel.model_errors import CycleLimitError, ModelError, UnansweredRequestError
 from streamray_des.kernel.params import ConfigError
 from streamray_des.kernel.testing import Source
 
@@ -573,3 +575,17 @@ def test_an_eager_last_route_inside_an_eager_handling_is_not_last() -> None:
     assert (b.seen, c.seen) == ([(6, 1, 7)], [(7, 2, 8)])
     assert claimed == [False]
     assert after == [(5, 0)]
+
+
+def test_the_bank_schedule_books_the_one_port_rule_and_refuses_an_aliased_calendar() -> None:
+    """`BankSchedule.reserve` is `book_bank_port` on the buffer's calendar: two same-cycle
+    32-byte accesses to bank 0 take [5, 7) and [7, 9); bank 1 is free; buffer 1 has its own
+    ports. A booking a whole calendar later than another on one port is a model error."""
+    schedule = BankSchedule(SMALL)
+    assert schedule.reserve(0, 0, 5, 32) == (5, 7)
+    assert schedule.reserve(0, 0, 5, 32) == (7, 9)
+    assert schedule.reserve(0, 1, 5, 32) == (5, 7)
+    assert schedule.reserve(1, 0, 5, 32) == (5, 7)
+    schedule.reserve(0, 2, PORT_CALENDAR_CYCLES + 3, 32)
+    with pytest.raises(ModelError, match="PORT_CALENDAR_CYCLES"):
+        schedule.reserve(0, 2, 3, 32)
