@@ -152,11 +152,11 @@ def book_broadcast(booked: Any, counts: Any, ready: int) -> None:
 
 @njit(cache=True, inline="always")
 def book_bank(
-    ports: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int
+    ports: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int, recovery: int
 ) -> tuple[int, int]:
     """`components.ray_buffer.book_bank_port` plus the buffer's access counts: (end cycle,
     waited cycles); an aliased calendar is counted in ``OVERFLOW`` (the run then fails)."""
-    start, aliased = book_bank_port(ports, buffer, bank, ready, occupancy)
+    start, aliased = book_bank_port(ports, buffer, bank, ready, occupancy, recovery)
     if aliased:
         counts[OVERFLOW] += 1
     counts[R_BANK_ACCESSES] += 1
@@ -194,6 +194,7 @@ def _read_chain(
     at_buffer: int,
     buffer: int,
     occupancy: int,
+    recovery: int,
     banks: int,
     lanes: int,
     simple: bool,
@@ -202,13 +203,13 @@ def _read_chain(
     """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause)."""
     bank = slot % banks
     counts[R_HITS] += 1
-    end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy)
+    end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy, recovery)
     source = bank
     if simple and bank % lanes != lane:  # copy into the lane's own bank, read it there
         counts[R_COPIES] += 1
-        end, more = book_bank(ports, counts, buffer, lane, end, occupancy)
+        end, more = book_bank(ports, counts, buffer, lane, end, occupancy, recovery)
         wait += more
-        end, more = book_bank(ports, counts, buffer, lane, end, occupancy)
+        end, more = book_bank(ports, counts, buffer, lane, end, occupancy, recovery)
         wait += more
         source = lane
     arrival, mux_wait = book_route(booked, counts, routes, lengths, source, lane, end + 1, delay)
@@ -275,6 +276,7 @@ def price_gathers(
     now: int,
     buffer: int,
     occupancy: int,
+    recovery: int,
     resident: int,
     banks: int,
     lanes: int,
@@ -303,7 +305,7 @@ def price_gathers(
             continue
         arrival, cause = _read_chain(
             ports, booked, counts, routes, lengths, slot, lane, ready + 1,
-            buffer, occupancy, banks, lanes, simple, delay,
+            buffer, occupancy, recovery, banks, lanes, simple, delay,
         )  # fmt: skip
         lane_operands[lane] += 1
         _note(records, i // lanes, arrival, lane, cause)
@@ -365,6 +367,7 @@ def price_gathers_in_order(
     now: int,
     buffer: int,
     occupancy: int,
+    recovery: int,
     resident: int,
     banks: int,
     lanes: int,
@@ -410,7 +413,9 @@ def price_gathers_in_order(
             lane_operands[lane] += 1
             _note(records, i // lanes, arrival + 1, lane, _cause(waits[i], mux_wait))
             continue
-        end, wait = book_bank(ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy)
+        end, wait = book_bank(
+            ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
+        )
         waits[i] += wait
         if stage == 0 and copied:
             counts[R_COPIES] += 1
@@ -439,6 +444,7 @@ def price_addresses(
     begin: int,
     buffer: int,
     occupancy: int,
+    recovery: int,
     resident: int,
     banks: int,
     lanes: int,
@@ -476,7 +482,7 @@ def price_addresses(
             continue
         arrival, cause = _read_chain(
             ports, booked, counts, routes, lengths, slot, lane, ready + 1,
-            buffer, occupancy, banks, lanes, simple, delay,
+            buffer, occupancy, recovery, banks, lanes, simple, delay,
         )  # fmt: skip
         lane_operands[lane] += 1
         _note(record, 0, arrival, lane, cause)
@@ -533,6 +539,7 @@ def write_results(
     until: int,
     buffer: int,
     occupancy: int,
+    recovery: int,
     resident: int,
     banks: int,
     lanes: int,
@@ -581,10 +588,10 @@ def write_results(
         counts[R_HITS] += 1
         at = ready + 1
         if simple and bank % lanes != lane:  # into the lane's bank, out, then to its own
-            at, _w = book_bank(ports, counts, buffer, lane, at, occupancy)
-            at, _w = book_bank(ports, counts, buffer, lane, at, occupancy)
+            at, _w = book_bank(ports, counts, buffer, lane, at, occupancy, recovery)
+            at, _w = book_bank(ports, counts, buffer, lane, at, occupancy, recovery)
             counts[R_COPIES] += 1
-        book_bank(ports, counts, buffer, bank, at, occupancy)
+        book_bank(ports, counts, buffer, bank, at, occupancy, recovery)
     if taken:  # compact, keeping the sending order
         kept = 0
         for row in range(count):
@@ -610,6 +617,7 @@ def take_results_then_price_gathers(
     now: int,
     buffer: int,
     occupancy: int,
+    recovery: int,
     resident: int,
     banks: int,
     lanes: int,
@@ -629,12 +637,12 @@ def take_results_then_price_gathers(
     (from `buffer`), in one call. Returns (rows still pending, write misses, missing
     gathers)."""
     count, missed = write_results(
-        agu_free, ports, counts, pending, count, now, result_buffer, result_occupancy,
+        agu_free, ports, counts, pending, count, now, result_buffer, result_occupancy, recovery,
         resident, banks, lanes, False, agu_cycles, True, misses, order,
     )  # fmt: skip
     missing = price_gathers(
         agu_free, ports, booked, counts, lane_operands, routes, lengths, slots, now,
-        buffer, occupancy, resident, banks, lanes, False, delay, agu_cycles, records,
+        buffer, occupancy, recovery, resident, banks, lanes, False, delay, agu_cycles, records,
         miss_ready,
     )  # fmt: skip
     return count, missed, missing
@@ -791,6 +799,7 @@ class GroupPricer:
         interconnect.pricer = self
         self.agu_free = afu.agus.free_at
         self.ports = ray_buffer.schedule.ports
+        self.recovery = ray_buffer.config.port_recovery_cycles
         self.booked = interconnect.calendar.booked
         self.delay = config.interconnect_delay_cycles
         self.agu_cycles = afu.config.agu_cycles_per_address
@@ -854,7 +863,7 @@ class GroupPricer:
                 self._waits = np.empty(2 * len(slots), dtype=np.int64)
             missing = price_gathers_in_order(
                 self.agu_free, self.ports, self.booked, self.counts,
-                self.lane_operands, routes, lengths, slots, now, buffer, occupancy,
+                self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
                 self.resident,
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
                 self._heap, self._waits,
@@ -864,7 +873,7 @@ class GroupPricer:
             active = self.afu.active_buffer
             self.pending_count, missed, missing = take_results_then_price_gathers(
                 self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
-                routes, lengths, slots, now, buffer, occupancy, self.resident,
+                routes, lengths, slots, now, buffer, occupancy, self.recovery, self.resident,
                 self.banks, self.lanes, self.delay, self.agu_cycles, records, miss_ready,
                 self.pending, self.pending_count, active,
                 self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses,
@@ -1013,7 +1022,7 @@ class GroupPricer:
         price_addresses(
             self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
             self.lane_addresses, routes, lengths, order_lane, order_access, order_offset,
-            slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes),
+            slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes), self.recovery,
             self.resident, self.banks, lanes, self.simple, self.delay, self.agu_cycles,
             record, miss_ready,
         )  # fmt: skip
@@ -1071,7 +1080,8 @@ class GroupPricer:
         buffer = self.afu.active_buffer
         self.pending_count, missed = write_results(
             self.agu_free, self.ports, self.counts, self.pending, self.pending_count, until,
-            buffer, self.ray_buffer.schedule.occupancy(self.result_bytes), self.resident,
+            buffer, self.ray_buffer.schedule.occupancy(self.result_bytes), self.recovery,
+            self.resident,
             self.banks, self.lanes, self.simple, self.agu_cycles, self.ray_engine, self.misses,
             self._taking,
         )  # fmt: skip

@@ -155,6 +155,14 @@ class RayBufferConfig(Config):
         12, "banks per buffer", "Section 3: N single-ported banks", check=_bank_range
     )
     buffer_access_cycles: int = param(2, "cycles", "Table 2: 2-cycle ray-buffer access", min=1)
+    port_recovery_cycles: int = param(
+        0,
+        "cycles",
+        "Table 2 gives a 2-cycle access and nothing between accesses; > 0: a bank port that "
+        "recovers (precharges) that long before its next access",
+        min=0,
+        max=16,
+    )
     record_bytes: int = param(
         RAY_RECORD_BYTES,
         "bytes per ray record",
@@ -215,24 +223,27 @@ PORT_CALENDAR_CYCLES = 1 << 13
 
 @njit(cache=True, inline="always")
 def book_bank_port(
-    ports: Any, buffer: int, bank: int, ready: int, occupancy: int
+    ports: Any, buffer: int, bank: int, ready: int, occupancy: int, recovery: int
 ) -> tuple[int, bool]:
     """The bank-port rule, the one definition both fidelities call (detailed mode through
     `BankSchedule`, fast mode from its compiled pricing).
 
     A bank has one port (Table 2: single-ported banks). An access ready at `ready` holds it for
-    `occupancy` consecutive cycles (`RayBufferConfig.occupancy_cycles`: not pipelined), from the
-    first cycle at or after `ready` that starts such a free run. ``ports[buffer, bank, c % W]``
+    `occupancy` consecutive cycles (`RayBufferConfig.occupancy_cycles`: not pipelined) and then
+    `recovery` more (`RayBufferConfig.port_recovery_cycles`, 0 by default) before the port takes
+    another, from the first cycle at or after `ready` that starts such a free run; its data is
+    ready `occupancy` cycles after it starts. ``ports[buffer, bank, c % W]``
     holds ``c + 1`` while cycle ``c`` is booked (a calendar of W cycles). Accesses booked in
     ready order, as the blocks book them, are served first come, first served (busy-until); an
     access booked after one ready later may use a gap left before it. Returns (start cycle,
     whether a booking W or more cycles away aliased the calendar).
     """
     mask = ports.shape[2] - 1
+    held_cycles = occupancy + recovery
     start = ready
     aliased = False
     k = 0
-    while k < occupancy:
+    while k < held_cycles:
         cycle = start + k
         held = ports[buffer, bank, cycle & mask]
         if held == cycle + 1:
@@ -242,7 +253,7 @@ def book_bank_port(
         if held > cycle + 1:
             aliased = True
         k += 1
-    for cycle in range(start, start + occupancy):
+    for cycle in range(start, start + held_cycles):
         ports[buffer, bank, cycle & mask] = cycle + 1
     return start, aliased
 
@@ -270,7 +281,8 @@ class BankSchedule:
     def reserve(self, buffer: int, bank: int, ready: int, data_bytes: int) -> tuple[int, int]:
         """Book bank `bank` of `buffer` for an access ready at `ready`: (start, end) cycles."""
         occupancy = self.occupancy(data_bytes)
-        start, aliased = book_bank_port(self.ports, buffer, bank, ready, occupancy)
+        recovery = self.config.port_recovery_cycles
+        start, aliased = book_bank_port(self.ports, buffer, bank, ready, occupancy, recovery)
         if aliased:
             raise ModelError(
                 f"ray buffer: bank {bank} booked {PORT_CALENDAR_CYCLES} or more cycles apart "

@@ -94,7 +94,7 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     slots = np.array([0, 2], dtype=np.int64)
     missing = fp.price_gathers(
         agu_free, ports, booked, counts, lane_operands, routes, lengths, slots,
-        0, 0, 2, 1000, 2, 2, False, 1, 1, records, miss,
+        0, 0, 2, 0, 1000, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
     assert missing == 0
     assert records.tolist() == [[2, 9, 1, fp.CAUSE_BANK]]
@@ -113,7 +113,7 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     miss = np.zeros(2, dtype=np.int64)
     missing = fp.price_gathers(
         agu_free, ports, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
-        np.array([0, 5], dtype=np.int64), 0, 0, 2, 4, 2, 2, False, 1, 1, records, miss,
+        np.array([0, 5], dtype=np.int64), 0, 0, 2, 0, 4, 2, 2, False, 1, 1, records, miss,
     )  # fmt: skip
     assert missing == 1
     # slot 5 >= 4 resident slots: its address is ready at 1 (AGU 1), nothing else booked
@@ -125,27 +125,27 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
 def test_a_bank_port_fills_a_gap_and_in_ready_order_is_busy_until() -> None:
     ring = np.zeros((2, 1, 16), dtype=np.int64)
     counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
-    assert fp.book_bank(ring, counts, 0, 0, 10, 2) == (12, 0)  # [10, 12)
-    assert fp.book_bank(ring, counts, 0, 0, 4, 2) == (6, 0)  # [4, 6): the gap before 10
-    assert fp.book_bank(ring, counts, 0, 0, 9, 2) == (14, 3)  # 10 is taken: [12, 14)
-    assert fp.book_bank(ring, counts, 0, 0, 7, 3) == (10, 0)  # [7, 10) fits before 10
+    assert fp.book_bank(ring, counts, 0, 0, 10, 2, 0) == (12, 0)  # [10, 12)
+    assert fp.book_bank(ring, counts, 0, 0, 4, 2, 0) == (6, 0)  # [4, 6): the gap before 10
+    assert fp.book_bank(ring, counts, 0, 0, 9, 2, 0) == (14, 3)  # 10 is taken: [12, 14)
+    assert fp.book_bank(ring, counts, 0, 0, 7, 3, 0) == (10, 0)  # [7, 10) fits before 10
     assert counts[fp.R_BANK_ACCESSES] == 4 and counts[fp.R_CONFLICT] == 3
     assert counts[fp.OVERFLOW] == 0
-    fp.book_bank(ring, counts, 1, 0, 4, 1)  # buffer 1 has its own calendar
+    fp.book_bank(ring, counts, 1, 0, 4, 1, 0)  # buffer 1 has its own calendar
     assert counts[fp.R_CONFLICT] == 3
     in_order = np.zeros((2, 1, 64), dtype=np.int64)
     free = 0  # busy-until, by hand: start = max(ready, free), free = start + 2
     for ready in (0, 1, 1, 6, 7, 20, 20):
         start = max(ready, free)
         free = start + 2
-        assert fp.book_bank(in_order, counts, 0, 0, ready, 2) == (free, start - ready)
+        assert fp.book_bank(in_order, counts, 0, 0, ready, 2, 0) == (free, start - ready)
 
 
 def test_a_bank_port_calendar_counts_an_overflow() -> None:
     ring = np.zeros((2, 1, 16), dtype=np.int64)
     counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
-    fp.book_bank(ring, counts, 0, 0, 16 + 3, 1)  # same ring entry as cycle 3
-    fp.book_bank(ring, counts, 0, 0, 3, 1)
+    fp.book_bank(ring, counts, 0, 0, 16 + 3, 1, 0)  # same ring entry as cycle 3
+    fp.book_bank(ring, counts, 0, 0, 3, 1, 0)
     assert counts[fp.OVERFLOW] == 1
 
 
@@ -183,7 +183,7 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
     heap, waits = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
     missing = fp.price_gathers_in_order(
         agu_free, ring, booked, counts, lane_operands, routes, lengths,
-        np.array([1, 3, 0], dtype=np.int64), 0, 0, 2, 1000, 2, 2, 1, 1, records, miss,
+        np.array([1, 3, 0], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, 1, 1, records, miss,
         heap, waits,
     )  # fmt: skip
     assert missing == 0
@@ -210,7 +210,7 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     assert pending[:2].tolist() == [[13, 1, 0, 7, 3], [13, 0, 1, 7, 3]]
     misses = np.zeros((4, 5), dtype=np.int64)
     order = np.zeros(4, dtype=np.int64)
-    args = (0, 2, 1000, 2, 2, False, 1, True, misses, order)
+    args = (0, 2, 0, 1000, 2, 2, False, 1, True, misses, order)
     assert fp.write_results(agu_free, ports, counts, pending, count, 12, *args) == (2, 0)
     assert fp.write_results(agu_free, ports, counts, pending, count, 13, *args) == (0, 0)
     assert agu_free.tolist() == [14, 14]
@@ -228,7 +228,8 @@ def test_the_afu_takes_results_by_arrival_then_sending_order_and_keeps_the_rest(
     misses = np.zeros((6, 5), dtype=np.int64)
     order = np.full(6, -1, dtype=np.int64)
     left, missed = fp.write_results(
-        agu_free, ports, counts, pending, 6, 9, 0, 2, 0, 2, 2, False, 1, True, misses, order,
+        agu_free, ports, counts, pending, 6, 9, 0, 2, 0, 0, 2, 2, False, 1, True, misses,
+        order,
     )  # fmt: skip
     assert (left, missed) == (1, 5)
     assert misses[:5, 1].tolist() == [1, 3, 4, 0, 5]
@@ -292,3 +293,13 @@ def test_fill_reads_dram_then_writes_each_record_and_acks_the_group() -> None:
     assert busy_until(buffer.schedule.ports, 1) == [19, 19]
     assert buffer.counts["hits"] == 2 and buffer.counts["bank_accesses"] == 2
     assert afu.counts["groups"] == 1
+
+
+def test_a_recovering_bank_port_waits_after_each_access() -> None:
+    """`port_recovery_cycles` = 1: an access holds its port 2 cycles and the port rests 1 more.
+    Ready at 0, 0 and 5: [0, 2) rest 2, [3, 5) rest 5, [6, 8); the data is ready at 2, 5, 8."""
+    ring = np.zeros((2, 1, 64), dtype=np.int64)
+    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    assert fp.book_bank(ring, counts, 0, 0, 0, 2, 1) == (2, 0)
+    assert fp.book_bank(ring, counts, 0, 0, 0, 2, 1) == (5, 3)
+    assert fp.book_bank(ring, counts, 0, 0, 5, 2, 1) == (8, 1)
