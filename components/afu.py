@@ -347,6 +347,16 @@ class AguLane(Block):
         )
 
 
+#: The block's activity counts: name -> (unit, description) (both modes; the fast
+#: path's counters take theirs from here too).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "address_computations": ("addresses", "affine-unit computations (energy activity)"),
+    "addresses_received": ("addresses", "addresses received from the filter engine"),
+    "bank_requests": ("requests", "bank requests issued"),
+    "groups": ("groups", "AFU requests (SIMD groups) accepted"),
+}
+
+
 class AddressFetchUnit(AfuLogic, ArbitratedBlock):
     """The AFU as a block: `requests` (AfuRequest, ActiveBuffer from stream control),
     `from_interconnect` (AddressToAfu, LaneResult) in; `to_buffer` (BankRequest) out."""
@@ -357,13 +367,7 @@ class AddressFetchUnit(AfuLogic, ArbitratedBlock):
         self.requests = self.in_port("requests")
         self.from_interconnect = self.in_port("from_interconnect")
         self.to_buffer = self.out_port("to_buffer", BankRequest)
-        described = {
-            "address_computations": ("addresses", "affine-unit computations (energy activity)"),
-            "addresses_received": ("addresses", "addresses received from the filter engine"),
-            "bank_requests": ("requests", "bank requests issued"),
-            "groups": ("groups", "AFU requests (SIMD groups) accepted"),
-        }
-        for key, (unit, text) in described.items():
+        for key, (unit, text) in COUNT_DOCS.items():
             self.stats.probe(key, unit, text, count_probe(self.counts, key))
         self.lanes = [AguLane(self, f"agu{a}") for a in range(config.simd_width)]
         self.arbitrated_ports = [self.requests, self.from_interconnect]

@@ -316,6 +316,19 @@ class Mux(Block):
         self.reservations = ReservationTimeline(self)
 
 
+#: The block's activity counts: name -> (unit, description) (both modes; the fast
+#: path's counters take theirs from here too).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "mux_transfers": ("transfers", "mux slots used, all lanes (energy activity)"),
+    "conflict_wait_cycles": ("transfer-cycles", "cycles transfers waited for a slot"),
+    "operands": ("transfers", "bank data delivered to lanes"),
+    "broadcasts": ("broadcasts", "scratchpad broadcasts to all lanes"),
+    "results": ("transfers", "lane results carried to the bank side"),
+    "addresses": ("transfers", "filter-engine addresses carried to the AFU"),
+    "multi_hop_transfers": ("transfers", "transfers needing two or more hops"),
+}
+
+
 class Interconnect(InterconnectLogic, ArbitratedBlock):
     """The 4 x N mux network as a block.
 
@@ -340,16 +353,7 @@ class Interconnect(InterconnectLogic, ArbitratedBlock):
             self.out[f"scene{q}"] = self.out_port(f"scene{q}", SceneBroadcast)
         self.scene_out = [self.out[f"scene{q}"] for q in range(lanes)]
         self.out["to_afu"] = self.to_afu = self.out_port("to_afu")
-        described = {
-            "mux_transfers": ("transfers", "mux slots used, all lanes (energy activity)"),
-            "conflict_wait_cycles": ("transfer-cycles", "cycles transfers waited for a slot"),
-            "operands": ("transfers", "bank data delivered to lanes"),
-            "broadcasts": ("broadcasts", "scratchpad broadcasts to all lanes"),
-            "results": ("transfers", "lane results carried to the bank side"),
-            "addresses": ("transfers", "filter-engine addresses carried to the AFU"),
-            "multi_hop_transfers": ("transfers", "transfers needing two or more hops"),
-        }
-        for key, (unit, text) in described.items():
+        for key, (unit, text) in COUNT_DOCS.items():
             self.stats.probe(key, unit, text, count_probe(self.counts, key))
         self.muxes = [Mux(self, f"mux{q}") for q in range(lanes)]
         self.arbitrated_ports = [self.bank_in, self.scratchpad, *self.from_lane]

@@ -855,6 +855,19 @@ class BankPort(Block):
         self.reservations = ReservationTimeline(self)
 
 
+#: The block's activity counts: name -> (unit, description) (both modes; the fast
+#: path's counters take theirs from here too).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "hits": ("accesses", "element accesses to resident slots"),
+    "misses": ("accesses", "element accesses missing to DRAM (beyond capacity)"),
+    "bank_accesses": ("accesses", "bank port accesses (energy activity)"),
+    "bank_copies": ("copies", "explicit bank-to-bank copies (simple interconnect)"),
+    "dram_reads": ("requests", "DRAM reads issued (misses and fills)"),
+    "dram_writes": ("requests", "DRAM writes issued (write misses)"),
+    "conflict_wait_cycles": ("request-cycles", "cycles requests waited for busy banks"),
+}
+
+
 class RayBuffer(RayBufferLogic, ArbitratedBlock):
     """Both ray buffers: 2 x B bank ports, capacity misses to DRAM, copies for `simple`.
 
@@ -876,16 +889,7 @@ class RayBuffer(RayBufferLogic, ArbitratedBlock):
         self.out["dram_req"] = self.dram_req = self.out_port("dram_req", DramRequest)
         self.bank_out = [self.out[f"bank_out{b}"] for b in range(config.banks)]
         stats = self.stats
-        described = {
-            "hits": ("accesses", "element accesses to resident slots"),
-            "misses": ("accesses", "element accesses missing to DRAM (beyond capacity)"),
-            "bank_accesses": ("accesses", "bank port accesses (energy activity)"),
-            "bank_copies": ("copies", "explicit bank-to-bank copies (simple interconnect)"),
-            "dram_reads": ("requests", "DRAM reads issued (misses and fills)"),
-            "dram_writes": ("requests", "DRAM writes issued (write misses)"),
-            "conflict_wait_cycles": ("request-cycles", "cycles requests waited for busy banks"),
-        }
-        for name_, (unit, text) in described.items():
+        for name_, (unit, text) in COUNT_DOCS.items():
             stats.probe(name_, unit, text, count_probe(self.counts, name_))
         stats.probe("hit_rate", "fraction", "hits / (hits + misses)", self.hit_rate)
         self.pending = self.tracker("accesses")

@@ -178,6 +178,16 @@ class ScratchpadPort(Block):
         self.reservations = ReservationTimeline(self)
 
 
+#: The block's activity counts: name -> (unit, description) (both modes; the fast
+#: path's counters take theirs from here too).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "scratchpad_accesses": ("accesses", "port accesses (energy activity)"),
+    "stages": ("records", "scene records staged and broadcast"),
+    "texture_accesses": ("accesses", "texture reads and writes served"),
+    "dram_reads": ("requests", "DRAM reads of scene records"),
+}
+
+
 class Scratchpad(ScratchpadLogic, ArbitratedBlock):
     """The scratchpad as a block: `requests` (ScratchpadStage, ScratchpadAccess) and
     `dram_resp` in; `broadcast` (SceneBroadcast, to the interconnect), `responses`
@@ -193,13 +203,7 @@ class Scratchpad(ScratchpadLogic, ArbitratedBlock):
             "responses": self.out_port("responses", ScratchpadData),
             "dram_req": self.out_port("dram_req", DramRequest),
         }
-        described = {
-            "scratchpad_accesses": ("accesses", "port accesses (energy activity)"),
-            "stages": ("records", "scene records staged and broadcast"),
-            "texture_accesses": ("accesses", "texture reads and writes served"),
-            "dram_reads": ("requests", "DRAM reads of scene records"),
-        }
-        for key, (unit, text) in described.items():
+        for key, (unit, text) in COUNT_DOCS.items():
             self.stats.probe(key, unit, text, count_probe(self.counts, key))
         self.requests_tracker = self.tracker("stages")  # answered when the DRAM data is back
         self.ports = [ScratchpadPort(self, f"port{p}") for p in range(config.scratchpad_ports)]

@@ -134,17 +134,36 @@ def _t_quantile_975(df: float) -> float:
 @dataclass(frozen=True)
 class Interval:
     """An estimate and its 95% interval (low == high == value when exact; NaN when the sample
-    cannot give a variance)."""
+    cannot give a variance). `bounded`: an end was moved to the figure's domain (`within`)."""
 
     value: float
     low: float
     high: float
+    bounded: bool = False
+
+    @property
+    def known(self) -> bool:
+        """True when the sample gave an interval (a variance)."""
+        return not (math.isnan(self.low) or math.isnan(self.high))
 
     @property
     def relative_halfwidth(self) -> float:
+        if not self.known:
+            return math.inf
         if self.value == 0:
             return 0.0 if self.low == self.high else math.inf
         return (self.high - self.low) / (2 * abs(self.value))
+
+    def within(self, lowest: float, highest: float = math.inf) -> Interval:
+        """This interval with its ends moved into the figure's domain [lowest, highest]: a
+        total of non-negative figures is at least what the sample itself holds, a
+        utilisation lies in [0, 1]. The symmetric t interval ignores the domain, and with few
+        streams it crosses it (two streams: t = 12.7 at one degree of freedom)."""
+        if not self.known:
+            return self
+        low, high = max(self.low, lowest), min(self.high, highest)
+        moved = low != self.low or high != self.high
+        return Interval(self.value, low, high, self.bounded or moved)
 
     def as_list(self) -> list[float | None]:
         return [None if math.isnan(v) else v for v in (self.low, self.high)]
@@ -523,6 +542,15 @@ class StreamMeasure:
     dram_standby_pj: float = 0.0  # the DRAM's standby energy within steady_energy_pj
     dram_refresh_pj: float = 0.0  # the DRAM's refresh energy within steady_energy_pj
     steady_leakage_pj: float = 0.0  # the core's leakage within steady_energy_pj (∝ cycles)
+    #: secondary-ray oracle lane counts per stage: Σ n_in and Σ N·⌈n_in/N⌉ (no simulation)
+    oracle_used: dict[str, float] = field(default_factory=dict)
+    oracle_offered: dict[str, float] = field(default_factory=dict)
+    #: the whole run's energy per block (pJ; fill included, the DRAM as "dram")
+    block_energy_pj: dict[str, float] = field(default_factory=dict)
+    #: the whole run's counters by name (one core: no core prefix), and their (unit,
+    #: description)
+    counters: dict[str, float] = field(default_factory=dict)
+    counter_docs: dict[str, tuple[str, str]] = field(default_factory=dict, repr=False)
 
 
 def _counters_of(counters: Any, keep_dram: bool) -> Any:
@@ -530,6 +558,41 @@ def _counters_of(counters: Any, keep_dram: bool) -> Any:
     if keep_dram:
         return counters[names.str.startswith("dram.")]
     return counters[~names.str.startswith("link.") & ~names.str.startswith("dram.")]
+
+
+def _block_energy_pj(run: MachineRun, cycles: int) -> dict[str, float]:
+    """The run's energy per block over `cycles` core cycles (pJ; the DRAM as "dram")."""
+    arch = run.arch
+    clock = arch.clock()
+    inputs = energy_inputs(arch)
+    core = energy_by_block(
+        _counters_of(run.counters, False),
+        cycles,
+        clock,
+        table=inputs.table,
+        areas=inputs.areas,
+        config=inputs.config,
+    )
+    dram = energy_by_block(
+        _counters_of(run.counters, True), cycles, clock, table=inputs.table, config=inputs.config
+    )
+    out = {str(b): float(e) for b, e in zip(core["block"], core["energy_pj"], strict=True)}
+    out["dram"] = float(dram["energy_pj"].sum())
+    return out
+
+
+def oracle_lanes(steps: Iterable[StepJob], lanes: int) -> tuple[dict[str, float], ...]:
+    """(used, offered) secondary-ray lanes per stage of `steps` at `lanes` lanes: Σ n_in and
+    Σ N·⌈n_in/N⌉, the oracle utilisation's terms (`workloads.utilization`)."""
+    used = dict.fromkeys(STAGES, 0.0)
+    offered = dict.fromkeys(STAGES, 0.0)
+    for step in steps:
+        if step.generation < FIRST_SECONDARY_GENERATION:
+            continue
+        n_in = len(step.ray_ids)
+        used[STAGES[step.stage]] += n_in
+        offered[STAGES[step.stage]] += lanes * -(-n_in // lanes)
+    return used, offered
 
 
 def _energy_pj(run: MachineRun, cycles: int) -> tuple[float, float]:
@@ -587,6 +650,13 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     misses = _counter(run, "ray_buffer.misses")
     refresh = _counter(run, "dram.refreshes") * _refresh_pj(one)
     standby = _counter(run, "dram.energy_pj") - _dram_command_pj(run, one) - refresh
+    used, possible = oracle_lanes(job.steps, lanes)
+    table = run.counters
+    counters = {str(n): float(v) for n, v in zip(table["name"], table["value"], strict=True)}
+    docs = {
+        str(n): (str(u), str(d))
+        for n, u, d in zip(table["name"], table["unit"], table["description"], strict=True)
+    }
     return StreamMeasure(
         stream_id=job.stream_id,
         steady_cycles=float(steady),
@@ -605,6 +675,11 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         dram_standby_pj=standby,
         dram_refresh_pj=refresh,
         steady_leakage_pj=steady_leakage,
+        oracle_used=used,
+        oracle_offered=possible,
+        block_energy_pj=_block_energy_pj(run, int(run.cycles)),
+        counters=counters,
+        counter_docs=docs,
     )
 
 
@@ -825,9 +900,13 @@ def cut_windows(
 def _weighted_sum(terms: Sequence[tuple[float, StreamMeasure]], windowed: bool) -> StreamMeasure:
     """Σ weight × measure over every additive figure (numbers, and dicts key by key); the
     stream id is the first term's."""
-    values: dict[str, Any] = {"stream_id": terms[0][1].stream_id, "windowed": windowed}
+    values: dict[str, Any] = {
+        "stream_id": terms[0][1].stream_id,
+        "windowed": windowed,
+        "counter_docs": terms[0][1].counter_docs,
+    }
     for f in fields(StreamMeasure):
-        if f.name in values or f.name == "generation_rays":
+        if f.name in values or f.name in ("generation_rays", "counter_docs"):
             continue
         parts = [(w, getattr(m, f.name)) for w, m in terms]
         if isinstance(parts[0][1], dict):
@@ -859,7 +938,13 @@ def measure_windows(
             )
         )
     estimate = _weighted_sum(terms, windowed=True)
-    return replace(estimate, useful=secondary_useful(item.steps, arch))
+    used, possible = oracle_lanes(item.steps, arch.core.simd_width)
+    return replace(
+        estimate,
+        useful=secondary_useful(item.steps, arch),
+        oracle_used=used,
+        oracle_offered=possible,
+    )
 
 
 def _window_marginal(both: StreamMeasure, warm: StreamMeasure, arch: Any) -> StreamMeasure:
@@ -993,7 +1078,7 @@ class FrameEstimate:
 
     scene: str
     mode: str
-    config: dict[str, Any]
+    config: Any  # the `ArchConfig` simulated
     streams_simulated: int
     streams_total: int
     strata: int
@@ -1017,10 +1102,131 @@ class FrameEstimate:
     measures: list[list[StreamMeasure]] = field(default_factory=list, repr=False)
     strata_sizes: list[int] = field(default_factory=list, repr=False)
     first_phase_streams: int = 0  # streams traced for the auxiliary figures (two-phase)
+    oracle_utilization: dict[str, float] = field(default_factory=dict)  # no-stall bound
+    block_energy_pj: dict[str, float] = field(default_factory=dict)  # the frame's, per block
+    counters: dict[str, float] = field(default_factory=dict)  # the frame's estimated totals
+    frame: tuple[int, int, int] = (0, 0, 0)  # width, height (px), spp the fps is for
 
     @property
     def cycles(self) -> float:
         return self.frame_cycles.value
+
+    @property
+    def simulated(self) -> str:
+        """What was simulated: how many streams of the population, each alone on one core."""
+        return (
+            f"{self.streams_simulated:,} of {self.streams_total:,} streams of "
+            f"{self.description}, each simulated alone on one core"
+        )
+
+    def _intervals(self) -> dict[str, Interval]:
+        out = {"cycles": self.frame_cycles, "energy_pj": self.energy_pj, "fps": self.fps}
+        out.update({f"utilization.{k}": v for k, v in self.utilization.items()})
+        return out
+
+    @property
+    def frames(self) -> dict[str, Any]:
+        """The tables of a full run (`streamray_des.results`), estimated for the frame, with
+        95% intervals where the estimator gives one; ``streams`` (the simulated streams'
+        own figures) stands where a full run has ``cores``."""
+        import pandas as pd
+
+        from streamray_des.results import (
+            CAUSE_BLOCK,
+            OP_MIX_KINDS,
+            REQUEST_WAIT_COLUMNS,
+            STALL_COLUMNS,
+        )
+
+        d = self.to_dict()
+
+        def ends(x: Interval) -> tuple[float | None, float | None]:
+            low, high = x.as_list()
+            return low, high
+
+        summary = {k: v for k, v in d.items() if not isinstance(v, dict | list)}
+        summary["cores"] = self.cores
+        summary["frame"] = d["frame"]["label"]
+        for name, x in self._intervals().items():
+            summary[f"{name}_ci95_low"], summary[f"{name}_ci95_high"] = ends(x)
+        stages = pd.DataFrame(
+            [
+                (s, "secondary", x.value, *ends(x), self.oracle_utilization.get(s))
+                for s, x in self.utilization.items()
+            ],
+            columns=["stage", "rays", "utilization", "ci95_low", "ci95_high", "oracle_utilization"],
+        )
+        stalls = pd.DataFrame(
+            [(-1, CAUSE_BLOCK.get(c, ""), c, v) for c, v in self.stall_cycles.items() if v],
+            columns=list(STALL_COLUMNS),
+        )
+        waits = [
+            ("ray_buffer", "bank_conflict", "ray_buffer.conflict_wait_cycles"),
+            ("interconnect", "interconnect_conflict", "interconnect.conflict_wait_cycles"),
+        ]
+        request_waits = pd.DataFrame(
+            [(-1, b, c, self.counters.get(n, 0.0)) for b, c, n in waits],
+            columns=list(REQUEST_WAIT_COLUMNS),
+        )
+        mix = d["op_mix"]
+        ops = {
+            "compute": sum(self.op_counts.get(k, 0.0) for k in COMPUTE_KINDS),
+            **{k: self.op_counts.get(k, 0.0) for k in OP_MIX_KINDS if k != "compute"},
+        }
+        op_mix = pd.DataFrame(
+            [(k, ops[k], mix[k]) for k in OP_MIX_KINDS], columns=["category", "ops", "fraction"]
+        )
+        energy = pd.DataFrame(
+            [(-1, b, e) for b, e in self.block_energy_pj.items()],
+            columns=["core", "block", "energy_pj"],
+        )
+        streams = pd.DataFrame(
+            [
+                (
+                    h,
+                    m.stream_id,
+                    m.steady_cycles,
+                    m.fill_cycles,
+                    m.steady_energy_pj + m.fill_energy_pj,
+                    m.windowed,
+                )
+                for h, group in enumerate(self.measures)
+                for m in group
+            ],
+            columns=["stratum", "stream", "steady_cycles", "fill_cycles", "energy_pj", "windowed"],
+        )
+        docs = next((m.counter_docs for g in self.measures for m in g if m.counter_docs), {})
+        counters = pd.DataFrame(
+            [(n, v, *docs.get(n, ("", ""))) for n, v in self.counters.items()],
+            columns=["name", "value", "unit", "description"],
+        )
+        return {
+            "summary": pd.DataFrame([summary]),
+            "stages": stages,
+            "stalls": stalls,
+            "request_waits": request_waits,
+            "op_mix": op_mix,
+            "energy": energy,
+            "streams": streams,
+            "counters": counters,
+        }
+
+    def write(self, directory: Any) -> list[Any]:
+        """Write every table as ``<name>.csv`` and the figures as ``result.json``."""
+        import json
+        from pathlib import Path
+
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name, frame in self.frames.items():
+            path = out / f"{name}.csv"
+            frame.to_csv(path, index=False)
+            written.append(path)
+        path = out / "result.json"
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        written.append(path)
+        return written
 
     @property
     def estimator(self) -> str:
@@ -1063,9 +1269,18 @@ class FrameEstimate:
             "scatter_gather": self.op_counts.get("scatter_gather", 0.0),
             "partition": self.op_counts.get("partition", 0.0),
         }
+        width, height, spp = self.frame
         return {
             "scene": self.scene,
-            "config": self.config,
+            "config": self.config.to_dict(),
+            "frame": {
+                "width_px": width,
+                "height_px": height,
+                "spp": spp,
+                "label": f"{width}x{height} px at {spp} spp",
+            },
+            "simulated": self.simulated,
+            "cores_with_work": self.cores,
             "mode": self.mode,
             "streams_simulated": self.streams_simulated,
             "streams_total": self.streams_total,
@@ -1074,6 +1289,7 @@ class FrameEstimate:
             "busy_cycles": round(self.busy_cycles),
             "stall_cycles": {k: round(v) for k, v in self.stall_cycles.items()},
             "utilization": {k: v.value for k, v in self.utilization.items()},
+            "oracle_utilization": dict(self.oracle_utilization),
             "op_mix": {k: (v / total_ops if total_ops else 0.0) for k, v in mix.items()},
             "buffer_hit_rate": self.buffer_hit_rate,
             "energy_pj": self.energy_pj.value,
@@ -1088,6 +1304,7 @@ class FrameEstimate:
                 "utilization": {k: v.as_list() for k, v in self.utilization.items()},
                 "energy_pj": self.energy_pj.as_list(),
                 "fps": self.fps.as_list(),
+                "bounded": sorted(k for k, v in self._intervals().items() if v.bounded),
             },
             "sampling": {
                 "estimator": self.estimator,
@@ -1173,13 +1390,20 @@ def estimate(
 
     fill = float(np.mean([m.fill_cycles for m in flat]))
     fill_energy = float(np.mean([m.fill_energy_pj for m in flat]))
-    steady = total(lambda m: m.steady_cycles, "steady_cycles")
+    # A frame total is at least what its simulated streams hold (when they were simulated
+    # whole; a windowed stream's figures are themselves estimates, so only >= 0 holds).
+    seen_cycles = sum(m.steady_cycles for m in flat) if fpc else 0.0
+    seen_energy = sum(m.steady_energy_pj for m in flat) if fpc else 0.0
+    steady = total(lambda m: m.steady_cycles, "steady_cycles").within(seen_cycles)
     frame = Interval(
-        fill + steady.value / cores, fill + steady.low / cores, fill + steady.high / cores
+        fill + steady.value / cores,
+        fill + steady.low / cores,
+        fill + steady.high / cores,
+        steady.bounded,
     )
-    e = _steady_energy(columns, sizes, fpc)
+    e = _steady_energy(columns, sizes, fpc).within(seen_energy)
     extra = cores * fill_energy
-    energy = Interval(e.value + extra, e.low + extra, e.high + extra)
+    energy = Interval(e.value + extra, e.low + extra, e.high + extra, e.bounded)
     clock = arch.clock()
     primary = tot(lambda m: m.primary_rays, "primary_rays")
     rays = tot(lambda m: m.rays, "rays")
@@ -1191,7 +1415,7 @@ def estimate(
         seconds = clock.cycles_to_seconds(cycles) * scale
         return 1.0 / seconds if seconds > 0 else math.nan
 
-    fps = Interval(fps_of(frame.value), fps_of(frame.high), fps_of(frame.low))
+    fps = Interval(fps_of(frame.value), fps_of(frame.high), fps_of(frame.low), frame.bounded)
 
     def utilization_of(stage: str) -> Interval:
         return two_phase_ratio(
@@ -1199,9 +1423,27 @@ def estimate(
             columns(lambda m: m.offered[stage], f"offered.{stage}"),
             sizes,
             fpc,
-        )
+        ).within(0.0, 1.0)
 
     utilization = {s: utilization_of(s) for s in STAGES}
+    oracle = {}
+    for stage in STAGES:
+        possible = tot(lambda m, s=stage: m.oracle_offered.get(s, 0.0))
+        used = tot(lambda m, s=stage: m.oracle_used.get(s, 0.0))
+        oracle[stage] = used / possible if possible else 1.0
+    frame_energy = energy.value
+    sample_energy = sum(sum(m.block_energy_pj.values()) for m in flat)
+    blocks = sorted({b for m in flat for b in m.block_energy_pj})
+    block_energy = (
+        {  # the frame's energy shared out as the sampled streams' energy is
+            b: frame_energy * sum(m.block_energy_pj.get(b, 0.0) for m in flat) / sample_energy
+            for b in blocks
+        }
+        if sample_energy
+        else {}
+    )
+    names = sorted({n for m in flat for n in m.counters})
+    counters = {n: tot(functools.partial(_counter_of, name=n)) for n in names}
     causes = sorted({c for m in flat for c in m.stall_cycles})
     stalls = {c: tot(functools.partial(_stall_of, cause=c)) for c in causes}
     stalls[Cause.DRAM_WAIT.value] = stalls.get(Cause.DRAM_WAIT.value, 0.0) + cores * fill
@@ -1214,7 +1456,7 @@ def estimate(
     result = FrameEstimate(
         scene=scene,
         mode=mode,
-        config=arch.to_dict(),
+        config=arch,
         streams_simulated=len(flat),
         streams_total=sum(sizes),
         strata=len(sizes),
@@ -1236,6 +1478,10 @@ def estimate(
         measures=[list(group) for group in measures],
         strata_sizes=list(sizes),
         first_phase_streams=first_phase.units if first_phase is not None else len(flat),
+        oracle_utilization=oracle,
+        block_energy_pj=block_energy,
+        counters=counters,
+        frame=(arch.frame.width_px, arch.frame.height_px, arch.frame.samples_per_pixel),
     )
     return result
 
@@ -1265,6 +1511,10 @@ def _stall_of(m: StreamMeasure, cause: str) -> float:
 
 def _ops_of(m: StreamMeasure, kind: str) -> float:
     return m.op_counts.get(kind, 0.0)
+
+
+def _counter_of(m: StreamMeasure, name: str) -> float:
+    return m.counters.get(name, 0.0)
 
 
 def paired_ratio(

@@ -28,7 +28,7 @@ Two implementations of the one protocol, with the same link latencies (`LINKS`):
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Generator, Iterable, Sequence
+from collections.abc import Callable, Generator, Iterable, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -242,9 +242,17 @@ def stream_ray_counts(steps: Any) -> tuple[int, int]:
 class WorkQueue:
     """Streams waiting for a core: each core's stream control takes the next when it can."""
 
-    def __init__(self, jobs: Iterable[StreamJob]) -> None:
+    def __init__(
+        self, jobs: Iterable[StreamJob], progress: Callable[[int], None] | None = None
+    ) -> None:
         self._jobs: deque[StreamJob] = deque(jobs)
         self.handed: list[tuple[int, int, int]] = []  # (stream id, core, cycle)
+        self._progress = progress  # told 1 each time a core finishes a stream
+
+    def stream_done(self) -> None:
+        """A core finished a stream (its last step's `KernelDone` came back)."""
+        if self._progress is not None:
+            self._progress(1)
 
     def take(self, core: int, cycle: int) -> StreamJob | None:
         """The next stream for `core` at `cycle`, or None when the queue is empty."""
@@ -427,6 +435,7 @@ class ReplayStreamControl(Block):
                     log.swap_wait += self.now - waited_from
                     log.swap_waits += 1
             self.stream_count.value += 1
+            self.queue.stream_done()
             current = following
             index += 1
         self.timeline.enter(Cause.IDLE)
@@ -1260,6 +1269,7 @@ class FastStreamControl:
                         self.log.swap_wait += now - self.wait_from
                         self.log.swap_waits += 1
                 self.counts["streams"] += 1
+                self.queue.stream_done()
                 self.current = self.following
                 self.index += 1
                 if self.current is None:

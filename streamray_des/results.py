@@ -11,7 +11,11 @@ Definitions (see also `streamray_des/SYSTEM.md`):
   counts the first, unoverlapped fill), ``buffer_swap_wait`` (the next stream's fill not done
   at the boundary) and ``idle`` (stream-control sequencing between steps, and a core's time
   after it ran out of streams). Machine figures sum over cores, so busy + Σ stalls =
-  cores × cycles.
+  cores × cycles. ``stalls.csv`` charges each cause to the block it waits on
+  (`CAUSE_BLOCK`): every one is a cycle of kernel control's issue slot (or stream control's,
+  between steps) lost to that block. ``request_waits.csv`` is another measure: Σ over
+  requests of the cycles each waited for a busy bank or mux; requests overlap (up to N per
+  cycle), so these sum past the run's cycles and are not core cycles.
 - **stall-adjusted SIMD utilisation** per stage (T/I/S, secondary rays as in Table 4):
   useful lane-cycles / offered lane-cycles, where useful = Σ over the stage's SIMD groups of
   (elements in the group × its issue cycles) for the kernels' own work (not partition, spill
@@ -56,6 +60,20 @@ STALL_CAUSES: tuple[str, ...] = tuple(c.value for c in Cause if c is not Cause.B
 COMPUTE_KINDS: tuple[str, ...] = ("add_sub", "mul", "reciprocal", "sqrt", "bitmask", "compare")
 OP_MIX_KINDS: tuple[str, ...] = ("load", "store", "compute", "scatter_gather", "partition")
 
+#: The block each stall cause is charged to: the block the issue slot waited on.
+CAUSE_BLOCK: dict[str, str] = {
+    Cause.BANK_CONFLICT.value: "ray_buffer",
+    Cause.INTERCONNECT_CONFLICT.value: "interconnect",
+    Cause.DRAM_WAIT.value: "dram",
+    Cause.KERNEL_DEPENDENCY.value: "kernel_control",
+    Cause.PARTITION.value: "filter_engine",
+    Cause.BUFFER_SWAP_WAIT.value: "stream_control",
+    Cause.IDLE.value: "stream_control",
+}
+#: Columns of ``stalls.csv`` and ``request_waits.csv``.
+STALL_COLUMNS: tuple[str, ...] = ("core", "block", "cause", "core_cycles")
+REQUEST_WAIT_COLUMNS: tuple[str, ...] = ("core", "block", "cause", "request_cycles")
+
 
 @dataclass
 class SimulationResult:
@@ -63,7 +81,7 @@ class SimulationResult:
 
     scene: str
     mode: str
-    config: dict[str, Any]
+    config: Any  # the `ArchConfig` simulated
     streams_simulated: int
     streams_total: int
     cycles: int
@@ -80,12 +98,17 @@ class SimulationResult:
     seconds: float
     op_counts: dict[str, int] = field(default_factory=dict)
     frames: dict[str, pd.DataFrame] = field(default_factory=dict)
+    simulated: str = ""  # what was simulated (the traced or recorded frame and its streams)
+    cores_with_work: int = 0  # cores that got at least one stream
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of `streamray simulate --json` (DESIGN.md keys, and a few more)."""
         return {
             "scene": self.scene,
-            "config": self.config,
+            "config": self.config.to_dict(),
+            "frame": frame_of(self.config),
+            "simulated": self.simulated,
+            "cores_with_work": self.cores_with_work,
             "mode": self.mode,
             "streams_simulated": self.streams_simulated,
             "streams_total": self.streams_total,
@@ -117,6 +140,27 @@ class SimulationResult:
         path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
         written.append(path)
         return written
+
+
+def frame_of(arch: Any) -> dict[str, Any]:
+    """The frame the fps is for (``frame.*``), as `--json` gives it."""
+    frame = arch.frame
+    width, height, spp = frame.width_px, frame.height_px, frame.samples_per_pixel
+    return {
+        "width_px": width,
+        "height_px": height,
+        "spp": spp,
+        "label": f"{width}x{height} px at {spp} spp",
+    }
+
+
+def simulated_text(settings: dict[str, Any], streams: int, streams_total: int) -> str:
+    """What a run simulated, from its workload's settings: e.g. "1 of 1 streams of 64x64 px
+    of a 64x64 px frame at 1 spp"."""
+    size = settings.get("stream_size", "?")
+    width, height, spp = (settings.get(k) for k in ("width", "height", "spp"))
+    frame = f"a {width}x{height} px frame at {spp} spp" if width and height else "a frame"
+    return f"{streams:,} of {streams_total:,} streams of {size} px of {frame}"
 
 
 def _core_counters(counters: pd.DataFrame, prefix: str) -> pd.DataFrame:
@@ -183,6 +227,7 @@ def summarize(
     scene: str,
     streams_total: int,
     oracle: LaneTally | None = None,
+    simulated: str = "",
 ) -> SimulationResult:
     """Turn a `MachineRun` into figures and tables (definitions in the module docstring)."""
     arch = run.arch
@@ -195,6 +240,7 @@ def summarize(
     # -- busy and stalls, per core
     core_rows: list[list[Any]] = []
     stall_rows = []
+    wait_rows = []
     totals: dict[str, int] = dict.fromkeys(STALL_CAUSES, 0)
     busy_total = 0
     for core in run.cores:
@@ -211,13 +257,8 @@ def summarize(
         busy_total += busy
         for cause, value in causes.items():
             totals[cause] = totals.get(cause, 0) + value
-            block = (
-                "stream_control"
-                if cause in (Cause.BUFFER_SWAP_WAIT.value, Cause.IDLE.value)
-                else "kernel_control"
-            )
             if value:
-                stall_rows.append((core.core, block, cause, value))
+                stall_rows.append((core.core, CAUSE_BLOCK[cause], cause, value))
         core_counters = _core_counters(counters, core.prefix)
         for block, counter, cause in (
             ("ray_buffer", "ray_buffer.conflict_wait_cycles", Cause.BANK_CONFLICT.value),
@@ -229,7 +270,7 @@ def summarize(
         ):
             waited = _counter_sum(core_counters, counter)
             if waited:
-                stall_rows.append((core.core, block, cause + "_request_cycles", int(waited)))
+                wait_rows.append((core.core, block, cause, int(waited)))
         core_rows.append(
             [core.core, len(core.log.streams), len(core.log.steps), core.log.finish, busy]
         )
@@ -336,7 +377,8 @@ def summarize(
     frames = {
         "summary": summary,
         "stages": stages,
-        "stalls": pd.DataFrame(stall_rows, columns=["core", "block", "cause", "cycles"]),
+        "stalls": pd.DataFrame(stall_rows, columns=list(STALL_COLUMNS)),
+        "request_waits": pd.DataFrame(wait_rows, columns=list(REQUEST_WAIT_COLUMNS)),
         "op_mix": pd.DataFrame(
             [(k, mix_counts[k], op_mix[k]) for k in OP_MIX_KINDS],
             columns=["category", "ops", "fraction"],
@@ -348,7 +390,7 @@ def summarize(
     return SimulationResult(
         scene=scene,
         mode=run.mode,
-        config=arch.to_dict(),
+        config=arch,
         streams_simulated=sum(len(c.log.streams) for c in run.cores),
         streams_total=streams_total,
         cycles=cycles,
@@ -365,6 +407,8 @@ def summarize(
         seconds=seconds,
         op_counts=op_counts,
         frames=frames,
+        simulated=simulated,
+        cores_with_work=int((cores_frame["streams"] > 0).sum()),
     )
 
 
@@ -376,7 +420,8 @@ def simulate_workload(
     streams: int | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> SimulationResult:
-    """Replay the first `streams` streams of `source` (all if None) on `arch` in `mode`."""
+    """Replay the first `streams` streams of `source` (all if None) on `arch` in `mode`;
+    `progress(1)` each time a core finishes simulating a stream."""
     if streams is not None and streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {streams}")
     lanes = arch.core.simd_width
@@ -390,12 +435,17 @@ def simulate_workload(
         job = stream_job(steps, source.address_map, base)
         base += len(job.steps)
         jobs.append(job)
-        if progress is not None:
-            progress(1)
     if not jobs:
         raise BadInputError(source.scene, "streams", "the workload holds no streams")
-    run = run_machine(arch, jobs, mode)
-    return summarize(run, scene=source.scene, streams_total=source.streams_total, oracle=tally)
+    run = run_machine(arch, jobs, mode, progress=progress)
+    simulated = simulated_text(source.settings, len(jobs), source.streams_total)
+    return summarize(
+        run,
+        scene=source.scene,
+        streams_total=source.streams_total,
+        oracle=tally,
+        simulated=simulated,
+    )
 
 
 __all__ = ["SimulationResult", "simulate_workload", "stage_lane_cycles", "summarize"]

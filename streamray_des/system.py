@@ -24,7 +24,7 @@ blocks' shared logics on a `FastEngine` (one event per SIMD group on the compute
 from __future__ import annotations
 
 import gc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -42,6 +42,7 @@ from components.scratchpad import FastScratchpad, Scratchpad, ScratchpadConfig
 from components.stream_control import wire_memory_side
 from streamray_des.block import Block, Simulation
 from streamray_des.config import ArchConfig
+from streamray_des.counter_docs import counter_doc
 from streamray_des.replay import (
     BURST_CAPACITY,
     LANE_RESULT_BYTES,
@@ -156,7 +157,10 @@ def _prefix(cores: int, core: int) -> str:
 
 # =============================================================================== detailed
 def build_detailed(
-    arch: ArchConfig, jobs: Sequence[StreamJob], trace: bool | Sequence[str] = ()
+    arch: ArchConfig,
+    jobs: Sequence[StreamJob],
+    trace: bool | Sequence[str] = (),
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[Simulation, list[ReplayStreamControl], WorkQueue, Dram]:
     """The SimPy machine: C cores of blocks sharing one `Dram`, fed by one `WorkQueue`."""
     configs = block_configs(arch)
@@ -166,7 +170,7 @@ def build_detailed(
     else:
         sim = Simulation(arch.clock(), trace=[*patterns, *(trace or ())])
     dram = Dram(sim, "dram", configs.dram)
-    queue = WorkQueue(jobs)
+    queue = WorkQueue(jobs, progress)
     microcode = microcode_for(configs.compute)
     controls = []
     for core in range(configs.cores):
@@ -253,9 +257,10 @@ def run_detailed(
     *,
     max_cycles: int = DEFAULT_MAX_CYCLES,
     trace: bool | Sequence[str] = (),
+    progress: Callable[[int], None] | None = None,
 ) -> MachineRun:
-    """Build and run the SimPy machine on `jobs`."""
-    sim, controls, queue, dram = build_detailed(arch, jobs, trace)
+    """Build and run the SimPy machine on `jobs` (`progress(1)` as each stream finishes)."""
+    sim, controls, queue, dram = build_detailed(arch, jobs, trace, progress)
     sim.run(max_cycles=max_cycles)
     require_finished(controls)
     cycles = max((c.log.finish for c in controls), default=0)
@@ -283,7 +288,11 @@ def run_detailed(
 
 # =============================================================================== fast
 def run_fast(
-    arch: ArchConfig, jobs: Sequence[StreamJob], *, max_cycles: int = DEFAULT_MAX_CYCLES
+    arch: ArchConfig,
+    jobs: Sequence[StreamJob],
+    *,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
+    progress: Callable[[int], None] | None = None,
 ) -> MachineRun:
     """Build the same machine from the blocks' fast logics on one `FastEngine`, and run it."""
     configs = block_configs(arch)
@@ -291,7 +300,7 @@ def run_fast(
     dram = FastDram(configs.dram, configs.clock_mhz, LINKS.from_dram)
     engine.add(dram, "dram")
     dram.fast_engine = engine
-    queue = WorkQueue(jobs)
+    queue = WorkQueue(jobs, progress)
     microcode = microcode_for(configs.compute)
     built = []
     for core in range(configs.cores):
@@ -317,19 +326,17 @@ def run_fast(
         cores.append(CoreRun(core, prefix, control.log, dict(compute.by_cause)))
         for block in ("afu", "ray_buffer", "interconnect", "scratchpad", "stream_control"):
             for key, value in parts[block].counts.items():
-                rows.append((f"{prefix}{block}.{key}", float(value), "", "fast path count"))
+                rows.append((f"{prefix}{block}.{key}", float(value), *counter_doc(block, key)))
         for key, value in compute.counts.items():
-            rows.append((f"{prefix}kernel_control.{key}", float(value), "", "fast path count"))
+            doc = counter_doc("kernel_control", key)
+            rows.append((f"{prefix}kernel_control.{key}", float(value), *doc))
         for key, per_lane in compute.lane_totals().items():
+            doc = counter_doc("filter_engine.lane", key)
             for lane, value in enumerate(per_lane):
-                rows.append(
-                    (f"{prefix}filter_engine.lane{lane}.{key}", float(value), "", "fast path count")
-                )
+                rows.append((f"{prefix}filter_engine.lane{lane}.{key}", float(value), *doc))
     result = dram.result(cycles)
-    for key, value in dram.counts.items():
-        rows.append((f"dram.{key}", float(value), "", "fast path count"))
-    for key, value in _dram_probes(result).items():
-        rows.append((f"dram.{key}", float(value), "", "fast path count"))
+    for key, value in {**dram.counts, **_dram_probes(result)}.items():
+        rows.append((f"dram.{key}", float(value), *counter_doc("dram", key)))
     counters = pd.DataFrame(rows, columns=["name", "value", "unit", "description"])
     return MachineRun("fast", arch, cycles, cores, counters, result, queue.handed)
 
@@ -440,12 +447,14 @@ def run_machine(
     *,
     max_cycles: int = DEFAULT_MAX_CYCLES,
     trace: bool | Sequence[str] = (),
+    progress: Callable[[int], None] | None = None,
 ) -> MachineRun:
-    """Run `jobs` on the machine `arch` describes, in `mode` (``fast`` or ``detailed``)."""
+    """Run `jobs` on the machine `arch` describes, in `mode` (``fast`` or ``detailed``);
+    `progress(1)` each time a core finishes a stream."""
     if mode == "fast":
-        return run_fast(arch, jobs, max_cycles=max_cycles)
+        return run_fast(arch, jobs, max_cycles=max_cycles, progress=progress)
     if mode == "detailed":
-        return run_detailed(arch, jobs, max_cycles=max_cycles, trace=trace)
+        return run_detailed(arch, jobs, max_cycles=max_cycles, trace=trace, progress=progress)
     raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
 
 

@@ -180,33 +180,10 @@ def _pct(value: float) -> str:
 
 
 def format_summary(result: Any) -> str:
-    """The summary table `simulate` prints."""
-    d = result.to_dict()
-    cores = d["config"]["core"]["cores"]
-    total = max(1, d["cycles"] * cores)
-    lines = [
-        f"{d['scene']}: {d['streams_simulated']} of {d['streams_total']} streams, "
-        f"{d['mode']} mode, {cores} core(s), N = {d['config']['core']['simd_width']}",
-        f"  cycles            {d['cycles']:>14,}   ({d['seconds'] * 1e3:.3f} ms simulated)",
-        f"  busy core-cycles  {d['busy_cycles']:>14,}   {_pct(d['busy_cycles'] / total)}",
-    ]
-    for cause, cycles in sorted(d["stall_cycles"].items(), key=lambda kv: -kv[1]):
-        if cycles:
-            lines.append(f"    {cause:<16}{cycles:>14,}   {_pct(cycles / total)}")
-    lines.append("  SIMD utilisation (secondary rays)   model  oracle")
-    for stage, value in d["utilization"].items():
-        oracle = d["oracle_utilization"].get(stage, float("nan"))
-        lines.append(f"    {stage:<32}{_pct(value)}  {_pct(oracle)}")
-    mix = "  ".join(f"{k} {_pct(v).strip()}" for k, v in d["op_mix"].items())
-    lines += [
-        f"  op mix            {mix}",
-        f"  ray-buffer hits   {_pct(d['buffer_hit_rate'])}",
-        f"  energy            {d['energy_pj'] / 1e6:,.3f} uJ   "
-        f"{d['power_mw_per_core']:.1f} mW per core (DRAM excluded)",
-        f"  throughput        {d['rays_per_second'] / 1e6:,.2f} Mrays/s   "
-        f"{d['fps']:.3f} fps for the configured frame",
-    ]
-    return "\n".join(lines)
+    """The summary table `simulate` prints (`streamray_des.summary_text`)."""
+    from streamray_des.summary_text import format_summary as format_payload
+
+    return format_payload(result.to_dict())
 
 
 def compare_placements(results: dict[str, Any]) -> dict[str, float]:
@@ -330,7 +307,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_sampled(args: argparse.Namespace, arch: Any) -> int:
     """`--streams K` / `--target-ci X`: a sampled estimate of the frame."""
-    from streamray_des.frame_estimate import describe
     from streamray_des.params import apply_overrides
 
     placements = [arch.core.integer_units]
@@ -341,12 +317,11 @@ def _run_sampled(args: argparse.Namespace, arch: Any) -> int:
         machine = apply_overrides(arch, [f"core.integer_units={placement}"])
         results[placement] = _estimate(args, machine, placement)
     main = results[arch.core.integer_units]
-    print(describe(main))
+    print(format_summary(main))
     payload = main.to_dict()
     _finish(args, results, payload, arch.core.integer_units)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "result.json").write_text(json.dumps(payload, indent=2) + "\n")
+        main.write(args.out)
     return 0
 
 

@@ -1,0 +1,124 @@
+"""The text `streamray simulate` prints: one layout for a full run and a sampled estimate.
+
+It reads the `--json` object (`SimulationResult.to_dict`, `FrameEstimate.to_dict`), so the
+printed figures are the saved ones. A sampled estimate's 95% intervals (``ci95``) are shown
+beside its figures; an interval moved to its figure's domain is marked, and a figure whose
+sample gave no variance says so instead of showing one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: Energy units, largest first: (factor from pJ, name).
+ENERGY_UNITS: tuple[tuple[float, str], ...] = ((1e12, "J"), (1e9, "mJ"), (1e6, "µJ"), (1e3, "nJ"))
+#: Width of a row's label.
+LABEL = 24
+
+
+def energy_unit(pj: float) -> tuple[float, str]:
+    """(factor from pJ, unit name) that shows `pj` picojoules as 1–999 of the unit."""
+    for factor, unit in ENERGY_UNITS:
+        if abs(pj) >= factor:
+            return factor, unit
+    return 1.0, "pJ"
+
+
+def _pct(value: float) -> str:
+    return f"{100 * value:5.1f}%"
+
+
+def _row(label: str, text: str) -> str:
+    return f"  {label:<{LABEL}}{text}"
+
+
+def _interval(d: dict[str, Any], path: tuple[str, ...], fmt: Any) -> str:
+    """The 95% interval text of the figure at `path` in ``d["ci95"]`` ("" for a full run)."""
+    ci = d.get("ci95")
+    if ci is None:
+        return ""
+    node: Any = ci
+    for key in path:
+        node = node[key]
+    low, high = node
+    if low is None or high is None:
+        return "   (no interval: a stratum holds one simulated stream; use --streams >= 4)"
+    name = ".".join(path)
+    marked = "  (an end at the figure's domain)" if name in ci.get("bounded", []) else ""
+    return f"   95% [{fmt(low)}, {fmt(high)}]{marked}"
+
+
+def format_summary(d: dict[str, Any]) -> str:
+    """The summary of one run or estimate, from its `--json` object."""
+    core = d["config"]["core"]
+    cores, with_work = core["cores"], d.get("cores_with_work", core["cores"])
+    sampled = "ci95" in d
+    lines = [
+        f"{d['scene']}: {d['simulated']}; {d['mode']} mode",
+        _row(
+            "machine",
+            f"{cores} core(s), N = {core['simd_width']}, {core['clock_mhz']:g} MHz; "
+            f"{with_work} of {cores} core(s) had work",
+        ),
+    ]
+    cycles_label = "frame cycles" if sampled else "cycles"
+    seconds = f"({d['seconds'] * 1e3:,.3f} ms simulated)"
+    lines.append(
+        _row(cycles_label, f"{d['cycles']:>16,}   {seconds}")
+        + _interval(d, ("cycles",), lambda v: f"{v:,.0f}")
+    )
+    stalls = {k: v for k, v in d["stall_cycles"].items() if v}
+    total = max(1, d["busy_cycles"] + sum(stalls.values()))
+    busy = d["busy_cycles"]
+    lines.append(_row("busy core-cycles", f"{busy:>16,}   {_pct(busy / total)}"))
+    lines.append("  stalls (core-cycles, by cause)")
+    for cause, value in sorted(stalls.items(), key=lambda kv: -kv[1]):
+        lines.append(_row(f"  {cause}", f"{value:>16,}   {_pct(value / total)}"))
+    lines.append("  SIMD utilisation, secondary rays (model; oracle: no stalls)")
+    oracle = d.get("oracle_utilization", {})
+    for stage, value in d["utilization"].items():
+        bound = oracle.get(stage)
+        bound_text = f"   oracle {_pct(bound)}" if bound is not None else ""
+        lines.append(
+            _row(f"  {stage}", f"{_pct(value):>16}{bound_text}")
+            + _interval(d, ("utilization", stage), lambda v: _pct(v).strip())
+        )
+    mix = "  ".join(f"{k} {_pct(v).strip()}" for k, v in d["op_mix"].items())
+    lines.append(_row("op mix", mix))
+    lines.append(_row("ray-buffer hits", f"{_pct(d['buffer_hit_rate']):>16}"))
+    factor, unit = energy_unit(d["energy_pj"])
+    lines.append(
+        _row(
+            "energy" + (" (the frame)" if sampled else " (this run)"),
+            f"{d['energy_pj'] / factor:>13,.3f} {unit:<2}",
+        )
+        + f"   {d['power_mw_per_core']:.1f} mW per core (DRAM excluded)"
+        + _interval(d, ("energy_pj",), lambda v: f"{v / factor:,.3f} {unit}")
+    )
+    lines.append(_row("throughput", f"{d['rays_per_second'] / 1e6:>13,.2f} Mrays/s"))
+    frame = d["frame"]["label"]
+    lines.append(
+        _row("fps", f"{d['fps']:>16.3f}   for frame.* = {frame}")
+        + _interval(d, ("fps",), lambda v: f"{v:.3f}")
+    )
+    lines += [f"  {line}" for line in _fps_rule(sampled, cores, with_work)]
+    return "\n".join(lines)
+
+
+def _fps_rule(sampled: bool, cores: int, with_work: int) -> list[str]:
+    """How the fps was reached from what was simulated."""
+    if sampled:
+        return [
+            "fps rule: frame cycles = mean first fill + Σ streams' steady cycles / cores",
+            "  (balanced work queue, no inter-core DRAM contention)",
+        ]
+    rule = ["fps rule: the frame takes the simulated time × frame camera rays / simulated ones"]
+    if with_work < cores:
+        rule.append(
+            f"  ({cores - with_work} core(s) had no stream: assumed to work as the "
+            f"{with_work} with work did)"
+        )
+    return rule
+
+
+__all__ = ["energy_unit", "format_summary"]
