@@ -542,6 +542,8 @@ class StreamMeasure:
     dram_standby_pj: float = 0.0  # the DRAM's standby energy within steady_energy_pj
     dram_refresh_pj: float = 0.0  # the DRAM's refresh energy within steady_energy_pj
     steady_leakage_pj: float = 0.0  # the core's leakage within steady_energy_pj (∝ cycles)
+    steady_dram_pj: float = 0.0  # the DRAM's energy within steady_energy_pj
+    fill_dram_pj: float = 0.0  # the DRAM's energy within fill_energy_pj
     #: secondary-ray oracle lane counts per stage: Σ n_in and Σ N·⌈n_in/N⌉ (no simulation)
     oracle_used: dict[str, float] = field(default_factory=dict)
     oracle_offered: dict[str, float] = field(default_factory=dict)
@@ -630,6 +632,8 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     steady = int(run.cycles) - fill
     full_energy, _ = _energy_pj(run, int(run.cycles))
     steady_energy, steady_leakage = _energy_pj(run, steady)
+    blocks = _block_energy_pj(run, int(run.cycles))
+    steady_dram = _block_energy_pj(run, steady)["dram"]
     causes = {k: float(v) for k, v in run.cores[0].kernel_causes.items()}
     busy = causes.pop(Cause.BUSY.value, 0.0)
     swap = Cause.BUFFER_SWAP_WAIT.value
@@ -677,7 +681,9 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         steady_leakage_pj=steady_leakage,
         oracle_used=used,
         oracle_offered=possible,
-        block_energy_pj=_block_energy_pj(run, int(run.cycles)),
+        block_energy_pj=blocks,
+        steady_dram_pj=steady_dram,
+        fill_dram_pj=blocks["dram"] - steady_dram,
         counters=counters,
         counter_docs=docs,
     )
@@ -962,6 +968,7 @@ def _window_marginal(both: StreamMeasure, warm: StreamMeasure, arch: Any) -> Str
     return replace(
         marginal,
         steady_energy_pj=marginal.steady_energy_pj - timed + standby + refresh,
+        steady_dram_pj=marginal.steady_dram_pj - timed + standby + refresh,
         dram_standby_pj=standby,
         dram_refresh_pj=refresh,
     )
@@ -1451,7 +1458,10 @@ def estimate(
     ops = {k: tot(functools.partial(_ops_of, kind=k)) for k in kinds}
     accesses = tot(lambda m: m.buffer_accesses)
     seconds = clock.cycles_to_seconds(frame.value) if frame.value > 0 else 0.0
-    core_energy = e.value + extra
+    dram_energy = tot(lambda m: m.steady_dram_pj, "steady_cycles") + cores * float(
+        np.mean([m.fill_dram_pj for m in flat])
+    )
+    core_energy = e.value + extra - dram_energy  # power per core excludes the DRAM
     history: list[tuple[int, float]] = []
     result = FrameEstimate(
         scene=scene,

@@ -2,7 +2,8 @@
 
 ``rays.npy`` is float64 (M, 8): origin xyz, direction xyz (any nonzero length), tmin, tmax
 (tmax may be +inf). ``hits.npz`` holds ``t`` (float64, inf on a miss) and ``prim`` (int64, -1
-on a miss), the triangle's index in the scene's file order. Prints the ray count, the fraction
+on a miss), the triangle's index in the scene's file order. A bare mesh file is traced as its
+own triangles only: the two area lights `render` adds to light it are not in the file. Prints the ray count, the fraction
 that hit, the BVH build time and the trace speed.
 """
 
@@ -58,9 +59,20 @@ def load_rays(path: Path) -> np.ndarray:
         raise BadInputError(path, None, str(error)) from None
 
 
+def file_triangles(spec: str) -> np.ndarray:
+    """The triangles SCENE's file holds, (T, 3, 3) in file order: a mesh file's own (without
+    the lights a bare mesh gets for rendering), else the scene's."""
+    from scenes import load_scene
+    from scenes.mesh_io import MESH_EXTENSIONS, load_mesh
+
+    path = Path(spec)
+    if path.suffix.lower() in MESH_EXTENSIONS:
+        return np.asarray(load_mesh(path), np.float64)
+    return np.asarray(load_scene(spec).triangles, np.float64)
+
+
 def run(args: argparse.Namespace) -> int:
     # Scene loading and the compiled kernels are imported here, so `streamray --help` stays fast.
-    from scenes import load_scene
     from workloads.bvh import build_bvh
     from workloads.ray_queries import closest_hit
 
@@ -71,10 +83,10 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError(None, "--leaf-size", "must be >= 1")
     if args.bins < 2:
         raise BadInputError(None, "--bins", "must be >= 2")
-    scene = load_scene(args.scene)
+    triangles = file_triangles(args.scene)
 
     start = time.perf_counter()
-    bvh = build_bvh(scene.triangles, max_leaf_size=args.leaf_size, bin_count=args.bins)
+    bvh = build_bvh(triangles, max_leaf_size=args.leaf_size, bin_count=args.bins)
     build_seconds = time.perf_counter() - start
     start = time.perf_counter()
     hits = closest_hit(bvh, rays)
@@ -92,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"rays:         {ray_total:,d}")
     print(f"hit fraction: {hit_fraction:.4f}")
     print(
-        f"build:        {build_seconds:.3f} s ({scene.triangle_count:,d} triangles, "
+        f"build:        {build_seconds:.3f} s ({len(triangles):,d} triangles, "
         f"{bvh.node_total:,d} nodes)"
     )
     print(f"trace:        {speed:.2f} Mrays/s ({trace_seconds:.3f} s)")

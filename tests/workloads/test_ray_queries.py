@@ -583,3 +583,30 @@ def test_coherent_packets_are_watertight_on_the_grid() -> None:
         for s in range(0, len(rays), 64)
     )
     assert_all_hit(triangles, rays)
+
+
+def test_cli_raycast_traces_a_mesh_files_own_triangles_only(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A bare mesh gets two area lights for rendering; `raycast` must not trace them: a short
+    ray through each light triangle's centroid misses, and no prim id is past the file's."""
+    from scenes.loader import mesh_scene
+
+    mesh = tmp_path / "panels.obj"
+    mesh.write_text(OBJ_TEXT)
+    lights = mesh_scene(mesh).triangles[3:]  # the file holds 3 triangles
+    assert len(lights) == 4  # two quads
+    centroids = lights.mean(axis=1)
+    normals = np.cross(lights[:, 1] - lights[:, 0], lights[:, 2] - lights[:, 0])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    rays = np.zeros((len(lights), 8))
+    rays[:, 0:3] = centroids + 0.01 * normals
+    rays[:, 3:6] = -normals
+    rays[:, 7] = 0.02  # tmax: only a triangle at the centroid itself could be hit
+    rays_path = tmp_path / "rays.npy"
+    np.save(rays_path, rays)
+    out = tmp_path / "hits.npz"
+    assert cli.main(["raycast", str(mesh), "--rays", str(rays_path), "--out", str(out)]) == 0
+    with np.load(out) as hits:
+        assert hits["prim"].tolist() == [-1] * len(lights)
+    assert "(3 triangles" in capsys.readouterr().out
