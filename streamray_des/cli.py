@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        from streamray_des.kernel_cache import announce_compiling
+
+        announce_compiling(args.command)
         return int(args.run(args))
     except BadInputError as error:
         print(f"streamray {args.command}: {error}", file=sys.stderr)

@@ -412,6 +412,19 @@ def summarize(
     )
 
 
+def check_stream_size(source: WorkloadSource, arch: Any, where: Any = None) -> None:
+    """Refuse a workload recorded with another stream size than ``core.stream_size`` (its
+    streams would not fit the ray buffer's slots as recorded)."""
+    recorded = str(source.settings.get("stream_size", ""))
+    if recorded and recorded != arch.core.stream_size:
+        raise BadInputError(
+            where if where is not None else source.scene,
+            "settings.stream_size",
+            f"recorded with {recorded} streams but core.stream_size is "
+            f"{arch.core.stream_size} (use --set stream_size={recorded})",
+        )
+
+
 def simulate_workload(
     source: WorkloadSource,
     arch: Any,
@@ -424,6 +437,7 @@ def simulate_workload(
     `progress(1)` each time a core finishes simulating a stream."""
     if streams is not None and streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {streams}")
+    check_stream_size(source, arch)
     lanes = arch.core.simd_width
     tally = LaneTally((lanes,))
     jobs: list[StreamJob] = []
@@ -448,4 +462,10 @@ def simulate_workload(
     )
 
 
-__all__ = ["SimulationResult", "simulate_workload", "stage_lane_cycles", "summarize"]
+__all__ = [
+    "SimulationResult",
+    "check_stream_size",
+    "simulate_workload",
+    "stage_lane_cycles",
+    "summarize",
+]

@@ -42,10 +42,30 @@ def _interval(d: dict[str, Any], path: tuple[str, ...], fmt: Any) -> str:
         node = node[key]
     low, high = node
     if low is None or high is None:
-        return "   (no interval: a stratum holds one simulated stream; use --streams >= 4)"
+        return "   (no interval: one stream in a stratum gives no variance)"
     name = ".".join(path)
-    marked = "  (an end at the figure's domain)" if name in ci.get("bounded", []) else ""
+    marked = " *" if name in ci.get("bounded", []) else ""
     return f"   95% [{fmt(low)}, {fmt(high)}]{marked}"
+
+
+def _sampling_notes(d: dict[str, Any]) -> list[str]:
+    """What a sampled estimate's intervals need said: none, or ends moved to the domain."""
+    ci = d["ci95"]
+    notes = []
+    if ci["cycles"][0] is None:
+        notes.append(
+            "no intervals: every stratum needs two simulated streams for a variance, and "
+            "a frame's streams differ by tile, so one stream can be far off; use --streams 4 "
+            "or more"
+        )
+    if ci.get("bounded"):
+        notes.append(
+            "* the t interval crossed the figure's domain (too few streams for a useful "
+            "interval: two give t = 12.7); its end is put at the domain's (a total at least "
+            "what the simulated streams hold, a utilisation in [0, 1]); use more --streams "
+            "or --first-phase M"
+        )
+    return notes
 
 
 def format_summary(d: dict[str, Any]) -> str:
@@ -102,6 +122,8 @@ def format_summary(d: dict[str, Any]) -> str:
         + _interval(d, ("fps",), lambda v: f"{v:.3f}")
     )
     lines += [f"  {line}" for line in _fps_rule(sampled, cores, with_work)]
+    if sampled:
+        lines += [f"  note: {line}" for line in _sampling_notes(d)]
     return "\n".join(lines)
 
 

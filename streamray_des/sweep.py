@@ -277,6 +277,9 @@ JOBS: dict[str, Job] = {
         resolve=_resolve_simulate,
         run=run_simulate,
         headline=(
+            "frame.label",
+            "simulated",
+            "cores_with_work",
             "cycles",
             "fps",
             "utilization.traversal",

@@ -3,8 +3,8 @@
 ``rays.npy`` is float64 (M, 8): origin xyz, direction xyz (any nonzero length), tmin, tmax
 (tmax may be +inf). ``hits.npz`` holds ``t`` (float64, inf on a miss) and ``prim`` (int64, -1
 on a miss), the triangle's index in the scene's file order. A bare mesh file is traced as its
-own triangles only: the two area lights `render` adds to light it are not in the file. Prints the ray count, the fraction
-that hit, the BVH build time and the trace speed.
+own triangles only: the two area lights `render` adds to light it are not in the file. Prints
+the ray count, the fraction that hit, the BVH build time and the trace speed.
 """
 
 from __future__ import annotations

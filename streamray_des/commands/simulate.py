@@ -139,22 +139,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def workload_source(args: argparse.Namespace, arch: Any) -> Any:
     """The workload `simulate` replays: `--workload DIR` if given, else traced on the fly."""
     from streamray_des.replay import recorded_workload, traced_workload
+    from streamray_des.results import check_stream_size
 
     stream = (arch.core.stream_width, arch.core.stream_height)
     if args.workload is not None:
         if not (args.workload / "manifest.json").is_file():
             raise BadInputError(args.workload, "manifest.json", "not a workload directory")
         source = recorded_workload(args.workload)
-        recorded = str(source.settings.get("stream_size", ""))
-        if recorded != arch.core.stream_size:
-            raise BadInputError(
-                args.workload,
-                "settings.stream_size",
-                f"recorded with {recorded} streams but core.stream_size is "
-                f"{arch.core.stream_size} (use --set stream_size={recorded})",
-            )
+        check_stream_size(source, arch, args.workload)
         return source
     return traced_workload(args.scene, stream, **traced_frame(args, arch))
+
+
+def workload_stream_size(args: argparse.Namespace) -> list[str]:
+    """``--workload DIR``'s recorded stream size as an override, unless the user set one
+    (``--set stream_size=...`` or ``core.stream_size`` in ``--config``)."""
+    from streamray_des.params import parse_assignment, read_toml
+
+    if args.workload is None:
+        return []
+    manifest = args.workload / "manifest.json"
+    if not manifest.is_file():
+        raise BadInputError(args.workload, "manifest.json", "not a workload directory")
+    keys = {parse_assignment(text)[0] for text in args.overrides}
+    if keys & {"stream_size", "core.stream_size"}:
+        return []
+    if args.config is not None and "stream_size" in read_toml(args.config).get("core", {}):
+        return []
+    try:
+        recorded = json.loads(manifest.read_text(encoding="utf-8"))["settings"]["stream_size"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise BadInputError(manifest, "settings.stream_size", f"unreadable: {error}") from None
+    return [f"core.stream_size={recorded}"]
 
 
 def traced_frame(args: argparse.Namespace, arch: Any) -> dict[str, Any]:
@@ -275,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     if args.target_ci is not None and not args.target_ci > 0:
         raise BadInputError(None, "--target-ci", f"must be > 0, got {args.target_ci}")
-    arch = load_config(args.config, overrides=args.overrides)
+    arch = load_config(args.config, overrides=[*workload_stream_size(args), *args.overrides])
     sampling = args.streams is not None or args.target_ci is not None
     _resolve_frame(args, arch, sampling)
     if sampling:

@@ -1,0 +1,57 @@
+"""Whether numba's compiled kernels are cached yet, so that a first run can say it compiles.
+
+numba (``@njit(cache=True)``) writes a module's compiled kernels beside it, as
+``__pycache__/<module>.<function>-<line>.py<version>.nbi`` index files. A command whose
+entry kernels' modules (`ENTRY_MODULES`) have no index file yet compiles them on first use:
+a cold start of a command that traces or simulates spends most of its first minute there.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TextIO
+
+#: Per command, the modules (package/stem) whose kernels its every run compiles first.
+_TRACE = ("workloads/bvh", "workloads/tracer", "workloads/traversal")
+_SIMULATE = (*_TRACE, "workloads/recorder", "components/fast_pricing", "components/fast_dram")
+ENTRY_MODULES: dict[str, tuple[str, ...]] = {
+    "dram": ("components/dram_engine",),
+    "raycast": ("workloads/bvh", "workloads/ray_queries"),
+    "render": _TRACE,
+    "workload": (*_TRACE, "workloads/recorder"),
+    "utilization": (*_TRACE, "workloads/recorder"),
+    "simulate": _SIMULATE,
+    "timeline": _SIMULATE,
+    "sweep": _SIMULATE,
+    "reproduce": _SIMULATE,
+}
+#: What the message says a cold start costs (measured on a 2-core machine: 30–60 s).
+COLD_START = "up to a minute"
+
+
+def uncached(command: str, root: Path | None = None) -> list[str]:
+    """The entry modules of `command` with no compiled kernel cached yet."""
+    base = root if root is not None else Path(__file__).resolve().parent.parent
+    cold = []
+    for module in ENTRY_MODULES.get(command, ()):
+        path = base / f"{module}.py"
+        if not any((path.parent / "__pycache__").glob(f"{path.stem}.*.nbi")):
+            cold.append(module)
+    return cold
+
+
+def announce_compiling(command: str, stream: TextIO | None = None) -> bool:
+    """Print "compiling kernels ..." on stderr when `command`'s kernels are not cached yet;
+    True if it printed."""
+    if not uncached(command):
+        return False
+    print(
+        f"compiling kernels (first run only, {COLD_START})",
+        file=stream if stream is not None else sys.stderr,
+        flush=True,
+    )
+    return True
+
+
+__all__ = ["ENTRY_MODULES", "announce_compiling", "uncached"]
