@@ -1435,8 +1435,8 @@ def estimate(
     utilization = {s: utilization_of(s) for s in STAGES}
     oracle = {}
     for stage in STAGES:
-        possible = tot(lambda m, s=stage: m.oracle_offered.get(s, 0.0))
-        used = tot(lambda m, s=stage: m.oracle_used.get(s, 0.0))
+        possible = tot(functools.partial(_lanes_of, table="oracle_offered", stage=stage))
+        used = tot(functools.partial(_lanes_of, table="oracle_used", stage=stage))
         oracle[stage] = used / possible if possible else 1.0
     frame_energy = energy.value
     sample_energy = sum(sum(m.block_energy_pj.values()) for m in flat)
@@ -1521,6 +1521,10 @@ def _stall_of(m: StreamMeasure, cause: str) -> float:
 
 def _ops_of(m: StreamMeasure, kind: str) -> float:
     return m.op_counts.get(kind, 0.0)
+
+
+def _lanes_of(m: StreamMeasure, table: str, stage: str) -> float:
+    return float(getattr(m, table).get(stage, 0.0))
 
 
 def _counter_of(m: StreamMeasure, name: str) -> float:

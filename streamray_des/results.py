@@ -155,12 +155,12 @@ def frame_of(arch: Any) -> dict[str, Any]:
 
 
 def simulated_text(settings: dict[str, Any], streams: int, streams_total: int) -> str:
-    """What a run simulated, from its workload's settings: e.g. "1 of 1 streams of 64x64 px
-    of a 64x64 px frame at 1 spp"."""
+    """What a run simulated, from its workload's settings: e.g. "1 of 1 streams (64x64 px
+    each) of the 64x64 px frame at 1 spp"."""
     size = settings.get("stream_size", "?")
     width, height, spp = (settings.get(k) for k in ("width", "height", "spp"))
-    frame = f"a {width}x{height} px frame at {spp} spp" if width and height else "a frame"
-    return f"{streams:,} of {streams_total:,} streams of {size} px of {frame}"
+    frame = f"the {width}x{height} px frame at {spp} spp" if width and height else "a frame"
+    return f"{streams:,} of {streams_total:,} streams ({size} px each) of {frame}"
 
 
 def _core_counters(counters: pd.DataFrame, prefix: str) -> pd.DataFrame:

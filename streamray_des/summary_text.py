@@ -143,4 +143,60 @@ def _fps_rule(sampled: bool, cores: int, with_work: int) -> list[str]:
     return rule
 
 
-__all__ = ["energy_unit", "format_summary"]
+def comparison_rows(d: dict[str, Any]) -> list[tuple[str, float, str]]:
+    """(figure, value, format) rows of one run for `format_comparison`."""
+    stalls = d["stall_cycles"]
+    total = max(1, d["busy_cycles"] + sum(stalls.values()))
+    rows = [
+        ("cycles", d["cycles"], ",.0f"),
+        ("busy core-cycles %", 100 * d["busy_cycles"] / total, ".1f"),
+    ]
+    rows += [(f"  stall {c} %", 100 * v / total, ".1f") for c, v in sorted(stalls.items())]
+    rows += [(f"utilisation {k} %", 100 * v, ".1f") for k, v in d["utilization"].items()]
+    rows += [(f"oracle {k} %", 100 * v, ".1f") for k, v in d.get("oracle_utilization", {}).items()]
+    rows += [(f"op mix {k} %", 100 * v, ".1f") for k, v in d["op_mix"].items()]
+    rows += [
+        ("ray-buffer hits %", 100 * d["buffer_hit_rate"], ".1f"),
+        ("energy µJ", d["energy_pj"] / 1e6, ",.3f"),
+        ("power mW per core", d["power_mw_per_core"], ".1f"),
+        ("Mrays/s", d["rays_per_second"] / 1e6, ".2f"),
+        ("fps", d["fps"], ".4f"),
+    ]
+    return rows
+
+
+def format_comparison(runs: dict[str, dict[str, Any]]) -> str:
+    """Several runs' figures side by side (one column per run, from their `--json` objects),
+    and each later run's ratio to the first."""
+    names = list(runs)
+    tables = [comparison_rows(runs[n]) for n in names]
+    first = names[0]
+    width = max(14, *(len(n) for n in names))
+    head = f"  {'figure':<28}" + "".join(f"{n:>{width + 2}}" for n in names)
+    head += "".join(f"{n + ' / ' + first:>{width + 10}}" for n in names[1:])
+    lines = [
+        f"{runs[first]['scene']}: {runs[first]['simulated']}; {runs[first]['mode']} mode",
+        f"  frame.* = {runs[first]['frame']['label']}",
+        head,
+    ]
+    labels = [label for label, _, _ in tables[0]]
+    for table in tables[1:]:
+        labels += [label for label, _, _ in table if label not in labels]
+    by_name: list[dict[str, tuple[float | None, str]]] = [
+        {label: (value, fmt) for label, value, fmt in t} for t in tables
+    ]
+    for label in labels:
+        cells = []
+        for figures in by_name:
+            value, fmt = figures.get(label, (None, ""))
+            cells.append(f"{'-' if value is None else format(value, fmt):>{width + 2}}")
+        base = by_name[0].get(label, (None, ""))[0]
+        for figures in by_name[1:]:
+            other = figures.get(label, (None, ""))[0]
+            ratio = f"{other / base:.3f}" if other is not None and base else "-"
+            cells.append(f"{ratio:>{width + 10}}")
+        lines.append(f"  {label:<28}" + "".join(cells))
+    return "\n".join(lines)
+
+
+__all__ = ["comparison_rows", "energy_unit", "format_comparison", "format_summary"]

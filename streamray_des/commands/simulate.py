@@ -110,7 +110,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compare",
         choices=COMPARABLE,
         default=None,
-        help="also run the other placement; print Table 7's speedup and power saving",
+        help="also run the other placement; print both side by side and Table 7's speedup "
+        "and power saving (default: off)",
+    )
+    parser.add_argument(
+        "--compare-config",
+        nargs=2,
+        type=Path,
+        default=None,
+        metavar=("A.toml", "B.toml"),
+        help="run two architecture files (each overlaid by --set) on the same streams and "
+        "print their figures side by side with B / A (default: off)",
     )
     parser.add_argument(
         "--width",
@@ -281,68 +291,97 @@ def _estimate(args: argparse.Namespace, machine: Any, placement: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from streamray_des.config import load_config
-    from streamray_des.params import apply_overrides
-    from streamray_des.results import simulate_workload
-
     if args.streams is not None and args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     if args.target_ci is not None and not args.target_ci > 0:
         raise BadInputError(None, "--target-ci", f"must be > 0, got {args.target_ci}")
-    arch = load_config(args.config, overrides=[*workload_stream_size(args), *args.overrides])
+    variants = machine_variants(args)
     sampling = args.streams is not None or args.target_ci is not None
-    _resolve_frame(args, arch, sampling)
-    if sampling:
-        return _run_sampled(args, arch)
-    placements = [arch.core.integer_units]
+    _resolve_frame(args, next(iter(variants.values())), sampling)
+    if args.workload is not None:  # every machine checked against the workload before any work
+        for machine in variants.values():
+            workload_source(args, machine)
+    results = {
+        name: _estimate(args, machine, name) if sampling else _simulate(args, machine, name)
+        for name, machine in variants.items()
+    }
+    main = next(iter(results.values()))
     if args.compare == "integer_units":
-        placements = ["ray_engine", "filter_engine"]
-    results: dict[str, Any] = {}
-    for placement in placements:
-        machine = apply_overrides(arch, [f"core.integer_units={placement}"])
-        source = workload_source(args, machine)
-        with tqdm(
-            total=source.streams_total,
-            unit="stream",
-            desc=f"simulating {source.scene} ({placement})",
-            file=sys.stderr,
-            disable=None,
-        ) as bar:
-            results[placement] = simulate_workload(
-                source, machine, mode=args.mode, progress=bar.update
-            )
-    main = results[arch.core.integer_units]
-    print(format_summary(main))
-    _finish(args, results, main.to_dict(), arch.core.integer_units)
+        main = results[variants_base(args)]
+    payload = main.to_dict()
+    if len(results) == 1:
+        print(format_summary(main))
+    else:
+        from streamray_des.summary_text import format_comparison
+
+        runs = {name: result.to_dict() for name, result in results.items()}
+        print(format_comparison(runs))
+        payload["runs"] = runs
+    _finish(args, results, payload)
     if args.out is not None:
-        main.write(args.out)
+        if len(results) == 1:
+            main.write(args.out)
+        else:
+            for name, result in results.items():
+                result.write(args.out / name)
     return 0
 
 
-def _run_sampled(args: argparse.Namespace, arch: Any) -> int:
-    """`--streams K` / `--target-ci X`: a sampled estimate of the frame."""
+def variants_base(args: argparse.Namespace) -> str:
+    """The placement of the configuration given (`--compare integer_units` prints it)."""
+    from streamray_des.config import load_config
+
+    return str(load_config(args.config, overrides=args.overrides).core.integer_units)
+
+
+def machine_variants(args: argparse.Namespace) -> dict[str, Any]:
+    """The machines to run, by name: the configuration given; with `--compare integer_units`
+    both placements of it; with `--compare-config A B` each file overlaid by `--set`."""
+    from streamray_des.config import load_config
     from streamray_des.params import apply_overrides
 
-    placements = [arch.core.integer_units]
+    if args.compare_config is not None:
+        if args.config is not None or args.compare is not None:
+            raise BadInputError(
+                None, "--compare-config", "takes the place of --config and --compare"
+            )
+        paths = list(args.compare_config)
+        names = [path.stem for path in paths]
+        if len(set(names)) < len(names):
+            names = [str(path) for path in paths]
+        out = {}
+        for name, path in zip(names, paths, strict=True):
+            local = argparse.Namespace(**{**vars(args), "config": path})
+            overrides = [*workload_stream_size(local), *args.overrides]
+            out[name] = load_config(path, overrides=overrides)
+        return out
+    arch = load_config(args.config, overrides=[*workload_stream_size(args), *args.overrides])
     if args.compare == "integer_units":
-        placements = ["ray_engine", "filter_engine"]
-    results: dict[str, Any] = {}
-    for placement in placements:
-        machine = apply_overrides(arch, [f"core.integer_units={placement}"])
-        results[placement] = _estimate(args, machine, placement)
-    main = results[arch.core.integer_units]
-    print(format_summary(main))
-    payload = main.to_dict()
-    _finish(args, results, payload, arch.core.integer_units)
-    if args.out is not None:
-        main.write(args.out)
-    return 0
+        return {
+            placement: apply_overrides(arch, [f"core.integer_units={placement}"])
+            for placement in ("ray_engine", "filter_engine")
+        }
+    return {str(arch.core.integer_units): arch}
 
 
-def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str, Any],
-            placement: str) -> None:  # fmt: skip
+def _simulate(args: argparse.Namespace, machine: Any, name: str) -> Any:
+    """One full run of `machine`, with a bar counting streams simulated."""
+    from tqdm import tqdm
+
+    from streamray_des.results import simulate_workload
+
+    source = workload_source(args, machine)
+    with tqdm(
+        total=source.streams_total,
+        unit="stream",
+        desc=f"simulating {source.scene} ({name})",
+        file=sys.stderr,
+        disable=None,
+    ) as bar:
+        return simulate_workload(source, machine, mode=args.mode, progress=bar.update)
+
+
+def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str, Any]) -> None:
     """Table 7's comparison (if asked) and the JSON output."""
     if args.compare == "integer_units":
         table7 = compare_placements(results)

@@ -163,6 +163,12 @@ def test_recorded_workload_replays_and_checks_the_stream_size(tmp_path, capsys) 
     data = json.loads(out.read_text())
     assert data["streams_simulated"] == 1 and data["streams_total"] == 2
     capsys.readouterr()
+    # no stream size given: the manifest's (8x8) is taken, not the preset's 64x64
+    assert main(["simulate", "cornell", "--workload", str(directory), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["config"]["core"]["stream_size"] == "8x8"
+    capsys.readouterr()
     assert_exit_2(
-        ["simulate", "cornell", "--workload", str(directory)], "settings.stream_size", capsys
+        ["simulate", "cornell", "--workload", str(directory), "--set", "stream_size=16x16"],
+        "settings.stream_size",
+        capsys,
     )
