@@ -169,33 +169,29 @@ def format_comparison(runs: dict[str, dict[str, Any]]) -> str:
     """Several runs' figures side by side (one column per run, from their `--json` objects),
     and each later run's ratio to the first."""
     names = list(runs)
-    tables = [comparison_rows(runs[n]) for n in names]
-    first = names[0]
-    width = max(14, *(len(n) for n in names))
-    head = f"  {'figure':<28}" + "".join(f"{n:>{width + 2}}" for n in names)
-    head += "".join(f"{n + ' / ' + first:>{width + 10}}" for n in names[1:])
+    first = runs[names[0]]
+    tables = [{label: (v, fmt) for label, v, fmt in comparison_rows(runs[n])} for n in names]
+    labels = list(dict.fromkeys(label for table in tables for label in table))
+    label_width = max(len(label) for label in labels) + 2
+    ratios = [f"{n} / {names[0]}" for n in names[1:]]
+    width = max(12, *(len(n) for n in names + ratios)) + 2
+    core = first["config"]["core"]
     lines = [
-        f"{runs[first]['scene']}: {runs[first]['simulated']}; {runs[first]['mode']} mode",
-        f"  frame.* = {runs[first]['frame']['label']}",
-        head,
-    ]
-    labels = [label for label, _, _ in tables[0]]
-    for table in tables[1:]:
-        labels += [label for label, _, _ in table if label not in labels]
-    by_name: list[dict[str, tuple[float | None, str]]] = [
-        {label: (value, fmt) for label, value, fmt in t} for t in tables
+        f"{first['scene']}: {first['simulated']}; {first['mode']} mode",
+        f"  fps for frame.* = {first['frame']['label']}; {core['cores']} core(s)",
+        f"  {'figure':<{label_width}}" + "".join(f"{n:>{width}}" for n in names + ratios),
     ]
     for label in labels:
         cells = []
-        for figures in by_name:
-            value, fmt = figures.get(label, (None, ""))
-            cells.append(f"{'-' if value is None else format(value, fmt):>{width + 2}}")
-        base = by_name[0].get(label, (None, ""))[0]
-        for figures in by_name[1:]:
-            other = figures.get(label, (None, ""))[0]
+        for table in tables:
+            value, fmt = table.get(label, (None, ""))
+            cells.append(f"{'-' if value is None else format(value, fmt):>{width}}")
+        base = tables[0].get(label, (None, ""))[0]
+        for table in tables[1:]:
+            other = table.get(label, (None, ""))[0]
             ratio = f"{other / base:.3f}" if other is not None and base else "-"
-            cells.append(f"{ratio:>{width + 10}}")
-        lines.append(f"  {label:<28}" + "".join(cells))
+            cells.append(f"{ratio:>{width}}")
+        lines.append(f"  {label:<{label_width}}" + "".join(cells))
     return "\n".join(lines)
 
 

@@ -182,3 +182,57 @@ def test_progress_counts_streams_as_the_machine_finishes_them() -> None:
     done: list[int] = []
     run = run_machine(config, jobs, "fast", progress=done.append)
     assert done == [1] * len(jobs) == [1] * len(run.cores[0].log.streams)
+
+
+# ----------------------------------------------------------------- side by side
+def test_compare_config_prints_both_runs_side_by_side(tmp_path: Path, capsys) -> None:
+    a, b = tmp_path / "narrow.toml", tmp_path / "wide.toml"
+    a.write_text("[core]\nsimd_width = 8\n")
+    b.write_text("[core]\nsimd_width = 16\n")
+    out = tmp_path / "run.json"
+    argv = ["simulate", "cornell", *TINY, "--compare-config", str(a), str(b)]
+    assert main([*argv, "--json", str(out), "--out", str(tmp_path / "t")]) == 0
+    text = capsys.readouterr().out
+    header = next(line for line in text.splitlines() if line.strip().startswith("figure"))
+    assert header.split()[1:] == ["narrow", "wide", "wide", "/", "narrow"]
+    runs = json.loads(out.read_text())["runs"]
+    assert [runs[n]["config"]["core"]["simd_width"] for n in ("narrow", "wide")] == [8, 16]
+    cycles = next(line for line in text.splitlines() if line.strip().startswith("cycles"))
+    ratio = runs["wide"]["cycles"] / runs["narrow"]["cycles"]
+    assert cycles.split()[-1] == f"{ratio:.3f}"
+    assert (tmp_path / "t" / "narrow" / "stalls.csv").is_file()
+    assert (tmp_path / "t" / "wide" / "stalls.csv").is_file()
+
+
+def test_compare_integer_units_prints_both_tables(capsys) -> None:
+    assert main(["simulate", "cornell", *TINY, "--compare", "integer_units"]) == 0
+    text = capsys.readouterr().out
+    assert "ray_engine" in text and "filter_engine / ray_engine" in text and "Table 7" in text
+    assert sum(line.strip().startswith("utilisation") for line in text.splitlines()) == 3
+
+
+# ----------------------------------------------------------------- the sweep's index
+def test_the_sweeps_index_names_the_frame_what_was_simulated_and_the_cores() -> None:
+    from streamray_des.sweep import JOBS, _headline_value
+
+    headline = JOBS["simulate"].headline
+    assert {"frame.label", "simulated", "cores_with_work"} <= set(headline)
+    d = _tiny_run(cores=2).to_dict()
+    assert _headline_value(d, "frame.label") == "1024x1024 px at 64 spp"
+    assert _headline_value(d, "cores_with_work") == 1
+    assert "8x8 px frame at 1 spp" in _headline_value(d, "simulated")
+
+
+# ----------------------------------------------------------------- first run: compiling
+def test_a_first_run_is_told_that_kernels_compile(tmp_path: Path, capsys) -> None:
+    from streamray_des.kernel_cache import ENTRY_MODULES, uncached
+
+    for module in ENTRY_MODULES["simulate"]:
+        (tmp_path / module).parent.mkdir(parents=True, exist_ok=True)
+    assert uncached("simulate", tmp_path) == list(ENTRY_MODULES["simulate"])
+    for module in ENTRY_MODULES["simulate"]:
+        cache = (tmp_path / module).parent / "__pycache__"
+        cache.mkdir(exist_ok=True)
+        (cache / f"{Path(module).name}.kernel-12.py312.nbi").write_text("")
+    assert uncached("simulate", tmp_path) == []
+    assert uncached("scenes", tmp_path) == []  # nothing to compile
