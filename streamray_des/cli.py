@@ -19,6 +19,7 @@ from streamray_des.errors import BadInputError
 #: ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
 COMMAND_MODULES: tuple[str, ...] = (
     "scenes",
+    "config",
     "dram",
     "raycast",
     "render",
