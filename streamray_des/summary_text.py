@@ -148,6 +148,9 @@ def comparison_rows(d: dict[str, Any]) -> list[tuple[str, float, str]]:
     stalls = d["stall_cycles"]
     total = max(1, d["busy_cycles"] + sum(stalls.values()))
     rows = [
+        ("cores", d["config"]["core"]["cores"], "d"),
+        ("cores with work", d.get("cores_with_work", d["config"]["core"]["cores"]), "d"),
+        ("SIMD width N", d["config"]["core"]["simd_width"], "d"),
         ("cycles", d["cycles"], ",.0f"),
         ("busy core-cycles %", 100 * d["busy_cycles"] / total, ".1f"),
     ]
@@ -175,10 +178,9 @@ def format_comparison(runs: dict[str, dict[str, Any]]) -> str:
     label_width = max(len(label) for label in labels) + 2
     ratios = [f"{n} / {names[0]}" for n in names[1:]]
     width = max(12, *(len(n) for n in names + ratios)) + 2
-    core = first["config"]["core"]
     lines = [
         f"{first['scene']}: {first['simulated']}; {first['mode']} mode",
-        f"  fps for frame.* = {first['frame']['label']}; {core['cores']} core(s)",
+        f"  fps for frame.* = {first['frame']['label']}",
         f"  {'figure':<{label_width}}" + "".join(f"{n:>{width}}" for n in names + ratios),
     ]
     for label in labels:

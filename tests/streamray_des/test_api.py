@@ -1,0 +1,37 @@
+"""`streamray_des.api`: its docstring's example runs as written; a workload recorded with another
+stream size is refused, as the command line refuses it; `result.config` is the `ArchConfig`."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from streamray_des import api
+from streamray_des.config import ArchConfig
+from streamray_des.errors import BadInputError
+
+
+def test_the_docstring_example_runs(capsys) -> None:
+    lines = (api.__doc__ or "").split("::\n", 1)[1].splitlines()
+    block = []
+    for line in lines[1:]:  # the indented block after "::" (blank lines inside it kept)
+        if line and not line.startswith("    "):
+            break
+        block.append(line)
+    example = textwrap.dedent("\n".join(block))
+    assert "api.simulate" in example and "api.compare" in example
+    exec(compile(example, "streamray_des/api.py (docstring)", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "N=16 / N=12" in printed
+
+
+def test_a_mismatched_workload_is_refused_and_config_is_the_object(tmp_path: Path) -> None:
+    small = api.load_config(overrides=["cores=1", "stream_size=8x8"])
+    work = api.record("cornell", small, tmp_path / "w", width=8, height=8, spp=1)
+    result = api.simulate(work, small)
+    assert isinstance(result.config, ArchConfig) and result.config == small
+    other = api.load_config(overrides=["cores=1", "stream_size=16x16"])
+    with pytest.raises(BadInputError, match="recorded with 8x8 streams"):
+        api.simulate(api.load_workload(tmp_path / "w"), other)
