@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: setup demo test test-fast lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -14,6 +14,10 @@ $(BIN)/python:
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[test,dev]"
 	touch $(STAMP)
+
+## Install, then compile and cache the numba kernels the README's quick start uses (once).
+setup: $(STAMP)
+	$(BIN)/python -m streamray_des.kernel_cache > /dev/null
 
 ## The main job: the paper's tables regenerated from the model (quick: a small frame and few
 ## samples, report/report.md), then a Cornell-box render (out/cornell.png).

@@ -36,6 +36,23 @@ def _load_commands() -> list[ModuleType]:
     return [importlib.import_module(f"streamray_des.commands.{name}") for name in COMMAND_MODULES]
 
 
+class _DefaultsFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help that shows every option's default (unless its help already says it)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.default is argparse.SUPPRESS:
+            return text
+        if action.option_strings and action.nargs != 0:
+            default = action.default
+            if isinstance(default, list) and not default:
+                default = "none"
+            text += f" (default: {default if default is not None else 'none'})"
+        elif action.option_strings and isinstance(action, argparse._StoreTrueAction):
+            text += " (default: off)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line and exit status 2."""
 
@@ -48,7 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"streamray {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for module in _load_commands():
-        command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        command = sub.add_parser(
+            module.NAME,
+            help=module.HELP,
+            description=module.HELP,
+            formatter_class=_DefaultsFormatter,
+        )
         module.add_arguments(command)
         command.set_defaults(run=module.run)
     return parser

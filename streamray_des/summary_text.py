@@ -82,7 +82,7 @@ def format_summary(d: dict[str, Any]) -> str:
         ),
     ]
     cycles_label = "frame cycles" if sampled else "cycles"
-    seconds = f"({d['seconds'] * 1e3:,.3f} ms simulated)"
+    seconds = f"({d['seconds'] * 1e3:,.3f} ms at {core['clock_mhz']:g} MHz)"
     lines.append(
         _row(cycles_label, f"{d['cycles']:>16,}   {seconds}")
         + _interval(d, ("cycles",), lambda v: f"{v:,.0f}")

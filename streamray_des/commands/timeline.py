@@ -38,7 +38,6 @@ opening the outputs:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EPILOG
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     add_machine_arguments(parser)
     parser.add_argument(
         "--streams",
