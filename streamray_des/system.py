@@ -251,6 +251,10 @@ def _kernel_causes_from_intervals(intervals: pd.DataFrame, block: str, end: int)
     return causes
 
 
+#: Cycles between progress reports of a detailed run that stops at a given cycle.
+STOP_CHUNK = 250
+
+
 def run_detailed(
     arch: ArchConfig,
     jobs: Sequence[StreamJob],
@@ -258,19 +262,34 @@ def run_detailed(
     max_cycles: int = DEFAULT_MAX_CYCLES,
     trace: bool | Sequence[str] = (),
     progress: Callable[[int], None] | None = None,
+    stop_at: int | None = None,
+    cycles_done: Callable[[int], None] | None = None,
 ) -> MachineRun:
-    """Build and run the SimPy machine on `jobs` (`progress(1)` as each stream finishes)."""
+    """Build and run the SimPy machine on `jobs` (`progress(1)` as each stream finishes).
+
+    `stop_at`: stop at that cycle if the streams are not done by then (a timeline window's
+    end); `cycles_done(cycle)` is told the cycle reached every `STOP_CHUNK` cycles. A run
+    stopped early has ``cycles == stop_at`` and its unfinished cores' figures end there."""
     sim, controls, queue, dram = build_detailed(arch, jobs, trace, progress)
-    sim.run(max_cycles=max_cycles)
-    require_finished(controls)
-    cycles = max((c.log.finish for c in controls), default=0)
+    if stop_at is None:
+        sim.run(max_cycles=max_cycles)
+        require_finished(controls)
+    else:
+        now = 0
+        while now < stop_at and not all(c.done.triggered for c in controls):
+            now = min(stop_at, now + STOP_CHUNK)
+            sim.env.run(until=now)
+            if cycles_done is not None:
+                cycles_done(now)
+        sim.finish(check=all(c.done.triggered for c in controls))
+    finished = all(c.done.triggered for c in controls)
+    cycles = max((c.log.finish for c in controls), default=0) if finished else int(stop_at or 0)
     intervals = sim.intervals_frame()
     cores = []
     for control in controls:
         prefix = _prefix(len(controls), control.core)
-        causes = _kernel_causes_from_intervals(
-            intervals, f"{prefix}kernel_control", control.log.finish
-        )
+        end = control.log.finish if control.done.triggered else cycles
+        causes = _kernel_causes_from_intervals(intervals, f"{prefix}kernel_control", end)
         cores.append(CoreRun(control.core, prefix, control.log, causes))
     counters = sim.counters_frame()[["name", "value", "unit", "description"]]
     return MachineRun(

@@ -85,9 +85,35 @@ def test_timeline_writes_every_output(tmp_path, capsys):
     threads = {e["args"]["name"] for e in events if e["name"] == "thread_name"}
     assert threads == {"kernel_control", *(f"filter_engine.lane{q}" for q in range(8))}
     captured = capsys.readouterr().out
-    assert "cornell: 1 of 1 streams, detailed mode" in captured
+    assert "cornell: stopped at cycle 3,000, the window's end" in captured
     assert "cycles [1,000, 3,000)" in captured and str(vcd) in captured
     # a window past the end of the run is bad input
     status = main(["timeline", *TINY, "--out", str(tmp_path / "x.png"), "--window", "10000000:"])
     assert status == 2
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_vcd_alone_needs_no_png_and_the_run_stops_after_the_window(tmp_path, capsys):
+    vcd = tmp_path / "t.vcd"
+    assert main(["timeline", *TINY, "--vcd", str(vcd), "--window", "200:700"]) == 0
+    text = capsys.readouterr().out
+    assert "stopped at cycle 700, the window's end" in text and str(vcd) in text
+    assert "#1400" in vcd.read_text()  # cycle 700 at 2 ticks per cycle: the window's end
+    assert list(tmp_path.iterdir()) == [vcd]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [([], "give at least one of --out"), (["--out", "g.jpg"], "--out: must end in .png")],
+)
+def test_outputs_are_checked_before_simulating(extra, message, tmp_path, capsys, monkeypatch):
+    import streamray_des.system as system
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("simulated before checking the outputs")
+
+    monkeypatch.setattr(system, "run_detailed", no_run)
+    monkeypatch.chdir(tmp_path)
+    assert main(["timeline", *TINY, *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1

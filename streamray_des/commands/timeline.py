@@ -14,6 +14,7 @@ import argparse
 import fnmatch
 import sys
 from pathlib import Path
+from typing import Any
 
 from streamray_des.commands.simulate import add_machine_arguments
 from streamray_des.errors import BadInputError
@@ -71,9 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        required=True,
+        default=None,
         metavar="PNG",
-        help="Gantt chart, one row per block, coloured by state",
+        help="Gantt chart, one row per block, coloured by state (default: none; at least one "
+        "of --out, --stalls, --vcd, --perfetto)",
     )
     parser.add_argument(
         "--stalls",
@@ -121,18 +123,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: The image formats `--out` and `--stalls` write (matplotlib, by suffix).
+IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """At least one output, each image with a suffix matplotlib writes: checked before any
+    simulation."""
+    if all(getattr(args, name) is None for name in ("out", "stalls", "vcd", "perfetto")):
+        raise BadInputError(
+            None, "--out", "give at least one of --out, --stalls, --vcd, --perfetto"
+        )
+    for option, path in (("--out", args.out), ("--stalls", args.stalls)):
+        if path is not None and path.suffix.lower() not in IMAGE_SUFFIXES:
+            raise BadInputError(
+                path, option, f"must end in {', '.join(IMAGE_SUFFIXES)}, got {path.suffix!r}"
+            )
+
+
+def _run_traced(arch: Any, jobs: Any, stop_at: int | None, what: str) -> Any:
+    """The detailed run with every block traced, under a bar: of cycles up to `stop_at` (the
+    window's end, where the run stops), else of streams finished."""
+    from tqdm import tqdm
+
+    from streamray_des.system import run_detailed
+
+    total, unit = (stop_at, "cycle") if stop_at is not None else (len(jobs), "stream")
+    with tqdm(total=total, unit=unit, desc=what, file=sys.stderr, disable=None) as bar:
+
+        def reached(cycle: int) -> None:
+            bar.update(cycle - bar.n)
+
+        if stop_at is None:
+            return run_detailed(arch, jobs, trace=True, progress=bar.update)
+        return run_detailed(arch, jobs, trace=True, stop_at=stop_at, cycles_done=reached)
+
+
 def run(args: argparse.Namespace) -> int:
     from streamray_des import timeline
     from streamray_des.commands.simulate import format_summary, workload_source
     from streamray_des.config import load_config
     from streamray_des.replay import StreamJob, stream_job
     from streamray_des.results import summarize
-    from streamray_des.system import run_detailed
     from workloads.utilization import LaneTally
 
     if args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     window = timeline.parse_window(args.window)
+    check_outputs(args)
     arch = load_config(args.config, overrides=args.overrides)
     source = workload_source(args, arch)
     tally = LaneTally((arch.core.simd_width,))
@@ -147,17 +185,19 @@ def run(args: argparse.Namespace) -> int:
         jobs.append(job)
     if not jobs:
         raise BadInputError(source.scene, "streams", "the workload holds no streams")
-    print(
-        f"simulating {len(jobs)} stream(s) of {source.scene} in detailed mode, tracing every "
-        "block ...",
-        file=sys.stderr,
-        flush=True,
-    )
-    machine = run_detailed(arch, jobs, trace=True)
-    result = summarize(
-        machine, scene=source.scene, streams_total=source.streams_total, oracle=tally
-    )
-    print(format_summary(result))
+    machine = _run_traced(arch, jobs, window.end, f"simulating {source.scene} (detailed)")
+    stopped = any(core.log.finish == 0 for core in machine.cores if core.log.streams)
+    if stopped:
+        print(
+            f"{source.scene}: stopped at cycle {machine.cycles:,}, the window's end, before "
+            f"the {len(jobs)} stream(s) finished (`streamray simulate --mode detailed` gives "
+            "the whole run's figures)"
+        )
+    else:
+        result = summarize(
+            machine, scene=source.scene, streams_total=source.streams_total, oracle=tally
+        )
+        print(format_summary(result))
 
     intervals = machine.intervals
     assert intervals is not None  # detailed runs always carry their intervals
@@ -181,10 +221,11 @@ def run(args: argparse.Namespace) -> int:
         f"N = {arch.core.simd_width}, {arch.core.cores} core(s), {clock}"
     )
     written: list[str] = []
-    figure = timeline.plot_gantt(
-        intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
-    )
-    written.append(f"Gantt chart     {timeline.save_figure(figure, args.out)}")
+    if args.out is not None:
+        figure = timeline.plot_gantt(
+            intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
+        )
+        written.append(f"Gantt chart     {timeline.save_figure(figure, args.out)}")
     if args.stalls is not None:
         breakdown = timeline.interval_breakdown(intervals, span)
         if not args.all_blocks:
