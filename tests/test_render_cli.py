@@ -73,3 +73,11 @@ def test_an_unknown_material_type_exits_2(tmp_path, capsys):
     assert status == 2
     err = capsys.readouterr().err.strip()
     assert "velvet" in err and "\n" not in err
+
+
+@pytest.mark.parametrize("name", ["x.jpg", "x.JPEG", "x"])
+def test_an_out_that_is_not_png_exits_2_before_rendering(name, tmp_path, capsys):
+    assert main(["render", "cornell", "--out", str(tmp_path / name)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--out: writes PNG" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / name).exists()

@@ -106,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError("--simd", None, f"SIMD width must be >= 1, got {args.simd}")
     if args.threads is not None and args.threads < 1:
         raise BadInputError("--threads", None, f"must be >= 1, got {args.threads}")
+    if args.out is not None and Path(args.out).suffix.lower() != ".png":
+        suffix = Path(args.out).suffix
+        raise BadInputError(args.out, "--out", f"writes PNG: name it .png, not {suffix!r}")
     scene = load_scene(args.scene)
     settings = scene.render
     overrides = {"width": args.width, "height": args.height, "spp": args.spp,
