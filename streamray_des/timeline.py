@@ -274,6 +274,25 @@ def _cycle_axis(ax: Any) -> None:
     ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _pos: f"{value:,.0f}"))
 
 
+def with_idle_gaps(intervals: pd.DataFrame, start: int, end: int) -> pd.DataFrame:
+    """`intervals` with every block's uncovered cycles in [start, end) as ``idle`` intervals:
+    a block that records only its busy spans (``Timeline.record``, e.g. the AGU lanes) then
+    shows idle as the state-machine blocks do."""
+    gaps = []
+    for block, rows in intervals.groupby("block", sort=False):
+        cursor = start
+        for lo, hi in sorted(zip(rows["start"], rows["end"], strict=True)):
+            if lo > cursor:
+                gaps.append((block, cursor, int(lo), Cause.IDLE.value))
+            cursor = max(cursor, int(hi))
+        if cursor < end:
+            gaps.append((block, cursor, end, Cause.IDLE.value))
+    if not gaps:
+        return intervals
+    extra = pd.DataFrame(gaps, columns=["block", "start", "end", "state"])
+    return pd.concat([intervals, extra], ignore_index=True)
+
+
 def plot_gantt(
     intervals: pd.DataFrame,
     *,
@@ -301,7 +320,7 @@ def plot_gantt(
         hidden = sum(1 for r in rows if r not in working)
         rows = [r for r in rows if r in working]
     row_of = {name: index for index, name in enumerate(rows)}
-    shown = clipped[clipped["block"].isin(row_of)]
+    shown = with_idle_gaps(clipped[clipped["block"].isin(row_of)], start, end)
 
     height = 1.2 + 0.2 * max(len(rows), 1)
     figure = Figure(figsize=(13, height), dpi=110, layout="constrained")

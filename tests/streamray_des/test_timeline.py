@@ -171,7 +171,8 @@ def test_gantt_draws_exactly_the_clipped_intervals(intervals):
     figure = tl.plot_gantt(intervals, window=tl.Window(4, 12))
     assert figure.axes[0].get_xlim() == (4, 12)
     expected: dict[tuple[int, str], float] = {}
-    for block, start, end, state in tl.clip_intervals(intervals, tl.Window(4, 12)).values:
+    clipped = tl.clip_intervals(intervals, tl.Window(4, 12))
+    for block, start, end, state in tl.with_idle_gaps(clipped, 4, 12).values:  # gaps: idle
         key = (ORDER.index(block), state)
         expected[key] = expected.get(key, 0.0) + (end - start)
     assert _bar_cycles(figure) == expected
