@@ -3,6 +3,7 @@ by Table 4 (utilisation), Table 5 (fps at 500 MHz) and Table 8 (fps at 750 MHz).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pandas as pd
@@ -71,9 +72,23 @@ def sort_grid(table: pd.DataFrame) -> pd.DataFrame:
     return ordered.reset_index(drop=True)
 
 
+#: The SIMD width each fps series is shown relative to (the paper's optimum).
+FPS_REFERENCE_N = 12
+
+
+def relative_to(rows: pd.DataFrame, column: str, at: int = FPS_REFERENCE_N) -> pd.Series:
+    """`column` over its value at N = `at` (the series' first value if it has none there)."""
+    known = rows.loc[rows["N"] == at, column].dropna()
+    values = rows[column].dropna()
+    reference = known.iloc[0] if len(known) else (values.iloc[0] if len(values) else math.nan)
+    return rows[column] / reference if reference else rows[column] * math.nan
+
+
 def plot_fps(table: pd.DataFrame, out: Any, stem: str, title: str) -> Any:
-    """fps against N per scene: the model (solid, with its 95% interval) and the paper
-    (dashed), one line per stream size."""
+    """fps against N per scene, each series over its own value at N = 12, so the model's
+    trend reads against the paper's (their absolute fps differ about a hundredfold: the
+    table gives them): the model solid, the paper dashed, one colour per stream size. The
+    legend sits below the panels."""
     import matplotlib.pyplot as plt
 
     from experiments.output import save_figure
@@ -83,18 +98,26 @@ def plot_fps(table: pd.DataFrame, out: Any, stem: str, title: str) -> Any:
     for ax, scene in zip(axes[0], scenes, strict=True):
         for stream, colour in zip(STREAM_SIZES, ("C0", "C1"), strict=True):
             rows = table[(table["scene"] == scene) & (table["stream"] == stream)].sort_values("N")
-            ax.plot(rows["N"], rows["fps model"], "o-", color=colour, label=f"{stream} model")
+            ax.plot(rows["N"], relative_to(rows, "fps model"), "o-", color=colour,
+                    label=f"{stream} model")  # fmt: skip
             if rows["fps paper"].notna().any():
-                ax.plot(rows["N"], rows["fps paper"], "s--", color=colour, alpha=0.6,
-                        label=f"{stream} paper")  # fmt: skip
+                ax.plot(rows["N"], relative_to(rows, "fps paper"), "s--", color=colour,
+                        alpha=0.6, label=f"{stream} paper")  # fmt: skip
+        ax.axhline(1.0, color="0.8", linewidth=0.8, zorder=0)
         ax.set_title(scene)
         ax.set_xlabel("SIMD width N")
         ax.set_xticks(list(SIMD_WIDTHS))
-        ax.set_ylim(bottom=0)
-    axes[0][0].set_ylabel("frames per second")
-    axes[0][-1].legend(fontsize=7)
-    fig.suptitle(title)
+    axes[0][0].set_ylabel(f"fps / fps at N = {FPS_REFERENCE_N}")
+    legend_below(fig, axes[0][-1])
+    fig.suptitle(f"{title}: each series relative to N = {FPS_REFERENCE_N}")
     return save_figure(fig, out, stem)
+
+
+def legend_below(fig: Any, ax: Any, columns: int = 4) -> None:
+    """One legend for the figure, below its panels (it covers no data)."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0),
+               ncol=columns, fontsize=7, frameon=False)  # fmt: skip
 
 
 def trend_counts(

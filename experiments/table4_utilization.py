@@ -11,6 +11,7 @@ import pandas as pd
 from experiments.grid import (
     SIMD_WIDTHS,
     STAGE_LETTERS,
+    legend_below,
     run_grid,
     sort_grid,
     trend_counts,
@@ -87,7 +88,7 @@ def _plot(table: pd.DataFrame, out: Path) -> Path:
         ax.set_xticks(list(SIMD_WIDTHS))
         ax.set_ylim(0, 100)
     axes[0][0].set_ylabel("secondary-ray utilisation (%)")
-    axes[0][-1].legend(fontsize=7, ncol=3, loc="lower left")
+    legend_below(fig, axes[0][-1], columns=3)
     return save_figure(fig, out, "table4_utilization")
 
 
