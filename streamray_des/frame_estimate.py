@@ -60,6 +60,12 @@ the shared DRAM (each sampled stream had the DRAM to itself). fps = clock / fram
 the sampled frame; when the sampled frame is not `ArchConfig.frame`, the time is scaled by the
 ratio of camera rays, as `streamray_des.results` does. The fps interval maps the cycles
 interval through that decreasing function. Energy = Ê_steady + C · (mean fill energy).
+
+**Domains.** The t interval is symmetric and ignores its figure's domain; with few streams
+(two: t = 12.7 at one degree of freedom) it crosses it. Each end is then moved to the
+domain's (`Interval.within`, marked ``bounded``): a total is at least what the simulated
+streams themselves hold (when simulated whole), a utilisation lies in [0, 1]. A stratum
+with one simulated stream gives no variance: the interval is NaN (``null`` in the JSON).
 """
 
 from __future__ import annotations
