@@ -236,3 +236,16 @@ def test_a_first_run_is_told_that_kernels_compile(tmp_path: Path, capsys) -> Non
         (cache / f"{Path(module).name}.kernel-12.py312.nbi").write_text("")
     assert uncached("simulate", tmp_path) == []
     assert uncached("scenes", tmp_path) == []  # nothing to compile
+
+
+def test_the_compiling_message_names_the_first_run(monkeypatch) -> None:
+    import io
+
+    from streamray_des import kernel_cache
+
+    stream = io.StringIO()
+    monkeypatch.setattr(kernel_cache, "uncached", lambda command: ["workloads/tracer"])
+    assert kernel_cache.announce_compiling("render", stream)
+    assert stream.getvalue().startswith("compiling kernels (first run only")
+    monkeypatch.setattr(kernel_cache, "uncached", lambda command: [])
+    assert not kernel_cache.announce_compiling("render", io.StringIO())
