@@ -1659,37 +1659,6 @@ def estimate_frame(
         planned = min(sampler.population, sampler.sampled + batch)
 
 
-def describe(result: FrameEstimate) -> str:
-    """The lines `simulate` prints for a sampled frame."""
-
-    def ci(x: Interval, fmt: str) -> str:
-        if math.isnan(x.low):
-            return f"{x.value:{fmt}} (no interval: too few streams per stratum)"
-        width = 100 * x.relative_halfwidth
-        return f"{x.value:{fmt}}  [{x.low:{fmt}}, {x.high:{fmt}}]  ±{width:.1f}%"
-
-    exact = result.streams_simulated == result.streams_total
-    lines = [
-        f"{result.scene}: {result.streams_simulated} of {result.streams_total} streams "
-        f"simulated ({result.strata} strata; {result.description}), {result.mode} mode, "
-        f"{result.cores} core(s)" + ("; whole frame: exact" if exact else ", 95% intervals"),
-        f"  frame cycles      {ci(result.frame_cycles, ',.0f')}",
-        f"  fps               {ci(result.fps, '.3f')}",
-    ]
-    for stage, value in result.utilization.items():
-        lines.append(f"  util. {stage:<12}{ci(value, '.4f')}")
-    lines.append(f"  energy (uJ)       {ci(_scaled(result.energy_pj, 1e-6), ',.3f')}")
-    lines.append(
-        "  fps rule: frame cycles = mean first fill + Σ streams' steady cycles / cores "
-        "(balanced work queue, no inter-core DRAM contention)"
-    )
-    return "\n".join(lines)
-
-
-def _scaled(x: Interval, k: float) -> Interval:
-    return Interval(x.value * k, x.low * k, x.high * k)
-
-
 def measure_all(
     population: FramePopulation, arch: Any, units: Iterable[int], mode: str = "fast"
 ) -> list[StreamMeasure]:
@@ -1707,7 +1676,6 @@ __all__ = [
     "StreamWindows",
     "WindowPlan",
     "cut_windows",
-    "describe",
     "estimate",
     "estimate_frame",
     "first_phase_figures",
