@@ -49,22 +49,22 @@ def _interval(d: dict[str, Any], path: tuple[str, ...], fmt: Any) -> str:
 
 
 def _sampling_notes(d: dict[str, Any]) -> list[str]:
-    """What a sampled estimate's intervals need said: none, or ends moved to the domain."""
+    """What a sampled estimate's intervals need said (lines): none, or ends moved to the
+    domain."""
     ci = d["ci95"]
     notes = []
     if ci["cycles"][0] is None:
-        notes.append(
-            "no intervals: every stratum needs two simulated streams for a variance, and "
-            "a frame's streams differ by tile, so one stream can be far off; use --streams 4 "
-            "or more"
-        )
+        notes += [
+            "note: no intervals: each stratum needs two simulated streams for a variance;",
+            "  a frame's streams differ by tile, so one stream can be far off (--streams 4+)",
+        ]
     if ci.get("bounded"):
-        notes.append(
-            "* the t interval crossed the figure's domain (too few streams for a useful "
-            "interval: two give t = 12.7); its end is put at the domain's (a total at least "
-            "what the simulated streams hold, a utilisation in [0, 1]); use more --streams "
-            "or --first-phase M"
-        )
+        notes += [
+            "note: * too few streams for a useful interval: the t interval crossed the",
+            "  figure's domain, and its end is put at the domain's (a total at least what the",
+            "  simulated streams hold, a utilisation in [0, 1]); use more --streams or",
+            "  --first-phase M",
+        ]
     return notes
 
 
@@ -123,7 +123,7 @@ def format_summary(d: dict[str, Any]) -> str:
     )
     lines += [f"  {line}" for line in _fps_rule(sampled, cores, with_work)]
     if sampled:
-        lines += [f"  note: {line}" for line in _sampling_notes(d)]
+        lines += [f"  {line}" for line in _sampling_notes(d)]
     return "\n".join(lines)
 
 
