@@ -2,10 +2,14 @@
 
 The workload is traced on the fly (default a small frame: 64x64 pixels, 1 sample per pixel,
 every tile, seed 0; `--width/--height/--spp/--seed` change it) or read from a workload
-directory (`--workload DIR`, written by `streamray workload`). The machine is the `paper`
-preset, overlaid by `--config arch.toml` and `--set key=value` overrides (validated).
-`--compare integer_units` also runs the other integer-unit placement on the same streams and
-prints Table 7's speedup and per-core power saving of `ray_engine` over `filter_engine`.
+directory (`--workload DIR`, written by `streamray workload`; its stream size is taken from
+the manifest unless the user sets one). The machine is the `paper` preset, overlaid by
+`--config arch.toml` and `--set key=value` overrides (validated). The summary names the
+frame the fps is for (`frame.*`), what was simulated and how many cores had work
+(`streamray_des.summary_text`). `--compare integer_units` also runs the other integer-unit
+placement on the same streams, prints both side by side and Table 7's speedup and per-core
+power saving of `ray_engine` over `filter_engine`; `--compare-config A.toml B.toml` runs two
+architecture files side by side.
 
 `--streams K` or `--target-ci X` estimate a whole frame by sampling its streams
 (`streamray_des.frame_estimate`): the frame is `--width/--height/--spp` or, if not given, the
@@ -13,7 +17,8 @@ configured `frame.*` (1024x1024 at 64 spp); the output says how many streams wer
 how many and gives 95% intervals (`fps_ci95`, `ci95` in the JSON). `--first-phase M` traces M
 streams first and simulates streams among them only (two-phase sampling: each total a ratio
 estimate on figures known from the trace, `streams_traced` in the JSON), far tighter for the
-same number of simulated streams.
+same number of simulated streams. A sampled run prints and writes (`--out DIR`) the same
+tables as a full one.
 """
 
 from __future__ import annotations
@@ -50,7 +55,8 @@ def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="read the streams from a workload directory instead of tracing",
+        help="read the streams from a workload directory instead of tracing (its stream size "
+        "is the manifest's unless --set or --config gives one; default: trace)",
     )
 
 
