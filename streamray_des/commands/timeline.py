@@ -161,7 +161,11 @@ def _run_traced(arch: Any, jobs: Any, stop_at: int | None, what: str) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from streamray_des import timeline
-    from streamray_des.commands.simulate import format_summary, workload_source
+    from streamray_des.commands.simulate import (
+        format_summary,
+        workload_source,
+        workload_stream_size,
+    )
     from streamray_des.config import load_config
     from streamray_des.replay import StreamJob, stream_job
     from streamray_des.results import summarize
@@ -171,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     window = timeline.parse_window(args.window)
     check_outputs(args)
-    arch = load_config(args.config, overrides=args.overrides)
+    arch = load_config(args.config, overrides=[*workload_stream_size(args), *args.overrides])
     source = workload_source(args, arch)
     tally = LaneTally((arch.core.simd_width,))
     jobs: list[StreamJob] = []
