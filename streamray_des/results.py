@@ -357,8 +357,11 @@ def summarize(
         [
             {
                 "scene": scene,
+                "frame": frame_of(arch)["label"],
+                "simulated": simulated,
                 "mode": run.mode,
                 "cores": arch.core.cores,
+                "cores_with_work": int((cores_frame["streams"] > 0).sum()),
                 "simd_width": lanes,
                 "cycles": cycles,
                 "busy_cycles": busy_total,
