@@ -568,8 +568,9 @@ def _counters_of(counters: Any, keep_dram: bool) -> Any:
     return counters[~names.str.startswith("link.") & ~names.str.startswith("dram.")]
 
 
-def _block_energy_pj(run: MachineRun, cycles: int) -> dict[str, float]:
-    """The run's energy per block over `cycles` core cycles (pJ; the DRAM as "dram")."""
+def _energy_pj(run: MachineRun, cycles: int) -> tuple[float, float, dict[str, float]]:
+    """(energy, of which the core's leakage, {block: energy}) of the run (every block + the
+    DRAM, "dram" in the dict) as if it lasted `cycles` core cycles (pJ)."""
     arch = run.arch
     clock = arch.clock()
     inputs = energy_inputs(arch)
@@ -584,9 +585,10 @@ def _block_energy_pj(run: MachineRun, cycles: int) -> dict[str, float]:
     dram = energy_by_block(
         _counters_of(run.counters, True), cycles, clock, table=inputs.table, config=inputs.config
     )
-    out = {str(b): float(e) for b, e in zip(core["block"], core["energy_pj"], strict=True)}
-    out["dram"] = float(dram["energy_pj"].sum())
-    return out
+    blocks = {str(b): float(e) for b, e in zip(core["block"], core["energy_pj"], strict=True)}
+    blocks["dram"] = float(dram["energy_pj"].sum())
+    total = float(core["energy_pj"].sum()) + blocks["dram"]
+    return total, float(core["leakage_pj"].sum()), blocks
 
 
 def oracle_lanes(steps: Iterable[StepJob], lanes: int) -> tuple[dict[str, float], ...]:
@@ -603,27 +605,6 @@ def oracle_lanes(steps: Iterable[StepJob], lanes: int) -> tuple[dict[str, float]
     return used, offered
 
 
-def _energy_pj(run: MachineRun, cycles: int) -> tuple[float, float]:
-    """(energy, of which the core's leakage) of the run (every block + the DRAM) as if it
-    lasted `cycles` core cycles (pJ)."""
-    arch = run.arch
-    clock = arch.clock()
-    inputs = energy_inputs(arch)
-    core = energy_by_block(
-        _counters_of(run.counters, False),
-        cycles,
-        clock,
-        table=inputs.table,
-        areas=inputs.areas,
-        config=inputs.config,
-    )
-    dram = energy_by_block(
-        _counters_of(run.counters, True), cycles, clock, table=inputs.table, config=inputs.config
-    )
-    leakage = float(core["leakage_pj"].sum())
-    return float(core["energy_pj"].sum()) + float(dram["energy_pj"].sum()), leakage
-
-
 def _counter(run: MachineRun, suffix: str) -> float:
     names = run.counters["name"].astype(str)
     return float(run.counters.loc[names.str.endswith(suffix), "value"].sum())
@@ -636,10 +617,9 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     log = run.cores[0].log
     fill = int(log.first_fill_wait)
     steady = int(run.cycles) - fill
-    full_energy, _ = _energy_pj(run, int(run.cycles))
-    steady_energy, steady_leakage = _energy_pj(run, steady)
-    blocks = _block_energy_pj(run, int(run.cycles))
-    steady_dram = _block_energy_pj(run, steady)["dram"]
+    full_energy, _, blocks = _energy_pj(run, int(run.cycles))
+    steady_energy, steady_leakage, steady_blocks = _energy_pj(run, steady)
+    steady_dram = steady_blocks["dram"]
     causes = {k: float(v) for k, v in run.cores[0].kernel_causes.items()}
     busy = causes.pop(Cause.BUSY.value, 0.0)
     swap = Cause.BUFFER_SWAP_WAIT.value
