@@ -259,13 +259,11 @@ def interval_breakdown(intervals: pd.DataFrame, window: Window | None = None) ->
 _DRAW_ORDER: tuple[str, ...] = (Cause.IDLE.value, Cause.BUSY.value, *STALLS)
 
 
-def _legend_handles(with_gap: bool) -> list[Any]:
+def _legend_handles() -> list[Any]:
+    """One patch per state (a row's unrecorded cycles are drawn idle: `with_idle_gaps`)."""
     from matplotlib.patches import Patch
 
-    handles = [Patch(facecolor=STATE_COLOURS[s], label=s.replace("_", " ")) for s in STATES]
-    if with_gap:
-        handles.append(Patch(facecolor="white", edgecolor="#999999", label="no interval recorded"))
-    return handles
+    return [Patch(facecolor=STATE_COLOURS[s], label=s.replace("_", " ")) for s in STATES]
 
 
 def _cycle_axis(ax: Any) -> None:
@@ -365,7 +363,7 @@ def plot_gantt(
     ax.grid(axis="x", color="#BBBBBB", linewidth=0.4)
     ax.set_axisbelow(True)
     ax.legend(
-        handles=_legend_handles(with_gap=True),
+        handles=_legend_handles(),
         loc="upper left",
         bbox_to_anchor=(1.005, 1.0),
         fontsize=8,
