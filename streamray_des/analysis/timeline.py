@@ -259,19 +259,36 @@ def interval_breakdown(intervals: pd.DataFrame, window: Window | None = None) ->
 _DRAW_ORDER: tuple[str, ...] = (Cause.IDLE.value, Cause.BUSY.value, *STALLS)
 
 
-def _legend_handles(with_gap: bool) -> list[Any]:
+def _legend_handles() -> list[Any]:
+    """One patch per state (a row's unrecorded cycles are drawn idle: `with_idle_gaps`)."""
     from matplotlib.patches import Patch
 
-    handles = [Patch(facecolor=STATE_COLOURS[s], label=s.replace("_", " ")) for s in STATES]
-    if with_gap:
-        handles.append(Patch(facecolor="white", edgecolor="#999999", label="no interval recorded"))
-    return handles
+    return [Patch(facecolor=STATE_COLOURS[s], label=s.replace("_", " ")) for s in STATES]
 
 
 def _cycle_axis(ax: Any) -> None:
     from matplotlib.ticker import FuncFormatter
 
     ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _pos: f"{value:,.0f}"))
+
+
+def with_idle_gaps(intervals: pd.DataFrame, start: int, end: int) -> pd.DataFrame:
+    """`intervals` with every block's uncovered cycles in [start, end) as ``idle`` intervals:
+    a block that records only its busy spans (``Timeline.record``, e.g. the AGU lanes) then
+    shows idle as the state-machine blocks do."""
+    gaps = []
+    for block, rows in intervals.groupby("block", sort=False):
+        cursor = start
+        for lo, hi in sorted(zip(rows["start"], rows["end"], strict=True)):
+            if lo > cursor:
+                gaps.append((block, cursor, int(lo), Cause.IDLE.value))
+            cursor = max(cursor, int(hi))
+        if cursor < end:
+            gaps.append((block, cursor, end, Cause.IDLE.value))
+    if not gaps:
+        return intervals
+    extra = pd.DataFrame(gaps, columns=["block", "start", "end", "state"])
+    return pd.concat([intervals, extra], ignore_index=True)
 
 
 def plot_gantt(
@@ -301,7 +318,7 @@ def plot_gantt(
         hidden = sum(1 for r in rows if r not in working)
         rows = [r for r in rows if r in working]
     row_of = {name: index for index, name in enumerate(rows)}
-    shown = clipped[clipped["block"].isin(row_of)]
+    shown = with_idle_gaps(clipped[clipped["block"].isin(row_of)], start, end)
 
     height = 1.2 + 0.2 * max(len(rows), 1)
     figure = Figure(figsize=(13, height), dpi=110, layout="constrained")
@@ -346,7 +363,7 @@ def plot_gantt(
     ax.grid(axis="x", color="#BBBBBB", linewidth=0.4)
     ax.set_axisbelow(True)
     ax.legend(
-        handles=_legend_handles(with_gap=True),
+        handles=_legend_handles(),
         loc="upper left",
         bbox_to_anchor=(1.005, 1.0),
         fontsize=8,

@@ -2,10 +2,14 @@
 
 The workload is traced on the fly (default a small frame: 64x64 pixels, 1 sample per pixel,
 every tile, seed 0; `--width/--height/--spp/--seed` change it) or read from a workload
-directory (`--workload DIR`, written by `streamray workload`). The machine is the `paper`
-preset, overlaid by `--config arch.toml` and `--set key=value` overrides (validated).
-`--compare integer_units` also runs the other integer-unit placement on the same streams and
-prints Table 7's speedup and per-core power saving of `ray_engine` over `filter_engine`.
+directory (`--workload DIR`, written by `streamray workload`; its stream size is taken from
+the manifest unless the user sets one). The machine is the `paper` preset, overlaid by
+`--config arch.toml` and `--set key=value` overrides (validated). The summary names the
+frame the fps is for (`frame.*`), what was simulated and how many cores had work
+(`streamray_des.analysis.summary_text`). `--compare integer_units` also runs the other integer-unit
+placement on the same streams, prints both side by side and Table 7's speedup and per-core
+power saving of `ray_engine` over `filter_engine`; `--compare-config A.toml B.toml` runs two
+architecture files side by side.
 
 `--streams K` or `--target-ci X` estimate a whole frame by sampling its streams
 (`streamray_des.analysis.frame_estimate`): the frame is `--width/--height/--spp` or, if not
@@ -13,7 +17,8 @@ given, the configured `frame.*` (1024x1024 at 64 spp); the output says how many 
 simulated of how many and gives 95% intervals (`fps_ci95`, `ci95` in the JSON).
 `--first-phase M` traces M streams first and simulates streams among them only (two-phase
 sampling: each total a ratio estimate on figures known from the trace, `streams_traced` in the
-JSON), far tighter for the same number of simulated streams.
+JSON), far tighter for the same number of simulated streams. A sampled run prints and writes
+(`--out DIR`) the same tables as a full one.
 """
 
 from __future__ import annotations
@@ -50,7 +55,8 @@ def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="read the streams from a workload directory instead of tracing",
+        help="read the streams from a workload directory instead of tracing (its stream size "
+        "is the manifest's unless --set or --config gives one; default: trace)",
     )
 
 
@@ -110,7 +116,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compare",
         choices=COMPARABLE,
         default=None,
-        help="also run the other placement; print Table 7's speedup and power saving",
+        help="also run the other placement; print both side by side and Table 7's speedup "
+        "and power saving (default: off)",
+    )
+    parser.add_argument(
+        "--compare-config",
+        nargs=2,
+        type=Path,
+        default=None,
+        metavar=("A.toml", "B.toml"),
+        help="run two architecture files (each overlaid by --set) on the same streams and "
+        "print their figures side by side with B / A (default: off)",
     )
     parser.add_argument(
         "--width",
@@ -138,6 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def workload_source(args: argparse.Namespace, arch: Any) -> Any:
     """The workload `simulate` replays: `--workload DIR` if given, else traced on the fly."""
+    from streamray_des.analysis.results import check_stream_size
     from streamray_des.machine.replay import recorded_workload, traced_workload
 
     stream = (arch.core.stream_width, arch.core.stream_height)
@@ -145,16 +162,31 @@ def workload_source(args: argparse.Namespace, arch: Any) -> Any:
         if not (args.workload / "manifest.json").is_file():
             raise BadInputError(args.workload, "manifest.json", "not a workload directory")
         source = recorded_workload(args.workload)
-        recorded = str(source.settings.get("stream_size", ""))
-        if recorded != arch.core.stream_size:
-            raise BadInputError(
-                args.workload,
-                "settings.stream_size",
-                f"recorded with {recorded} streams but core.stream_size is "
-                f"{arch.core.stream_size} (use --set stream_size={recorded})",
-            )
+        check_stream_size(source, arch, args.workload)
         return source
     return traced_workload(args.scene, stream, **traced_frame(args, arch))
+
+
+def workload_stream_size(args: argparse.Namespace) -> list[str]:
+    """``--workload DIR``'s recorded stream size as an override, unless the user set one
+    (``--set stream_size=...`` or ``core.stream_size`` in ``--config``)."""
+    from streamray_des.kernel.params import parse_assignment, read_toml
+
+    if args.workload is None:
+        return []
+    manifest = args.workload / "manifest.json"
+    if not manifest.is_file():
+        raise BadInputError(args.workload, "manifest.json", "not a workload directory")
+    keys = {parse_assignment(text)[0] for text in args.overrides}
+    if keys & {"stream_size", "core.stream_size"}:
+        return []
+    if args.config is not None and "stream_size" in read_toml(args.config).get("core", {}):
+        return []
+    try:
+        recorded = json.loads(manifest.read_text(encoding="utf-8"))["settings"]["stream_size"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise BadInputError(manifest, "settings.stream_size", f"unreadable: {error}") from None
+    return [f"core.stream_size={recorded}"]
 
 
 def traced_frame(args: argparse.Namespace, arch: Any) -> dict[str, Any]:
@@ -180,33 +212,10 @@ def _pct(value: float) -> str:
 
 
 def format_summary(result: Any) -> str:
-    """The summary table `simulate` prints."""
-    d = result.to_dict()
-    cores = d["config"]["core"]["cores"]
-    total = max(1, d["cycles"] * cores)
-    lines = [
-        f"{d['scene']}: {d['streams_simulated']} of {d['streams_total']} streams, "
-        f"{d['mode']} mode, {cores} core(s), N = {d['config']['core']['simd_width']}",
-        f"  cycles            {d['cycles']:>14,}   ({d['seconds'] * 1e3:.3f} ms simulated)",
-        f"  busy core-cycles  {d['busy_cycles']:>14,}   {_pct(d['busy_cycles'] / total)}",
-    ]
-    for cause, cycles in sorted(d["stall_cycles"].items(), key=lambda kv: -kv[1]):
-        if cycles:
-            lines.append(f"    {cause:<16}{cycles:>14,}   {_pct(cycles / total)}")
-    lines.append("  SIMD utilisation (secondary rays)   model  oracle")
-    for stage, value in d["utilization"].items():
-        oracle = d["oracle_utilization"].get(stage, float("nan"))
-        lines.append(f"    {stage:<32}{_pct(value)}  {_pct(oracle)}")
-    mix = "  ".join(f"{k} {_pct(v).strip()}" for k, v in d["op_mix"].items())
-    lines += [
-        f"  op mix            {mix}",
-        f"  ray-buffer hits   {_pct(d['buffer_hit_rate'])}",
-        f"  energy            {d['energy_pj'] / 1e6:,.3f} uJ   "
-        f"{d['power_mw_per_core']:.1f} mW per core (DRAM excluded)",
-        f"  throughput        {d['rays_per_second'] / 1e6:,.2f} Mrays/s   "
-        f"{d['fps']:.3f} fps for the configured frame",
-    ]
-    return "\n".join(lines)
+    """The summary table `simulate` prints (`streamray_des.analysis.summary_text`)."""
+    from streamray_des.analysis.summary_text import format_summary as format_payload
+
+    return format_payload(result.to_dict())
 
 
 def compare_placements(results: dict[str, Any]) -> dict[str, float]:
@@ -288,70 +297,97 @@ def _estimate(args: argparse.Namespace, machine: Any, placement: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from streamray_des.analysis.results import simulate_workload
-    from streamray_des.kernel.params import apply_overrides
-    from streamray_des.machine.config import load_config
-
     if args.streams is not None and args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     if args.target_ci is not None and not args.target_ci > 0:
         raise BadInputError(None, "--target-ci", f"must be > 0, got {args.target_ci}")
-    arch = load_config(args.config, overrides=args.overrides)
+    variants = machine_variants(args)
     sampling = args.streams is not None or args.target_ci is not None
-    _resolve_frame(args, arch, sampling)
-    if sampling:
-        return _run_sampled(args, arch)
-    placements = [arch.core.integer_units]
+    _resolve_frame(args, next(iter(variants.values())), sampling)
+    if args.workload is not None:  # every machine checked against the workload before any work
+        for machine in variants.values():
+            workload_source(args, machine)
+    results = {
+        name: _estimate(args, machine, name) if sampling else _simulate(args, machine, name)
+        for name, machine in variants.items()
+    }
+    main = next(iter(results.values()))
     if args.compare == "integer_units":
-        placements = ["ray_engine", "filter_engine"]
-    results: dict[str, Any] = {}
-    for placement in placements:
-        machine = apply_overrides(arch, [f"core.integer_units={placement}"])
-        source = workload_source(args, machine)
-        with tqdm(
-            total=source.streams_total,
-            unit="stream",
-            desc=f"simulating {source.scene} ({placement})",
-            file=sys.stderr,
-            disable=None,
-        ) as bar:
-            results[placement] = simulate_workload(
-                source, machine, mode=args.mode, progress=bar.update
-            )
-    main = results[arch.core.integer_units]
-    print(format_summary(main))
-    _finish(args, results, main.to_dict(), arch.core.integer_units)
-    if args.out is not None:
-        main.write(args.out)
-    return 0
-
-
-def _run_sampled(args: argparse.Namespace, arch: Any) -> int:
-    """`--streams K` / `--target-ci X`: a sampled estimate of the frame."""
-    from streamray_des.analysis.frame_estimate import describe
-    from streamray_des.kernel.params import apply_overrides
-
-    placements = [arch.core.integer_units]
-    if args.compare == "integer_units":
-        placements = ["ray_engine", "filter_engine"]
-    results: dict[str, Any] = {}
-    for placement in placements:
-        machine = apply_overrides(arch, [f"core.integer_units={placement}"])
-        results[placement] = _estimate(args, machine, placement)
-    main = results[arch.core.integer_units]
-    print(describe(main))
+        main = results[variants_base(args)]
     payload = main.to_dict()
-    _finish(args, results, payload, arch.core.integer_units)
+    if len(results) == 1:
+        print(format_summary(main))
+    else:
+        from streamray_des.analysis.summary_text import format_comparison
+
+        runs = {name: result.to_dict() for name, result in results.items()}
+        print(format_comparison(runs))
+        payload["runs"] = runs
+    _finish(args, results, payload)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "result.json").write_text(json.dumps(payload, indent=2) + "\n")
+        if len(results) == 1:
+            main.write(args.out)
+        else:
+            for name, result in results.items():
+                result.write(args.out / name)
     return 0
 
 
-def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str, Any],
-            placement: str) -> None:  # fmt: skip
+def variants_base(args: argparse.Namespace) -> str:
+    """The placement of the configuration given (`--compare integer_units` prints it)."""
+    from streamray_des.machine.config import load_config
+
+    return str(load_config(args.config, overrides=args.overrides).core.integer_units)
+
+
+def machine_variants(args: argparse.Namespace) -> dict[str, Any]:
+    """The machines to run, by name: the configuration given; with `--compare integer_units`
+    both placements of it; with `--compare-config A B` each file overlaid by `--set`."""
+    from streamray_des.kernel.params import apply_overrides
+    from streamray_des.machine.config import load_config
+
+    if args.compare_config is not None:
+        if args.config is not None or args.compare is not None:
+            raise BadInputError(
+                None, "--compare-config", "takes the place of --config and --compare"
+            )
+        paths = list(args.compare_config)
+        names = [path.stem for path in paths]
+        if len(set(names)) < len(names):
+            names = [str(path) for path in paths]
+        out = {}
+        for name, path in zip(names, paths, strict=True):
+            local = argparse.Namespace(**{**vars(args), "config": path})
+            overrides = [*workload_stream_size(local), *args.overrides]
+            out[name] = load_config(path, overrides=overrides)
+        return out
+    arch = load_config(args.config, overrides=[*workload_stream_size(args), *args.overrides])
+    if args.compare == "integer_units":
+        return {
+            placement: apply_overrides(arch, [f"core.integer_units={placement}"])
+            for placement in ("ray_engine", "filter_engine")
+        }
+    return {str(arch.core.integer_units): arch}
+
+
+def _simulate(args: argparse.Namespace, machine: Any, name: str) -> Any:
+    """One full run of `machine`, with a bar counting streams simulated."""
+    from tqdm import tqdm
+
+    from streamray_des.analysis.results import simulate_workload
+
+    source = workload_source(args, machine)
+    with tqdm(
+        total=source.streams_total,
+        unit="stream",
+        desc=f"simulating {source.scene} ({name})",
+        file=sys.stderr,
+        disable=None,
+    ) as bar:
+        return simulate_workload(source, machine, mode=args.mode, progress=bar.update)
+
+
+def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str, Any]) -> None:
     """Table 7's comparison (if asked) and the JSON output."""
     if args.compare == "integer_units":
         table7 = compare_placements(results)

@@ -25,7 +25,7 @@ blocks' shared logics on a `FastEngine` (one event per SIMD group on the compute
 from __future__ import annotations
 
 import gc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -45,6 +45,7 @@ from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.fast_engine import FastEngine
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.config import ArchConfig
+from streamray_des.machine.counter_docs import counter_doc
 from streamray_des.machine.replay import (
     BURST_CAPACITY,
     LANE_RESULT_BYTES,
@@ -160,7 +161,10 @@ def _prefix(cores: int, core: int) -> str:
 
 # =============================================================================== detailed
 def build_detailed(
-    arch: ArchConfig, jobs: Sequence[StreamJob], trace: bool | Sequence[str] = ()
+    arch: ArchConfig,
+    jobs: Sequence[StreamJob],
+    trace: bool | Sequence[str] = (),
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[Simulation, list[ReplayStreamControl], WorkQueue, Dram]:
     """The SimPy machine: C cores of blocks sharing one `Dram`, fed by one `WorkQueue`."""
     configs = block_configs(arch)
@@ -170,7 +174,7 @@ def build_detailed(
     else:
         sim = Simulation(arch.clock(), trace=[*patterns, *(trace or ())])
     dram = Dram(sim, "dram", configs.dram)
-    queue = WorkQueue(jobs)
+    queue = WorkQueue(jobs, progress)
     microcode = microcode_for(configs.compute)
     controls = []
     for core in range(configs.cores):
@@ -252,25 +256,45 @@ def _kernel_causes_from_intervals(intervals: pd.DataFrame, block: str, end: int)
     return causes
 
 
+#: Cycles between progress reports of a detailed run that stops at a given cycle.
+STOP_CHUNK = 250
+
+
 def run_detailed(
     arch: ArchConfig,
     jobs: Sequence[StreamJob],
     *,
     max_cycles: int = DEFAULT_MAX_CYCLES,
     trace: bool | Sequence[str] = (),
+    progress: Callable[[int], None] | None = None,
+    stop_at: int | None = None,
+    cycles_done: Callable[[int], None] | None = None,
 ) -> MachineRun:
-    """Build and run the SimPy machine on `jobs`."""
-    sim, controls, queue, dram = build_detailed(arch, jobs, trace)
-    sim.run(max_cycles=max_cycles)
-    require_finished(controls)
-    cycles = max((c.log.finish for c in controls), default=0)
+    """Build and run the SimPy machine on `jobs` (`progress(1)` as each stream finishes).
+
+    `stop_at`: stop at that cycle if the streams are not done by then (a timeline window's
+    end); `cycles_done(cycle)` is told the cycle reached every `STOP_CHUNK` cycles. A run
+    stopped early has ``cycles == stop_at`` and its unfinished cores' figures end there."""
+    sim, controls, queue, dram = build_detailed(arch, jobs, trace, progress)
+    if stop_at is None:
+        sim.run(max_cycles=max_cycles)
+        require_finished(controls)
+    else:
+        now = 0
+        while now < stop_at and not all(c.done.triggered for c in controls):
+            now = min(stop_at, now + STOP_CHUNK)
+            sim.env.run(until=now)
+            if cycles_done is not None:
+                cycles_done(now)
+        sim.finish(check=all(c.done.triggered for c in controls))
+    finished = all(c.done.triggered for c in controls)
+    cycles = max((c.log.finish for c in controls), default=0) if finished else int(stop_at or 0)
     intervals = sim.intervals_frame()
     cores = []
     for control in controls:
         prefix = _prefix(len(controls), control.core)
-        causes = _kernel_causes_from_intervals(
-            intervals, f"{prefix}kernel_control", control.log.finish
-        )
+        end = control.log.finish if control.done.triggered else cycles
+        causes = _kernel_causes_from_intervals(intervals, f"{prefix}kernel_control", end)
         cores.append(CoreRun(control.core, prefix, control.log, causes))
     counters = sim.counters_frame()[["name", "value", "unit", "description"]]
     return MachineRun(
@@ -288,7 +312,11 @@ def run_detailed(
 
 # =============================================================================== fast
 def run_fast(
-    arch: ArchConfig, jobs: Sequence[StreamJob], *, max_cycles: int = DEFAULT_MAX_CYCLES
+    arch: ArchConfig,
+    jobs: Sequence[StreamJob],
+    *,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
+    progress: Callable[[int], None] | None = None,
 ) -> MachineRun:
     """Build the same machine from the blocks' fast logics on one `FastEngine`, and run it."""
     configs = block_configs(arch)
@@ -297,7 +325,7 @@ def run_fast(
     dram = FastDram(configs.dram, configs.clock_mhz, links.from_dram)
     engine.add(dram, "dram")
     dram.fast_engine = engine
-    queue = WorkQueue(jobs)
+    queue = WorkQueue(jobs, progress)
     microcode = microcode_for(configs.compute)
     built = []
     for core in range(configs.cores):
@@ -323,19 +351,17 @@ def run_fast(
         cores.append(CoreRun(core, prefix, control.log, dict(compute.by_cause)))
         for block in ("afu", "ray_buffer", "interconnect", "scratchpad", "stream_control"):
             for key, value in parts[block].counts.items():
-                rows.append((f"{prefix}{block}.{key}", float(value), "", "fast path count"))
+                rows.append((f"{prefix}{block}.{key}", float(value), *counter_doc(block, key)))
         for key, value in compute.counts.items():
-            rows.append((f"{prefix}kernel_control.{key}", float(value), "", "fast path count"))
+            doc = counter_doc("kernel_control", key)
+            rows.append((f"{prefix}kernel_control.{key}", float(value), *doc))
         for key, per_lane in compute.lane_totals().items():
+            doc = counter_doc("filter_engine.lane", key)
             for lane, value in enumerate(per_lane):
-                rows.append(
-                    (f"{prefix}filter_engine.lane{lane}.{key}", float(value), "", "fast path count")
-                )
+                rows.append((f"{prefix}filter_engine.lane{lane}.{key}", float(value), *doc))
     result = dram.result(cycles)
-    for key, value in dram.counts.items():
-        rows.append((f"dram.{key}", float(value), "", "fast path count"))
-    for key, value in _dram_probes(result).items():
-        rows.append((f"dram.{key}", float(value), "", "fast path count"))
+    for key, value in {**dram.counts, **_dram_probes(result)}.items():
+        rows.append((f"dram.{key}", float(value), *counter_doc("dram", key)))
     counters = pd.DataFrame(rows, columns=["name", "value", "unit", "description"])
     return MachineRun("fast", arch, cycles, cores, counters, result, queue.handed)
 
@@ -455,12 +481,14 @@ def run_machine(
     *,
     max_cycles: int = DEFAULT_MAX_CYCLES,
     trace: bool | Sequence[str] = (),
+    progress: Callable[[int], None] | None = None,
 ) -> MachineRun:
-    """Run `jobs` on the machine `arch` describes, in `mode` (``fast`` or ``detailed``)."""
+    """Run `jobs` on the machine `arch` describes, in `mode` (``fast`` or ``detailed``);
+    `progress(1)` each time a core finishes a stream."""
     if mode == "fast":
-        return run_fast(arch, jobs, max_cycles=max_cycles)
+        return run_fast(arch, jobs, max_cycles=max_cycles, progress=progress)
     if mode == "detailed":
-        return run_detailed(arch, jobs, max_cycles=max_cycles, trace=trace)
+        return run_detailed(arch, jobs, max_cycles=max_cycles, trace=trace, progress=progress)
     raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
 
 
