@@ -62,8 +62,8 @@ def snapshot() -> dict[str, Any]:
         for mode in ("fast", "detailed"):
             run = run_machine(config, jobs[scene], mode)
             summary = summarize(run, scene=scene, streams_total=len(jobs[scene]))
-            counters = {str(n): float(v) for n, v in zip(run.counters["name"],
-                                                          run.counters["value"], strict=True)}  # fmt: skip
+            names, values = run.counters["name"], run.counters["value"]
+            counters = {str(n): float(v) for n, v in zip(names, values, strict=True)}
             out[f"{name}/{mode}"] = {
                 "cycles": int(run.cycles),
                 "stall_causes": [[str(k), float(v)] for k, v in summary.stall_cycles.items()],

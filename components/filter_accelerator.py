@@ -59,11 +59,13 @@ from functools import lru_cache
 from typing import Any, Literal
 
 import simpy
+from numba import njit
 from simpy.events import Event
 
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig, list_schedule
 from components.messages import AddressToAfu, LaneOperand, LaneResult
 from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.link import Message, message
 from streamray_des.kernel.params import Config, param
 from streamray_des.kernel.trace import Cause
@@ -308,6 +310,17 @@ def spill_records_per_lane(
 def spill_accesses_per_record(config: FilterAcceleratorConfig) -> int:
     """Bank accesses per spilled record: out and back, each ceil(record/port) accesses."""
     return 2 * math.ceil(config.record_bytes / config.bank_port_bytes)
+
+
+@njit(cache=True, inline="always")
+def group_span(latency_cycles: int, initiation_interval: int) -> int:
+    """Cycles from a SIMD group's issue to its last result written (its completion): its
+    pipeline latency, and never less than the issue slots it holds the lanes for. The one
+    definition for both fidelities (the filter engine's completion, the fast path's plans)."""
+    return max(latency_cycles, initiation_interval)
+
+
+_group_span = python_of(group_span)
 
 
 def spill_cycles(
@@ -594,7 +607,7 @@ class FilterEngine(Block):
 
     def _finish_group(self, issue: GroupIssue, start: int) -> Generator[Event, Any, None]:
         slot_end = start + issue.initiation_interval
-        complete = max(start + issue.latency_cycles, slot_end)
+        complete = start + _group_span(issue.latency_cycles, issue.initiation_interval)
         if issue.partition_slots:
             # A fused partition: the group's last issue slots are the partition's extra ones.
             yield self.env.timeout(slot_end - issue.partition_slots - self.now)

@@ -35,6 +35,7 @@ from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
+from numba import njit
 from simpy.events import Event
 
 from components.filter_accelerator import (
@@ -45,6 +46,7 @@ from components.filter_accelerator import (
     GroupIssue,
     GroupStarted,
     PartitionTiming,
+    group_span,
     mask_runs,
     op_counts,
     ops_tuple,
@@ -63,6 +65,7 @@ from components.kernel_schedule import (
 )
 from components.messages import KernelDone, KernelRequest, MaskedKernelRequest
 from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.errors import BadInputError
 from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.params import Config, param
@@ -698,6 +701,27 @@ def _partition_plan(
 SPILL_GROUP = -2
 
 
+@njit(cache=True, inline="always")
+def phase_barrier(
+    phase_end: int, issued_until: int, spill_cycles: int, sync_cycles: int
+) -> tuple[int, int]:
+    """The barrier after each phase of a kernel request, the one definition of its cycles.
+
+    The next phase issues once this phase's last group has completed (`phase_end`, the latest
+    issue + `group_span`), its spill pass has run (`spill_cycles`, 0 when no lane overflows)
+    and the lanes' done flags have synchronised (`sync_cycles`, ``barrier_sync_cycles``).
+    Returns (the next phase's first issue cycle, the cycles kernel control waits in
+    ``kernel_dependency`` after its last issue slot at `issued_until`; the spill pass is
+    partition work). The fast path computes it here (`FastCompute` and the compiled kernel
+    loop); detailed kernel control waits for the same events (`KernelControl._run`).
+    """
+    return phase_end + spill_cycles + sync_cycles, phase_end - issued_until + sync_cycles
+
+
+_phase_barrier = python_of(phase_barrier)
+_group_span = python_of(group_span)
+
+
 def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> GroupIssue | None:
     """The register-file spill pass after a step's partition, if any lane overflows."""
     records = spill_records_per_lane(mask, params.simd_width, params.accelerator)
@@ -778,15 +802,15 @@ def request_timing(
             for lane in range(issue.elements):
                 own[lane] += work_slots
                 partition[lane] += issue.partition_slots
-            ends.append(begin + max(issue.latency_cycles, issue.initiation_interval))
+            ends.append(begin + _group_span(issue.latency_cycles, issue.initiation_interval))
             account(issue.work, issue.initiation_interval - issue.partition_slots)
             account(Cause.PARTITION.value, issue.partition_slots)
             timing.microcode_words += issue.initiation_interval
             timing.groups += 1
             t = begin + issue.initiation_interval
-        end = max(ends)
-        account(Cause.KERNEL_DEPENDENCY.value, end - t)
+        spill = 0
         if phase.spill is not None:
+            spill = _group_span(phase.spill.latency_cycles, phase.spill.initiation_interval)
             account(phase.spill.work, phase.spill.initiation_interval)
             for lane, records in enumerate(phase.spill.spill):
                 if records:
@@ -794,9 +818,8 @@ def request_timing(
             timing.spill_cycles += phase.spill.initiation_interval
             timing.microcode_words += phase.spill.initiation_interval
             timing.groups += 1
-            end += phase.spill.initiation_interval
-        t = end + control.barrier_sync_cycles
-        account(Cause.KERNEL_DEPENDENCY.value, control.barrier_sync_cycles)
+        t, waited = _phase_barrier(max(ends), t, spill, control.barrier_sync_cycles)
+        account(Cause.KERNEL_DEPENDENCY.value, waited)
         timing.phase_end[phase.phase] = t
     timing.done = t
     timing.cycles_by_cause = by_cause

@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from components.fast_pricing import route_results
+from components.kernel_control import phase_barrier
 
 # `entries[k]`: one group issue of the plan, phases in order.
 E_GROUP, E_ELEMENTS, E_NEEDS, E_II, E_SPAN, E_MASK = range(6)
@@ -194,11 +195,9 @@ def run_groups(
                     n_misses += 1
             t = now + entries[k, E_II]
             k += 1
-        # the phase's barrier: drain, spill pass, sync
-        wait = phase_end - t + sync
+        t, wait = phase_barrier(phase_end, t, phases[phase, P_SPILL], sync)
         if wait:
             n_firsts = _add_cause(state, n_firsts, CAUSE_DEPENDENCY, wait)
-        t = phase_end + phases[phase, P_SPILL] + sync
         phase_end = -1
         state[K_PHASE_END] = -1
         phase += 1

@@ -43,9 +43,16 @@ from components.fast_pricing import CAUSE_NAMES
 from components.filter_accelerator import (
     ADDRESS_KINDS,
     LANE_OP_KINDS,
+    group_span,
     spill_accesses_per_record,
 )
-from components.kernel_control import SPILL_GROUP, ComputeParams, MicroCodeStore, plan_request
+from components.kernel_control import (
+    SPILL_GROUP,
+    ComputeParams,
+    MicroCodeStore,
+    phase_barrier,
+    plan_request,
+)
 from components.messages import (
     AddressToAfu,
     KernelDone,
@@ -58,6 +65,7 @@ from components.ray_buffer import GroupAck
 from components.scratchpad import ScratchpadStage
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.clock import NEVER
+from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.errors import BadInputError
 from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.trace import Cause
@@ -95,6 +103,9 @@ STEPS_HELD = 16
 
 #: Bytes a lane's result carries to the ray buffer (`LaneResult.size_bytes`).
 LANE_RESULT_BYTES = 16
+
+_group_span = python_of(group_span)
+_phase_barrier = python_of(phase_barrier)
 
 
 #: Capacity of the links stream control sends bursts on (no back-pressure from a burst).
@@ -520,7 +531,7 @@ class _CompiledIssue:
             issue.elements,
             issue.needs_operands,
             ii,
-            max(issue.latency_cycles, ii),
+            _group_span(issue.latency_cycles, ii),
             address_group,
             issue.address_elements,
             issue.address_offsets,
@@ -546,7 +557,7 @@ class _CompiledPlan:
             spill = 0
             if phase.spill is not None:
                 self.issues.append(cache.issue(phase.spill))
-                spill = phase.spill.initiation_interval
+                spill = _group_span(phase.spill.latency_cycles, phase.spill.initiation_interval)
             self.phases.append((entries, spill))
         #: `streamray_des.machine.kernel_loop`'s arrays, with the groups its records cover and the
         #: results its groups send (elements, groups); None: the plan runs in Python
@@ -972,12 +983,10 @@ class FastCompute:
                     self.pricer.results(step, group, self._group_ray_ids(issue), end)
                 t = now + ii
                 g += 1
-            # the phase's barrier: drain, spill pass, sync
-            by_cause = self.by_cause
-            wait = phase_end - t + self.sync_cycles
+            self.t, wait = _phase_barrier(phase_end, t, spill, self.sync_cycles)
             if wait:
+                by_cause = self.by_cause
                 by_cause[KERNEL_DEPENDENCY] = by_cause.get(KERNEL_DEPENDENCY, 0) + wait
-            self.t = phase_end + spill + self.sync_cycles
             self.phase_end = -1
             self.phase += 1
             self.group = 0
