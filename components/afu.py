@@ -50,6 +50,8 @@ from streamray_des.kernel.trace import Cause
 MODES = ("sequential", "strided", "gather", "scatter")
 #: The AFU's wake-up item: take the results that have reached it (`GroupPricer.take_results`).
 TAKE_RESULTS = "take_results"
+#: The step id of a fill's requests (a fill belongs to no filter step).
+FILL_STEP = -1
 #: Arbitration step of fill requests: after every filter step's own requests in a cycle.
 FILL_ORDER = 1 << 60
 
@@ -446,6 +448,7 @@ def agu_group_cycles(slots: list[int], config: AfuConfig, ready: int = 0) -> lis
 
 
 __all__ = [
+    "FILL_STEP",
     "MODES",
     "ActiveBuffer",
     "AddressFetchUnit",

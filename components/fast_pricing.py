@@ -41,13 +41,14 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from components.afu import TAKE_RESULTS, AfuRequest, StepGathers
+from components.afu import FILL_STEP, TAKE_RESULTS, AfuRequest, StepGathers
 from components.dram import DramRequest
 from components.interconnect import RouteBooking
 from components.ray_buffer import (
     PORT_CALENDAR_CYCLES,
     BankRequest,
     GroupAck,
+    arbitration_order,
     book_bank_port,
     home_lane_of_bank,
 )
@@ -733,8 +734,8 @@ class FillCompletions:
         self.control: Any = None  # stream control (its acks)
 
     def key_of(self, msg: Any) -> Any:
-        _tag, group, lane, _buffer, _slot = msg.tag
-        return (-1, group, lane, 2, msg.tag[0])
+        tag, group, lane, _buffer, _slot = msg.tag
+        return arbitration_order(FILL_STEP, group, lane, "fill", tag)
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.fast_engine.now

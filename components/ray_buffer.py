@@ -133,9 +133,19 @@ class GroupAck(Message):
     tag: int
 
 
+def arbitration_order(
+    step: int, group: int, lane: int, kind: str, tag: int
+) -> tuple[int, int, int, int, int]:
+    """The order in which the ray buffer serves requests that reach it in the same cycle, the
+    one definition: by filter step (fills are step -1, first), SIMD group, lane, then reads
+    before writes before fills, then tag. (The fast path's compiled pricing books one step's
+    reads in element order, which is the same (group, lane) order.)"""
+    return (step, group, lane, _KIND_ORDER.get(kind, 3), tag)
+
+
 def request_key(msg: BankRequest) -> tuple[int, int, int, int, int]:
-    """Arbitration order of same-cycle requests: (step, group, lane, kind, tag)."""
-    return (msg.step, msg.group, msg.lane, _KIND_ORDER.get(msg.kind, 3), msg.tag)
+    """A request's place in the same-cycle order (`arbitration_order`)."""
+    return arbitration_order(msg.step, msg.group, msg.lane, msg.kind, msg.tag)
 
 
 # =============================================================================== config
@@ -639,6 +649,7 @@ __all__ = [
     "RayBufferConfig",
     "RayBufferLogic",
     "accesses_for",
+    "arbitration_order",
     "bank_conflict_cycles",
     "bank_of_slot",
     "book_bank_port",

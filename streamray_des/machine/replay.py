@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from simpy.events import Event
 
-from components.afu import ActiveBuffer, AfuRequest, StepGathers
+from components.afu import FILL_STEP, ActiveBuffer, AfuRequest, StepGathers
 from components.dram import DramRequest, DramResponse
 from components.fast_pricing import CAUSE_NAMES
 from components.filter_accelerator import (
@@ -258,7 +258,7 @@ def fill_requests(
     return [
         AfuRequest(
             next(tags),
-            -1,
+            FILL_STEP,
             group,
             buffer,
             "sequential",
