@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -48,22 +50,26 @@ def test_reference_mode_gives_the_stream_image(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "arguments",
+    ("arguments", "field"),
     [
-        ["--width", "0"],
-        ["--height", "0"],
-        ["--spp", "0"],
-        ["--max-depth", "0"],
-        ["--stream", "64by64"],
-        ["--stream", "0x8"],
-        ["--simd", "0"],
+        (["--width", "0"], "width"),
+        (["--height", "0"], "height"),
+        (["--spp", "0"], "spp"),
+        (["--max-depth", "0"], "max.depth"),
+        (["--stream", "64by64"], "stream"),
+        (["--stream", "0x8"], "stream"),
+        (["--simd", "0"], "simd"),
     ],
 )
-def test_bad_settings_exit_2_with_one_line(arguments, tmp_path, capsys):
+def test_bad_settings_exit_2_with_one_line_naming_the_field(arguments, field, tmp_path, capsys):
     status = main(["render", "cornell", "--out", str(tmp_path / "x.png"), *arguments])
     assert status == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("streamray render:") and "\n" not in err
+    # the field before the reason, and the bad value in the reason
+    named, _, reason = err.removeprefix("streamray render:").partition(": ")
+    assert re.search(field, named, re.IGNORECASE), err
+    assert arguments[1] in reason, err
 
 
 def test_an_unknown_material_type_exits_2(tmp_path, capsys):

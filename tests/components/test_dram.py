@@ -324,14 +324,21 @@ def test_read_of_a_buffered_write_is_answered_from_the_buffer() -> None:
 def test_write_to_read_turnaround() -> None:
     config = NO_REFRESH
     writes = [(i, addr(config, bank=1, row=4, column=i), True) for i in range(16)]
-    _, engine = run_engine(config, [*writes, (16, addr(config, bank=1, row=4, column=40), False)])
-    _, engine_log = run_engine(
+    done, engine = run_engine(
         config, [*writes, (16, addr(config, bank=1, row=4, column=40), False)], log=True
     )
-    last_write = commands(engine_log, WR)[-1]
-    (read,) = commands(engine_log, RD)
-    # WRITE -> READ, same rank: CWL + BL/2 + tWTR = 8 + 4 + 6 = 18 cycles at least.
-    assert read - last_write >= 18
+    (activate,) = commands(engine, ACT)
+    written = commands(engine, WR)
+    (read,) = commands(engine, RD)
+    # The 16th write (accepted at 15) fills the 16-deep write buffer: the drain moves one
+    # write a cycle from 16, whose ACT opens row 4 at 16; the writes follow tRCD = 11 later,
+    # one per tCCD = 4: 27, 31, ..., 87. WRITE -> READ, same rank: CWL + BL/2 + tWTR =
+    # 8 + 4 + 6 = 18, so the read issues at 105, and its data is back CL + BL/2 = 11 + 4
+    # later, at 120.
+    assert activate == 16
+    assert written == list(range(27, 88, 4))
+    assert read == written[-1] + 18 == 105
+    assert done[16] == [120]
     assert engine.result().reads == 1
 
 

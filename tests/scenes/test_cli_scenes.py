@@ -93,7 +93,7 @@ BAD_INPUTS = [
     ("bad.toml", "this is not toml", "invalid TOML"),
     ("bad.obj", "v 0 0 0\nv 1 0 0\nf 1 2 3\n", "line 3"),
     ("bad.obj", "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "vertex 0"),
-    ("bad.ply", "ply\nformat ascii 1.0\nelement vertex 3\n", ""),
+    ("bad.ply", "ply\nformat ascii 1.0\nelement vertex 3\n", "truncated mesh"),
     ("bad.stl", "", "empty"),
     ("missing.off", None, "no such file"),
 ]  # fmt: skip

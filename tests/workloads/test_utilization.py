@@ -28,7 +28,9 @@ from workloads.utilization import (
 )
 from workloads.workload_format import StreamSteps, steps_from_pass
 
-PAPER_CSV = Path("/work/shared/paper/tables/table4_utilization_secondary.csv")
+PAPER_CSV = (
+    Path(__file__).parents[2] / "experiments" / "paper" / "table4_utilization_secondary.csv"
+)
 
 
 def test_hand_worked_single_step() -> None:
@@ -106,8 +108,11 @@ def test_one_recording_serves_every_width(cornell_tracers: dict[int, StreamTrace
 def test_widths_and_stream_sizes_on_a_small_scene(
     cornell_tracers: dict[int, StreamTracer],
 ) -> None:
-    """U_8 >= U_16 holds by construction (asserted); the stream-size trend and U_12 are
-    printed, not asserted (they depend on the rays)."""
+    """Per stage, utilisation falls as the SIMD width grows (U_8 > U_12 > U_16: U_8 >= U_16
+    holds by construction, the strict order and U_12's place do not) and rises with the
+    stream size (32x32 streams fill more groups than 16x16 ones). Measured on cornell
+    64x64 at 2 spp, secondary T/I/S: 16x16 U_8 .575/.351/.861, U_16 .377/.193/.727; 32x32
+    U_8 .658/.444/.960, U_16 .463/.264/.918."""
     tracer = cornell_tracers[8]
     tallies = {}
     for size in (16, 32):
@@ -119,13 +124,15 @@ def test_widths_and_stream_sizes_on_a_small_scene(
                     assert result.recorder is not None
                     tally.add_recorded(result.recorder.records())
         tallies[size] = tally
-        for rays in ("all", "secondary"):
-            u8, u16 = tally.utilization(8, rays), tally.utilization(16, rays)
-            assert all(u16[s] <= u8[s] for s in STAGE_NAMES)
-    for size, tally in tallies.items():
-        grid = {n: tally.utilization(n) for n in (8, 12, 16)}
-        print(f"cornell {size}x{size} secondary T/I/S:",
-              {n: [round(u[s], 3) for s in STAGE_NAMES] for n, u in grid.items()})  # fmt: skip
+    for rays in ("all", "secondary"):
+        for size, tally in tallies.items():
+            u8, u12, u16 = (tally.utilization(n, rays) for n in (8, 12, 16))
+            for stage in STAGE_NAMES:
+                assert 0 < u16[stage] < u12[stage] < u8[stage] <= 1, (size, rays, stage)
+        for n in (8, 12, 16):
+            small, large = (tallies[size].utilization(n, rays) for size in (16, 32))
+            for stage in STAGE_NAMES:
+                assert small[stage] < large[stage], (n, rays, stage)
 
 
 def test_paper_figures_match_the_shared_csv() -> None:
@@ -133,8 +140,6 @@ def test_paper_figures_match_the_shared_csv() -> None:
     assert paper_table4("rtrt", 8, "64x64") == {"traversal": 0.77, "intersection": 0.55,
                                                 "shading": 0.93}  # fmt: skip
     assert paper_table4("cornell", 8, "64x64") is None
-    if not PAPER_CSV.is_file():
-        pytest.skip("paper tables not present")
     import pandas as pd
 
     for row in pd.read_csv(PAPER_CSV).itertuples():

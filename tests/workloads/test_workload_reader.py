@@ -278,25 +278,37 @@ def test_replay_with_shadow_rays_reproduces_the_tracer() -> None:
     assert np.array_equal(prim[~shadow], closest_hit(tracer.bvh, before[~shadow]).prim)
 
 
-def test_a_version_1_workload_still_reads(traced: tuple[Path, StreamTracer],
-                                           tmp_path: Path) -> None:  # fmt: skip
-    """The traced workload rewritten as version 1 (manifest and every stream file) reads
-    back to the same streams, which version 2 stores in far fewer bytes."""
-    out, _ = traced
-    reader = WorkloadReader(out)
-    old = tmp_path / "v1"
-    with WorkloadWriter(old, reader.manifest["scene"], reader.manifest["settings"],
+#: A version-1 workload written by the version-1 writer (cornell 16x16, 1 spp, max depth 3,
+#: N = 8, one 16x16 stream, seed 9) and committed, with figures of its one stream taken
+#: when it was written: the reader must keep reading files it no longer writes.
+COMMITTED_V1 = Path(__file__).parent / "data" / "workload_v1"
+V1_FIGURES = {"step_count": 1249, "ray_ids": 13467, "ray_id_sum": 1400789, "active": 6328,
+              "kernel_sum": 373, "object_id_sum": 2709738}  # fmt: skip
+
+
+def test_a_committed_version_1_workload_still_reads(tmp_path: Path) -> None:
+    """The committed version-1 files read back to the figures they were written with, and
+    rewritten by today's writer (version 2) read back the same, in fewer bytes."""
+    reader = WorkloadReader(COMMITTED_V1)
+    assert reader.manifest["format_version"] == 1 and reader.validate() == 1
+    data = reader.stream_path(0).read_bytes()
+    assert int.from_bytes(data[8:12], "little") == 1  # the stream file's own version
+    (steps,) = list(reader)
+    figures = {
+        "step_count": int(steps.step_count),
+        "ray_ids": int(np.asarray(steps.ray_ids).size),
+        "ray_id_sum": int(np.asarray(steps.ray_ids).sum()),
+        "active": int(np.asarray(steps.active).sum()),
+        "kernel_sum": int(np.asarray(steps.kernel).sum()),
+        "object_id_sum": int(np.asarray(steps.object_id).sum()),
+    }
+    assert figures == V1_FIGURES
+    assert read_stream_file(reader.stream_path(0)).equals(steps)
+    new = tmp_path / "v2"
+    with WorkloadWriter(new, reader.manifest["scene"], reader.manifest["settings"],
                         seed=9) as writer:  # fmt: skip
-        writer.manifest["format_version"] = 1
-        for steps in reader:
-            writer.write(steps, encode_stream(steps, version=1))
-    again = WorkloadReader(old)
-    assert again.manifest["format_version"] == 1 and again.validate() == len(reader)
-    for steps in again:
-        assert steps.equals(reader.stream(steps.stream_id))
-        assert read_stream_file(again.stream_path(steps.stream_id)).equals(steps)
-    new_bytes = sum(p.stat().st_size for p in (out / "streams").iterdir())
-    old_bytes = sum(p.stat().st_size for p in (old / "streams").iterdir())
-    assert new_bytes < old_bytes
-    data = reader.stream_path(reader.stream_ids[0]).read_bytes()
-    assert int.from_bytes(data[8:12], "little") == 2
+        writer.write(steps, encode_stream(steps))
+    again = WorkloadReader(new)
+    assert again.manifest["format_version"] == 2
+    assert again.stream(0).equals(steps)
+    assert again.stream_path(0).stat().st_size < reader.stream_path(0).stat().st_size
