@@ -28,9 +28,7 @@ from workloads.utilization import (
 )
 from workloads.workload_format import StreamSteps, steps_from_pass
 
-PAPER_CSV = (
-    Path(__file__).parents[2] / "experiments" / "paper" / "table4_utilization_secondary.csv"
-)
+PAPER_CSV = Path(__file__).parents[2] / "experiments" / "paper" / "table4_utilization_secondary.csv"
 
 
 def test_hand_worked_single_step() -> None:
