@@ -234,12 +234,37 @@ def test_leakage_scales_with_cycles():
     lane_area=st.floats(0, 5),
 )
 def test_total_equals_sum_over_blocks(counts, cycles, lane_area):
+    """Both totals equal the energy worked out here: each counter x its event's table entry,
+    the aggregate ``mux_transfers`` dropped when mux2 counts its own, the DRAM's bursts
+    dropped when it reports its energy, plus leakage (areas x 10 mW/mm^2 x 2 ns a cycle)."""
     counters = frame(counts)
     areas = {"filter_engine.lane0": lane_area, "kernel_control": 0.3, "never_active": 0.1}
     clock = Clock(500)
+    table = event_energies()
+    event_of = {
+        "filter_engine.lane0.ops_add_sub": "fp_add",
+        "filter_engine.lane1.ops_mul": "fp_mul",
+        "filter_engine.lane1.rf_writes": "rf_write",
+        "kernel_control.microcode_reads": "microcode_read",
+        "interconnect.mux_transfers": "mux_transfer",
+        "interconnect.mux2.transfers": "mux_transfer",
+        "ray_buffer.bank_accesses": "bank_access",
+        "scratchpad.scratchpad_accesses": "scratchpad_access",
+        "dram.bursts": "dram_burst",
+    }
+    shadowed = {"interconnect.mux_transfers": "interconnect.mux2.transfers",
+                "dram.bursts": "dram.energy_pj"}  # fmt: skip
+    expected = 0.0
+    for name, count in counts.items():
+        if name == "dram.energy_pj":
+            expected += count
+        elif shadowed.get(name) not in counts:
+            expected += count * table[event_of[name]]
+    expected += (lane_area + 0.4) * 10.0 * 1e-3 * cycles * 2e-9 * 1e12  # mW x s -> pJ
     result = energy_by_block(counters, cycles, clock, areas=areas)
     total = total_energy_pj(counters, cycles, clock, areas=areas)
-    assert math.isclose(result["energy_pj"].sum(), total, rel_tol=1e-12, abs_tol=1e-6)
+    assert math.isclose(total, expected, rel_tol=1e-9, abs_tol=1e-6)
+    assert math.isclose(result["energy_pj"].sum(), expected, rel_tol=1e-9, abs_tol=1e-6)
     assert (result["energy_pj"] >= 0).all()
 
 

@@ -39,3 +39,32 @@ def assert_agrees_with_truth(pairs: list[tuple[Any, float]], error: float = 0.03
     for est, truth in pairs:
         assert est.low <= truth <= est.high
         assert abs(est.value / truth - 1) <= error
+
+
+def idle_from_the_log(run: Any) -> dict[int, int]:
+    """Per core, its idle cycles as its stream control's log shows them: the run's cycles
+    less the first fill, the swap waits and every step kernel control held (request
+    received to `KernelDone` sent, a link's latency inside the log's send and receipt)."""
+    from streamray_des.replay import LINKS
+
+    idle = {}
+    for core in run.cores:
+        log = core.log
+        held = sum(
+            (done - LINKS.kernel_to_control) - (sent + LINKS.control_to_kernel)
+            for _step, sent, done in log.steps
+        )
+        idle[core.core] = run.cycles - log.first_fill_wait - log.swap_wait - held
+    return idle
+
+
+def assert_idle_is_the_logs_gaps(run: Any, result: Any) -> None:
+    """`summarize`'s idle cycles, per core and in all, are those of `idle_from_the_log`, and
+    none is negative (`summarize` takes idle as what the causes leave over: this holds only
+    if kernel control's causes cover exactly the cycles it held each step)."""
+    stalls = result.frames["stalls"]
+    idle = stalls[stalls.cause == "idle"].groupby("core")["cycles"].sum().to_dict()
+    expected = idle_from_the_log(run)
+    assert all(v >= 0 for v in expected.values()), expected
+    assert {core: int(idle.get(core, 0)) for core in expected} == expected
+    assert result.stall_cycles["idle"] == sum(expected.values())

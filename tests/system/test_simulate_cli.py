@@ -7,6 +7,9 @@ import json
 import pytest
 
 from streamray_des.cli import main
+from streamray_des.config import load_config
+from streamray_des.system import run_machine
+from tests.system.conftest import idle_from_the_log, tiny_jobs
 
 TINY = ["--width", "8", "--height", "8", "--set", "stream_size=8x8", "--set", "cores=1"]
 KEYS = {
@@ -49,6 +52,12 @@ def test_json_contract_and_summary(tmp_path, capsys) -> None:
     )
     assert set(data["op_mix"]) == {"load", "store", "compute", "scatter_gather", "partition"}
     assert sum(data["stall_cycles"].values()) == data["cycles"] - data["busy_cycles"]
+    # the same frame run here: the same cycles, and the idle its stream control's log shows
+    run = run_machine(
+        load_config(overrides=["cores=1", "stream_size=8x8"]), tiny_jobs("cornell", 8)
+    )
+    assert data["cycles"] == run.cycles
+    assert data["stall_cycles"]["idle"] == sum(idle_from_the_log(run).values()) > 0
     assert data["streams_simulated"] == data["streams_total"] == 1
     assert "fps_ci95" not in data  # not a sampled estimate
     printed = capsys.readouterr().out

@@ -7,11 +7,16 @@ import math
 
 import pytest
 
-from components.energy import energy_inputs, total_energy_pj
+from components.energy import energy_inputs
 from streamray_des.config import load_config
-from streamray_des.results import _core_counters, summarize
+from streamray_des.results import summarize
 from streamray_des.system import run_machine
-from tests.system.conftest import tiny_jobs, tiny_tally
+from tests.system.conftest import (
+    assert_idle_is_the_logs_gaps,
+    idle_from_the_log,
+    tiny_jobs,
+    tiny_tally,
+)
 
 SIDE = 8  # 8x8-pixel frames in 8x8 streams: small enough for the default suite
 
@@ -27,12 +32,8 @@ def arch(*overrides: str):
 def test_end_to_end_positive_deterministic_and_accounted(scene: str) -> None:
     jobs = tiny_jobs(scene, SIDE)
     config = arch()
-    first = summarize(
-        run_machine(config, jobs, "fast"),
-        scene=scene,
-        streams_total=len(jobs),
-        oracle=tiny_tally(scene, SIDE),
-    )
+    run = run_machine(config, jobs, "fast")
+    first = summarize(run, scene=scene, streams_total=len(jobs), oracle=tiny_tally(scene, SIDE))
     again = summarize(
         run_machine(config, tiny_jobs(scene, SIDE), "fast"),
         scene=scene,
@@ -41,47 +42,77 @@ def test_end_to_end_positive_deterministic_and_accounted(scene: str) -> None:
     )
     assert first.cycles > 0 and first.cycles == again.cycles
     assert first.to_dict() == again.to_dict()
-    # every core-cycle is busy or one stall cause
+    # every core-cycle is busy or one stall cause; idle is what the log shows
     assert first.busy_cycles > 0
     assert sum(first.stall_cycles.values()) == first.cycles * config.core.cores - first.busy_cycles
     assert all(v >= 0 for v in first.stall_cycles.values())
+    assert_idle_is_the_logs_gaps(run, first)
     # utilisation: within (0, 1], never above the oracle (stalls only lower it)
     for stage, value in first.utilization.items():
         assert 0 < value <= first.oracle_utilization[stage] + 1e-12, stage
     assert math.isclose(sum(first.op_mix.values()), 1.0)
     assert 0 < first.buffer_hit_rate <= 1
-    assert first.fps > 0 and first.rays_per_second > 0
+    # throughput by hand: one core, so the machine's time is the run's; the frame is
+    # frame.width_px x height_px x samples_per_pixel camera rays at the simulated rate
+    (core,) = run.cores
+    seconds = run.cycles / (config.core.clock_mhz * 1e6)
+    assert core.log.finish == run.cycles and first.seconds == pytest.approx(seconds)
+    assert core.log.primary_rays == SIDE * SIDE  # one stream of the 8x8 frame at 1 spp
+    assert core.log.rays == sum(job.traced_rays for job in jobs) > core.log.primary_rays
+    assert first.rays_per_second == pytest.approx(core.log.rays / seconds, rel=1e-12)
+    frame = config.frame
+    frame_rays = frame.width_px * frame.height_px * frame.samples_per_pixel
+    assert first.fps == pytest.approx(SIDE * SIDE / (seconds * frame_rays), rel=1e-12)
 
 
-def test_energy_is_the_sum_over_blocks_and_matches_a_direct_count() -> None:
+#: The energy event of each counter a fast run's core and DRAM report (written out here,
+#: not taken from `components.energy.COUNTER_EVENTS`); the DRAM's commands are covered by
+#: its own ``dram.energy_pj``.
+EVENT_OF = {
+    "afu.address_computations": "agu_address",
+    "ray_buffer.bank_accesses": "bank_access",
+    "interconnect.mux_transfers": "mux_transfer",
+    "scratchpad.scratchpad_accesses": "scratchpad_access",
+    "kernel_control.microcode_reads": "microcode_read",
+    **{
+        f"filter_engine.lane{lane}.{counter}": event
+        for lane in range(12)
+        for counter, event in (
+            ("ops_add_sub", "fp_add"),
+            ("ops_mul", "fp_mul"),
+            ("ops_reciprocal", "fp_reciprocal"),
+            ("ops_sqrt", "fp_sqrt"),
+            ("ops_bitmask", "bitmask"),
+            ("ops_compare", "compare"),
+            ("ops_address_mul", "int_mul"),
+            ("ops_address_add", "int_add"),
+            ("rf_reads", "rf_read"),
+            ("rf_writes", "rf_write"),
+            ("spill_bank_accesses", "bank_access"),
+        )
+    },
+}
+
+
+def test_energy_is_counters_times_the_table_plus_leakage_and_the_drams_own() -> None:
     jobs = tiny_jobs("cornell", SIDE)
     config = arch()
     run = run_machine(config, jobs, "fast")
     result = summarize(run, scene="cornell", streams_total=len(jobs))
-    energy = result.frames["energy"]
-    assert math.isclose(result.energy_pj, float(energy["energy_pj"].sum()), rel_tol=1e-12)
-    # independent path: total_energy_pj sums the events and areas directly
+    counts = run.counter_values()
     inputs = energy_inputs(config)
-    clock = config.clock()
-    core = total_energy_pj(
-        _core_counters(run.counters, ""),
-        run.cycles,
-        clock,
-        table=inputs.table,
-        areas=inputs.areas,
-        config=inputs.config,
-    )
-    names = run.counters["name"].astype(str)
-    dram = total_energy_pj(
-        run.counters[names.str.startswith("dram.")],
-        run.cycles,
-        clock,
-        table=inputs.table,
-        config=inputs.config,
-    )
-    assert math.isclose(result.energy_pj, core + dram, rel_tol=1e-9)
-    per_core = result.frames["cores"]
-    assert math.isclose(float(per_core["energy_pj"].sum()) + dram, result.energy_pj, rel_tol=1e-9)
+    # two table entries by hand: Horowitz's 45 nm FP add 0.9 pJ and mult 3.7 pJ, x (90/45)^2
+    assert inputs.table["fp_add"] == pytest.approx(0.9 * 4)
+    assert inputs.table["fp_mul"] == pytest.approx(3.7 * 4)
+    dynamic = sum(counts[name] * inputs.table[event] for name, event in EVENT_OF.items())
+    assert counts["kernel_control.microcode_reads"] > 0 and counts["dram.energy_pj"] > 0
+    seconds = run.cycles / (config.core.clock_mhz * 1e6)
+    leakage_mw = sum(inputs.areas.values()) * inputs.config.leakage_mw_per_mm2
+    expected = dynamic + counts["dram.energy_pj"] + leakage_mw * 1e-3 * seconds * 1e12
+    assert result.energy_pj == pytest.approx(expected, rel=1e-9)
+    # per core, power is its energy over the run's time (the DRAM's left out)
+    core_pj = expected - counts["dram.energy_pj"]
+    assert result.power_mw_per_core == pytest.approx(core_pj * 1e-12 / seconds * 1e3, rel=1e-9)
 
 
 def test_every_recorded_step_runs_once_and_op_counts_follow_the_records() -> None:
@@ -108,6 +139,11 @@ def test_multicore_shares_the_work_queue_and_is_not_slower() -> None:
     assert four.cycles < one.cycles
     result = summarize(four, scene="cornell", streams_total=len(jobs))
     assert sum(result.stall_cycles.values()) == 4 * four.cycles - result.busy_cycles
+    assert_idle_is_the_logs_gaps(four, result)
+    # the cores that ran out of streams first idle the longest: to the last core's finish
+    idle = idle_from_the_log(four)
+    for core in four.cores:
+        assert idle[core.core] >= four.cycles - core.log.finish
 
 
 def test_slower_parts_make_the_default_machine_slower() -> None:
