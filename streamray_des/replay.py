@@ -424,8 +424,9 @@ class ReplayStreamControl(Block):
                     waited_from = self.now
                     self.timeline.enter(Cause.BUFFER_SWAP_WAIT)
                     yield fill
-                    log.swap_wait += self.now - waited_from
-                    log.swap_waits += 1
+                    if self.now > waited_from:  # a fill done this cycle kept no one waiting
+                        log.swap_wait += self.now - waited_from
+                        log.swap_waits += 1
             self.stream_count.value += 1
             current = following
             index += 1

@@ -122,7 +122,18 @@ def test_each_point_grows_alone_and_a_ratio_pairs_its_points() -> None:
     assert [[m.stream_id for m in g] for g in both[narrow].measures] == [
         [m.stream_id for m in g] for g in both[wide].measures
     ]
-    assert ratio.low < ratio.value < ratio.high
+
+    # the ratio is the stratified one of the paired streams' totals, and narrow (measured
+    # ±7.5%: paired streams share their randomness)
+    def total(estimate: Any) -> float:
+        return sum(
+            size / len(group) * sum(m.steady_cycles for m in group)
+            for group, size in zip(estimate.measures, estimate.strata_sizes, strict=True)
+            if group
+        )
+
+    assert ratio.value == pytest.approx(total(both[wide]) / total(both[narrow]), rel=1e-12)
+    assert ratio.relative_halfwidth < 0.10
 
 
 def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more() -> None:
@@ -196,9 +207,27 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
         assert isinstance(result, ExperimentResult) and result.tables
         for path in result.figures:
             assert path.exists() and path.stat().st_size > 0
+    # model figures against what the machine must show (not against the paper): the full
+    # crossbar is faster than neighbours, the simple interconnect slower (measured 1.104,
+    # 0.941); at 750 MHz with the delay doubled a stream takes more cycles (the DRAM's ns
+    # do not scale), so the speedup lies between 1 and the clock ratio 1.5 (measured
+    # 1.39-1.46); address separation speeds the machine up (measured 1.65-1.68)
     one = pd.read_csv(tmp_path / "table1_interconnect.csv").set_index("interconnect")
-    assert one.loc["neighbours", "mean perf model"] == pytest.approx(1.0)
-    assert one.loc["full", "area model"] == pytest.approx(3.0)
+    assert one.loc["full", "mean perf model"] > 1.02
+    assert one.loc["simple", "mean perf model"] < 0.98
+    eight = pd.read_csv(tmp_path / "table8_frequency.csv")
+    assert (eight["cycles 750 / 500"] > 1.0).all()
+    assert ((eight["speedup model"] > 1.2) & (eight["speedup model"] < 1.5)).all()
+    seven = pd.read_csv(tmp_path / "table7_address_separation.csv")
+    assert (seven["speedup model"] > 1.2).all()
+    # utilisation: below the oracle's (stalls, partition and barriers only lower it), and
+    # falling with N at each stream size (measured T 13.9, 10.0, 8.2% at N = 8, 12, 16)
+    four = pd.read_csv(tmp_path / "table4_utilization.csv")
+    for letter in "TIS":
+        model = four[f"{letter} model %"]
+        assert ((model > 0) & (model <= four[f"{letter} oracle %"])).all()
+        for _stream, rows in four.sort_values("N").groupby("stream"):
+            assert rows[f"{letter} model %"].is_monotonic_decreasing, (letter, rows)
     sweep = pd.read_csv(tmp_path / "simd_sweep.csv")
     assert sorted(sweep["N"]) == [4, 8, 12, 16, 24, 32]
     assert (sweep["streams"] >= 1).all() and (sweep["I ±"] >= 0).all()

@@ -68,3 +68,13 @@ def assert_idle_is_the_logs_gaps(run: Any, result: Any) -> None:
     assert all(v >= 0 for v in expected.values()), expected
     assert {core: int(idle.get(core, 0)) for core in expected} == expected
     assert result.stall_cycles["idle"] == sum(expected.values())
+
+
+def assert_intervals_hold(data: dict[str, Any], truth: dict[str, Any]) -> None:
+    """Each 95% interval of a sampled run (`data`) holds the whole frame's figure (`truth`)."""
+    intervals = data["ci95"]
+    for figure in ("cycles", "fps", "energy_pj"):
+        low, high = intervals[figure]
+        assert low <= truth[figure] <= high, (figure, low, truth[figure], high)
+    for stage, (low, high) in intervals["utilization"].items():
+        assert low <= truth["utilization"][stage] <= high, (stage, low, high)

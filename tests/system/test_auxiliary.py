@@ -45,31 +45,30 @@ def _one_row(kernel: int, n_in: int, n_active: int) -> StepProfile:
 
 
 @pytest.mark.parametrize(
-    "preset,width,exact",
-    [
-        ("paper", 8, True),
-        ("paper", 12, True),
-        ("paper_750mhz", 16, True),
-        ("traditional", 16, False),
-    ],
+    "preset,width",
+    [("paper", 8), ("paper", 12), ("paper_750mhz", 16), ("traditional", 16)],
 )
-def test_useful_lane_cycles_are_exact_for_any_mask(preset: str, width: int, exact: bool) -> None:
-    """Exact with the ray engine's AGUs; with the filter engine's the lanes' address
-    prologue is sized by the first group, so small steps are only modelled."""
+def test_useful_lane_cycles_are_exact_for_any_mask(preset: str, width: int) -> None:
+    """Useful lane-cycles: exact, with either AGU placement (with the filter engine's, the
+    lanes' address prologue is sized by the first group, which the model follows). Issue
+    cycles: the model leaves out what the mask's pattern adds to the partition and the
+    spill, so it is never above kernel control's plan, and below it by at most 25% a step
+    and 5% in all (measured: 0.77-1.0 a step, 0.955-0.975 in all)."""
     arch = load_config(preset_name=preset, overrides=[f"simd_width={width}"])
     model = cost_model(arch)
     rng = np.random.default_rng(width)
+    planned = modelled = 0
     for k, kernel in enumerate(KERNEL_NAMES):
         for _ in range(6):
             n_in = int(rng.integers(1, 5 * width))
             mask = tuple(bool(v) for v in rng.random(n_in) < rng.random())
             useful, issue = _planned(arch, kernel, mask)
             model_useful, model_issue, _ = step_costs(_one_row(k, n_in, sum(mask)), model)
-            if exact or n_in >= width:
-                assert model_useful[0] == useful, (kernel, n_in, sum(mask))
-            else:
-                assert useful / 2 <= model_useful[0] <= 2 * useful
-            assert model_issue[0] == pytest.approx(issue, rel=0.35)  # a model, not exact
+            assert model_useful[0] == useful, (kernel, n_in, sum(mask))
+            assert 0.75 * issue <= model_issue[0] <= issue, (kernel, n_in, sum(mask))
+            planned += issue
+            modelled += int(model_issue[0])
+    assert 0.95 * planned <= modelled <= planned
 
 
 def test_issue_model_is_exact_for_all_active_steps_and_matches_the_window_costs() -> None:
@@ -109,11 +108,18 @@ def test_auxiliary_useful_equals_the_simulated_streams_useful() -> None:
     for stage in STAGES:
         assert aux[f"useful.{stage}"] == measured.useful[stage]
     assert aux["rays"] == measured.rays and aux["primary_rays"] == measured.primary_rays
-    # the offered and work models leave out stalls and guess the per-step overhead
-    for stage in STAGES:
-        if measured.offered[stage]:
-            assert 0.3 < aux[f"offered.{stage}"] / measured.offered[stage] < 3
-    assert 0.3 < aux["work"] / measured.steady_cycles < 3
+    # The work model (issue cycles + a round 40 a step) is within 5% of the steady cycles
+    # (measured: -1.5%). The offered model (N x the same a step; shading: its span) leaves
+    # out stalls and puts the same overhead on every step, so it moves lane-cycles between
+    # traversal (measured +23%) and intersection (-34%): their sum is within 5% (+3.2%),
+    # shading within 20% (+16.5%).
+    assert aux["work"] == pytest.approx(measured.steady_cycles, rel=0.05)
+    offered = {stage: (aux[f"offered.{stage}"], measured.offered[stage]) for stage in STAGES}
+    assert offered["shading"][0] == pytest.approx(offered["shading"][1], rel=0.20)
+    model_ti = offered["traversal"][0] + offered["intersection"][0]
+    assert model_ti == pytest.approx(offered["traversal"][1] + offered["intersection"][1], rel=0.05)
+    assert offered["traversal"][0] > offered["traversal"][1]  # the known bias, each way
+    assert offered["intersection"][0] < offered["intersection"][1]
 
 
 @pytest.mark.parametrize("schedule", ["phase", "fused"])

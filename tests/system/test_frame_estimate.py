@@ -24,6 +24,7 @@ from streamray_des.frame_estimate import (
     traced_population,
 )
 from streamray_des.params import apply_overrides
+from tests.system.conftest import assert_intervals_hold
 
 
 def _population(seed: int = 1) -> list[np.ndarray]:
@@ -190,11 +191,15 @@ def test_simulate_cli_reports_sampled_streams(tmp_path: Any) -> None:
     assert main(argv) == 0
     data = json.loads(out.read_text())
     assert data["streams_simulated"] == 6 and data["streams_total"] == 8
-    low, high = data["fps_ci95"]
-    assert low <= data["fps"] <= high
+    assert data["fps_ci95"] == data["ci95"]["fps"]
     assert set(data["ci95"]["utilization"]) == set(STAGES)
-    low, high = data["ci95"]["cycles"]
-    assert low <= data["cycles"] <= high
+    # the intervals hold the figures of all 8 streams simulated (measured: cycles -27%, CI
+    # ±71%: two cores and 6 streams make a wide one)
+    whole = tmp_path / "whole.json"
+    assert main([*argv[: argv.index("--streams")], "--json", str(whole)]) == 0
+    truth = json.loads(whole.read_text())
+    assert truth["streams_simulated"] == 8
+    assert_intervals_hold(data, truth)
 
 
 def test_simulate_cli_rejects_bad_target(capsys: Any) -> None:

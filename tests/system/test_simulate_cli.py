@@ -9,7 +9,7 @@ import pytest
 from streamray_des.cli import main
 from streamray_des.config import load_config
 from streamray_des.system import run_machine
-from tests.system.conftest import idle_from_the_log, tiny_jobs
+from tests.system.conftest import assert_intervals_hold, idle_from_the_log, tiny_jobs
 
 TINY = ["--width", "8", "--height", "8", "--set", "stream_size=8x8", "--set", "cores=1"]
 KEYS = {
@@ -77,16 +77,20 @@ def test_compare_integer_units_prints_table_7(tmp_path, capsys) -> None:
 
 
 def test_two_phase_sampling_traces_more_streams_than_it_simulates(tmp_path) -> None:
-    out = tmp_path / "run.json"
-    argv = ["simulate", "cornell", "--set", "stream_size=8x8", "--set", "cores=1",
-            "--width", "32", "--height", "32", "--spp", "2", "--streams", "4",
-            "--first-phase", "12", "--json", str(out)]  # fmt: skip
-    assert main(argv) == 0
+    """3 of 6 traced streams (of 8) simulated: each interval holds the figure of the whole
+    frame simulated (measured: cycles +5.7% ±26%, energy +5.5% ±25%, utilisations
+    within 1%)."""
+    frame = ["simulate", "cornell", "--set", "stream_size=8x8", "--set", "cores=1",
+             "--width", "16", "--height", "16", "--spp", "2"]  # fmt: skip
+    out, whole = tmp_path / "run.json", tmp_path / "whole.json"
+    assert main([*frame, "--streams", "3", "--first-phase", "6", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert (data["streams_simulated"], data["streams_traced"], data["streams_total"]) == (4, 12, 32)
-    assert data["sampling"]["estimator"].startswith("two-phase: 12 streams traced, 4 of them")
-    low, high = data["ci95"]["cycles"]
-    assert low < data["cycles"] < high
+    assert (data["streams_simulated"], data["streams_traced"], data["streams_total"]) == (3, 6, 8)
+    assert data["sampling"]["estimator"].startswith("two-phase: 6 streams traced, 3 of them")
+    assert main([*frame, "--json", str(whole)]) == 0
+    truth = json.loads(whole.read_text())
+    assert truth["streams_simulated"] == 8 and "ci95" not in truth
+    assert_intervals_hold(data, truth)
 
 
 @pytest.mark.parametrize(
