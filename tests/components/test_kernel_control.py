@@ -1,5 +1,6 @@
 """Kernel control: hand-worked dispatch cycles, barriers, operand stalls, guards, errors, and
-agreement of the detailed SimPy path with the transaction-level path."""
+agreement of the detailed SimPy path with the fast path production runs (`FastCompute`, its
+compiled loop and its Python loop, beside the `GroupPricer`)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,6 @@ from components.kernel_control import (
     MicroCodeStore,
     build_compute_side,
     plan_request,
-    request_timing,
     useful_lane_cycles,
 )
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
@@ -29,6 +29,7 @@ from components.messages import (
     KernelRequest,
     LaneOperand,
     MaskedKernelRequest,
+    TimedLaneOperand,
 )
 from streamray_des.block import Simulation
 from streamray_des.errors import BadInputError
@@ -36,6 +37,9 @@ from streamray_des.link import message
 from streamray_des.model_errors import CycleLimitError
 from streamray_des.params import ConfigError
 from streamray_des.testing import Sink, Source
+from tests.components.fast_compute_rig import operands_at, run_fast
+
+BOTH_LOOPS = pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 
 # One adder, one multiplier, two comparators (so a coherent group partitions at II 2).
 UNITS = ExecutionUnitsConfig(add_sub_units=1, mul_units=1, comparator_units=2)
@@ -77,6 +81,19 @@ def run_requests(params, microcode, requests, *, operands=None, max_cycles=10_00
     return sim, sink, control, engine
 
 
+def assert_fast_path(params, microcode, requests, done, by_cause, *, operands=None, **counts):
+    """The fast path, in its compiled loop and in its Python loop, sends `done` ((cycle,
+    KernelDone)) and counts `by_cause` (kernel control's cycles by cause) and `counts`."""
+    for compiled in (True, False):
+        sent, compute = run_fast(params, microcode, requests, operands=operands, compiled=compiled)
+        # the compiled loop ran the request, or Python did (lane-sent addresses: Python)
+        assert compute.looping == (compiled and params.integer_units == "ray_engine")
+        assert sent == done, compiled
+        assert {k: v for k, v in compute.by_cause.items() if v} == by_cause, compiled
+        for name, value in counts.items():
+            assert compute.counts[name] == value, (compiled, name)
+
+
 def test_three_groups_ii2_latency5_then_partition_worked_by_hand():
     params = ComputeParams(simd_width=4, units=UNITS)
     microcode = store({"k": {"only": TEST_II2_L5}})
@@ -109,8 +126,10 @@ def test_three_groups_ii2_latency5_then_partition_worked_by_hand():
         [17, 19, "kernel_dependency"],
         [19, 20, "idle"],
     ]
-    fast = request_timing(KernelRequest(7, "k", 12, 12), microcode["k"], params)
-    assert fast.done == 20 and fast.phase_end == {"test": 11, "partition": 20}
+    assert_fast_path(
+        params, microcode, [(0, KernelRequest(7, "k", 12, 12))], [(20, KernelDone(7, 12))],
+        {"busy": 7, "partition": 6, "kernel_dependency": 7}, microcode_reads=12, groups_issued=6,
+    )  # fmt: skip
 
 
 def test_useful_lane_cycles_count_only_lanes_holding_a_ray_worked_by_hand():
@@ -164,7 +183,10 @@ def test_fused_partition_worked_by_hand():
         [4, 6, "busy"],
         [6, 7, "partition"],
     ]
-    assert request_timing(alternating, microcode["k"], params).done == 20
+    assert_fast_path(params, microcode, [(0, request)], [(15, KernelDone(7, 12))],
+                     {"busy": 7, "kernel_dependency": 8})  # fmt: skip
+    assert_fast_path(params, microcode, [(0, alternating)], [(20, KernelDone(8, 6))],
+                     {"busy": 7, "partition": 3, "kernel_dependency": 10})  # fmt: skip
 
 
 def test_barrier_holds_the_shade_phase_until_the_partition_drains():
@@ -188,7 +210,8 @@ def test_barrier_holds_the_shade_phase_until_the_partition_drains():
         [17, 18, "busy"],
         [18, 21, "kernel_dependency"],
     ]
-    assert request_timing(request, microcode["k"], params).done == 21
+    assert_fast_path(params, microcode, [(0, request)], [(21, KernelDone(1, 4))],
+                     {"busy": 6, "partition": 4, "kernel_dependency": 11})  # fmt: skip
 
 
 def test_incoherent_mask_costs_more_partition_cycles_than_a_coherent_one():
@@ -202,11 +225,12 @@ def test_incoherent_mask_costs_more_partition_cycles_than_a_coherent_one():
     # Test: issues 1, 3; done 6, 8; barrier -> 9.
     # coherent partition: issues 9, 11; done 13, 15; -> 16.
     # alternating partition: issues 9, 12; done 16, 19; -> 20.
-    assert request_timing(coherent, microcode["k"], params).done == 16
-    assert request_timing(alternating, microcode["k"], params).done == 20
     for request, done in ((coherent, 16), (alternating, 20)):
         _, sink, _, _ = run_requests(params, microcode, [(0, request)])
         assert sink.log == [(done, KernelDone(0, 4))]
+        for compiled in (True, False):
+            sent, _ = run_fast(params, microcode, [(0, request)], compiled=compiled)
+            assert sent == [(done, KernelDone(0, 4))]
 
 
 def operand_messages(step, arrivals, simd_width):
@@ -235,11 +259,11 @@ def test_group_waits_for_its_last_operand():
     assert stats["kernel_control.operand_stall_cycles"] == 9
     assert stats["filter_engine.lane0.interconnect_conflict_cycles"] == 9
     assert stats["filter_engine.lane1.interconnect_conflict_cycles"] == 9
-    fast = request_timing(
-        KernelRequest(0, "k", 4, 4), microcode["k"], params, operand_arrivals={0: 10, 1: 0}
-    )
-    assert fast.done == 25
-    assert fast.cycles_by_cause["interconnect_conflict"] == 9
+    assert_fast_path(
+        params, microcode, [(0, KernelRequest(0, "k", 4, 4))], [(25, KernelDone(0, 4))],
+        {"busy": 3, "interconnect_conflict": 9, "kernel_dependency": 9, "partition": 4},
+        operands=operands_at(0, [4, 10, 0, 0], 2), operand_stall_cycles=9,
+    )  # fmt: skip
 
 
 @message
@@ -263,11 +287,15 @@ def test_stall_takes_the_cause_the_operand_carries():
     assert stats["kernel_control.interconnect_conflict_cycles"] == 0
     # 7 + 6 latency -> 13; barrier 14; partition (1 run) 14, done 18; -> 19.
     assert sink.log == [(19, KernelDone(0, 0))]
+    caused = [(7, TimedLaneOperand(0, 0, 0, 5, cause="bank_conflict"))]
+    assert_fast_path(
+        params, microcode, [(0, KernelRequest(0, "k", 1, 0))], [(19, KernelDone(0, 0))],
+        {"busy": 2, "bank_conflict": 6, "kernel_dependency": 9, "partition": 2},
+        operands=caused, operand_stall_cycles=6,
+    )  # fmt: skip
 
 
 def test_memory_side_timed_operands_name_the_stall():
-    from components.messages import TimedLaneOperand
-
     params = ComputeParams(simd_width=2, units=UNITS)
     microcode = store({"k": {"only": TEST_GATHER}})
     # Group 0: lane 0's operand (no wait met, cause "") at 3, lane 1's (DRAM) at 9: the group
@@ -284,6 +312,14 @@ def test_memory_side_timed_operands_name_the_stall():
     assert stats["kernel_control.dram_wait_cycles"] == 8
     assert stats["filter_engine.lane0.dram_wait_cycles"] == 8
     assert stats["kernel_control.interconnect_conflict_cycles"] == 0
+    timed = [(cycle, m) for lane in operands for cycle, m in lane]
+    for compiled in (True, False):
+        _, compute = run_fast(
+            params, microcode, [(0, KernelRequest(0, "k", 4, 4))], operands=timed,
+            compiled=compiled,
+        )  # fmt: skip
+        assert compute.by_cause["dram_wait"] == 8 and compute.counts["operand_stall_cycles"] == 8
+        assert "interconnect_conflict" not in compute.by_cause
 
 
 def test_filter_engine_placement_sends_addresses_one_group_ahead():
@@ -326,7 +362,12 @@ def test_filter_engine_placement_sends_addresses_one_group_ahead():
     # Address ops are counted once per addressed element: lane 0 addresses 2, lane 1 one.
     assert stats["filter_engine.lane0.ops_address_mul"] == 2
     assert stats["filter_engine.lane1.ops_address_add"] == 1
-    assert sink.log[0][0] == request_timing(request, microcode["k"], params).done
+    # The groups issue at 2 and 4 (II 2), done 14 and 16 (latency 12); the prologue is done
+    # at 1 + 6 = 7. Barrier -> 17. Partition (1 run, II 2, latency 4): 17, 19; done 21, 23;
+    # -> KernelDone at 24. Busy: decode 1 + prologue 1 + 2 x 2.
+    assert sink.log == [(24, KernelDone(0, 3))]
+    assert_fast_path(params, microcode, [(0, request)], [(24, KernelDone(0, 3))],
+                     {"busy": 6, "kernel_dependency": 14, "partition": 4})  # fmt: skip
 
 
 def test_compute_params_from_the_architecture_config():
@@ -406,10 +447,12 @@ def test_configuration_and_request_errors():
         run_requests(params, microcode, [(0, KernelRequest(0, "nope", 4, 4))])
     with pytest.raises(KernelRequestError, match="n_active"):
         run_requests(params, microcode, [(0, KernelRequest(0, "k", 4, 5))])
-    with pytest.raises(KernelRequestError, match="active_mask"):
-        request_timing(MaskedKernelRequest(0, "k", 3, 1, (True, False)), microcode["k"], params)
-    with pytest.raises(KernelRequestError, match="active_mask"):
-        request_timing(MaskedKernelRequest(0, "k", 2, 1, (True, True)), microcode["k"], params)
+    for bad in (MaskedKernelRequest(0, "k", 3, 1, (True, False)),
+                MaskedKernelRequest(0, "k", 2, 1, (True, True))):  # fmt: skip
+        with pytest.raises(KernelRequestError, match="active_mask"):
+            run_requests(params, microcode, [(0, bad)])
+        with pytest.raises(KernelRequestError, match="active_mask"):
+            run_fast(params, microcode, [(0, bad)])
     with pytest.raises(BadInputError, match="other units"):
         build_compute_side(Simulation(), ComputeParams(simd_width=4), microcode)
 
@@ -431,7 +474,11 @@ def request_lists(draw):
         mask = tuple(draw(st.lists(st.booleans(), min_size=n, max_size=n)))
         requests.append(MaskedKernelRequest(step, kernel, n, sum(mask), mask))
     order = draw(st.permutations(range(count)))
-    arrivals = sorted(draw(st.lists(st.integers(0, 200), min_size=count, max_size=count)))
+    # distinct arrivals: stream control has one request out at a time, and two arriving in
+    # one cycle are taken in step order by the fast path, in arrival order by the SimPy one
+    arrivals = sorted(
+        draw(st.lists(st.integers(0, 200), min_size=count, max_size=count, unique=True))
+    )
     return [(arrivals[i], requests[order[i]]) for i in range(count)]
 
 
@@ -491,31 +538,37 @@ def test_every_request_answered_once_and_fast_path_agrees(
     answered = [msg.step for _, msg in sink.log]
     assert sorted(answered) == sorted(msg.step for _, msg in timed)
     assert len(set(answered)) == len(answered)
-    # The fast path, run request after request, gives the same KernelDone cycles and the same
-    # kernel-control cycles by cause.
-    free, expected = 0, []
-    by_cause: dict[str, int] = {}
-    timings = []
-    for arrival, request in timed:
-        start = max(arrival, free)
-        timing = request_timing(request, microcode[request.kernel], params, start=start)
-        timings.append(timing)
-        free = timing.done
-        expected.append((timing.done, KernelDone(request.step, request.n_active)))
-        for cause, cycles in timing.cycles_by_cause.items():
-            by_cause[cause] = by_cause.get(cause, 0) + cycles
-    assert sink.log == expected
+    assert_fast_path_agrees(params, microcode, timed, sim, sink)
+
+
+#: Per-lane counters the fast path's `FastCompute.lane_totals` and the SimPy lanes both keep
+#: (operands received, results and addresses sent left out: the detailed rig's lanes get no
+#: operand messages, and their result and address ports lead nowhere).
+LANE_COUNTERS = ("ops_add_sub", "ops_mul", "ops_compare", "ops_scatter_gather", "ops_partition",
+                 "ops_address_mul", "ops_address_add", "rf_reads", "rf_writes", "moves_active",
+                 "moves_inactive", "spill_records", "spill_bank_accesses")  # fmt: skip
+
+
+def assert_fast_path_agrees(params, microcode, timed, sim, sink, operands=None):
+    """The fast path production runs, in its compiled loop and in its Python loop, sends the
+    detailed run's `KernelDone`s at the same cycles, with the same kernel-control cycles by
+    cause and the same per-lane op, register-file and move counts."""
     stats = sim.stats.to_dict()
-    for cause, cycles in by_cause.items():
-        assert stats[f"kernel_control.{cause}_cycles"] == cycles
-    # ... and the same busy and partition cycles on every lane.
-    for lane in range(simd_width):
-        assert stats[f"filter_engine.lane{lane}.busy_cycles"] == sum(
-            t.lane_busy[lane] for t in timings
+    for compiled in (True, False):
+        sent, compute = run_fast(params, microcode, timed, operands=operands, compiled=compiled)
+        assert sent == sink.log, compiled
+        for cause in set(compute.by_cause) | {"busy", "partition", "kernel_dependency"}:
+            assert compute.by_cause.get(cause, 0) == stats[f"kernel_control.{cause}_cycles"], (
+                compiled, cause,
+            )  # fmt: skip
+        assert compute.counts["operand_stall_cycles"] == stats.get(
+            "kernel_control.operand_stall_cycles", 0
         )
-        assert stats[f"filter_engine.lane{lane}.partition_cycles"] == sum(
-            t.lane_partition[lane] for t in timings
-        )
+        totals = compute.lane_totals()
+        for name in LANE_COUNTERS:
+            for lane in range(params.simd_width):
+                detailed = stats.get(f"filter_engine.lane{lane}.{name}", 0)
+                assert totals[name][lane] == detailed, (compiled, name, lane)
 
 
 @settings(
@@ -537,18 +590,9 @@ def test_operand_stalls_agree_between_fast_and_detailed(simd_width, n, seed):
     sim, sink, _, _ = run_requests(
         params, microcode, [(0, request)], operands=operands, trace=False
     )
-    per_group: dict[int, int] = {}
-    for e, cycle in enumerate(arrivals):
-        per_group[e // simd_width] = max(per_group.get(e // simd_width, 0), cycle)
-    fast = request_timing(request, microcode["gather"], params, operand_arrivals=per_group)
-    assert sink.log == [(fast.done, KernelDone(0, sum(mask)))]
-    stats = sim.stats.to_dict()
-    assert stats["kernel_control.interconnect_conflict_cycles"] == fast.cycles_by_cause.get(
-        "interconnect_conflict", 0
-    )
-    for lane in range(simd_width):
-        assert stats[f"filter_engine.lane{lane}.interconnect_conflict_cycles"] == fast.lane_stall
-        assert stats[f"filter_engine.lane{lane}.busy_cycles"] == fast.lane_busy[lane]
+    assert sink.log[0][1] == KernelDone(0, sum(mask))
+    timed = operands_at(0, arrivals, simd_width)
+    assert_fast_path_agrees(params, microcode, [(0, request)], sim, sink, operands=timed)
 
 
 @pytest.mark.parametrize("integer_units", ["ray_engine", "filter_engine"])
@@ -565,14 +609,9 @@ def test_catalogue_kernels_fast_and_detailed_agree(integer_units, partition_sche
         n = rng.randrange(20, 80)
         mask = tuple(rng.random() < 0.4 for _ in range(n))
         requests.append((0, MaskedKernelRequest(step, kernel, n, sum(mask), mask)))
-    _, sink, _, _ = run_requests(params, microcode, requests, trace=False)
-    free, expected = 0, []
-    for arrival, request in requests:
-        start = max(arrival, free)
-        timing = request_timing(request, microcode[request.kernel], params, start=start)
-        free = timing.done
-        expected.append((timing.done, KernelDone(request.step, request.n_active)))
-    assert sink.log == expected
+    sim, sink, _, _ = run_requests(params, microcode, requests, trace=False)
+    assert [m for _c, m in sink.log] == [KernelDone(r.step, r.n_active) for _a, r in requests]
+    assert_fast_path_agrees(params, microcode, requests, sim, sink)
     # The micro-code comes from the schedules, e.g. box_test's test phase is the list
     # scheduler's (II, latency) for the union of its paths.
     from workloads.kernel_catalogue import union_schedule
