@@ -21,13 +21,13 @@ from components.kernel_control import (
     ComputeParams,
     MicroCodeStore,
     build_compute_side,
-    request_timing,
 )
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
 from components.messages import KernelDone, LaneOperand, LaneResult, MaskedKernelRequest
 from streamray_des.block import Simulation
 from streamray_des.params import ConfigError
 from streamray_des.testing import Sink, Source
+from tests.components.fast_compute_rig import run_fast
 
 ONE_COMPARATOR = ExecutionUnitsConfig(comparator_units=1)
 TWO_COMPARATORS = ExecutionUnitsConfig(comparator_units=2)
@@ -165,15 +165,21 @@ def test_register_file_spill_adds_the_bank_passes():
     # inactive (1 run): issues 56, 58, ..., 154; last done 158. Spill: 8 records per lane x
     # 2 accesses x 2 cycles = 32 -> 190; barrier sync -> 191.
     assert sink.log == [(191, KernelDone(0, 80))]
-    timing = request_timing(request, microcode["k"], params)
-    assert timing.done == 191 and timing.spill_cycles == 32
     stats = sim.stats.to_dict()
     assert stats["filter_engine.lane0.spill_records"] == 8
     assert stats["filter_engine.lane1.spill_bank_accesses"] == 16
     assert stats["kernel_control.partition_cycles"] == 50 * 2 + 32
+    # The fast path (compiled loop and Python loop) prices the same spill.
+    for compiled in (True, False):
+        done, compute = run_fast(params, microcode, [(0, request)], compiled=compiled)
+        assert done == [(191, KernelDone(0, 80))]
+        assert compute.by_cause["partition"] == 50 * 2 + 32
+        totals = compute.lane_totals()
+        assert totals["spill_records"] == [8, 8] and totals["spill_bank_accesses"] == [16, 16]
     # Without the spill (8 KB files), the same step ends at 158 + 1.
     roomy = ComputeParams(simd_width=2, units=units)
-    assert request_timing(request, microcode["k"], roomy).done == 159
+    assert run_one(roomy, microcode, request)[1].log == [(159, KernelDone(0, 80))]
+    assert run_fast(roomy, microcode, [(0, request)])[0] == [(159, KernelDone(0, 80))]
 
 
 def test_op_and_register_file_counts():
@@ -261,7 +267,10 @@ def test_partition_loses_and_duplicates_no_element(mask, simd_width):
     stats = sim.stats.to_dict()
     moved_active = sum(stats[f"filter_engine.lane{i}.moves_active"] for i in range(simd_width))
     assert moved_active == sum(mask)
-    assert sink.log[0][0] == request_timing(request, microcode["k"], params).done
+    for compiled in (True, False):
+        done, compute = run_fast(params, microcode, [(0, request)], compiled=compiled)
+        assert done == sink.log
+        assert sum(compute.lane_totals()["moves_active"]) == sum(mask)
 
 
 def test_result_back_pressure_delays_messages_not_the_lanes():
@@ -280,7 +289,8 @@ def test_result_back_pressure_delays_messages_not_the_lanes():
     sim.run(max_cycles=1000)
     # Timing as without a result link: test 1, 2, 3 (latency 5) done 8 -> 9; partition issues
     # 9, 11, 13 (II 2, latency 4): done 13, 15, 17 -> KernelDone at 18.
-    assert sink.log[0][0] == 18 == request_timing(request, microcode["k"], params).done
+    assert sink.log[0][0] == 18
+    assert run_fast(params, microcode, [(0, request)])[0] == [(18, KernelDone(0, 3))]
     # Results leave at 13, 15, 17. The scatter takes the first at 14, then rests 10 cycles:
     # the second waits on the link (taken at 24); the third finds the link full and blocks in
     # the lane's output queue until 24, then is taken at 34.
