@@ -5,24 +5,22 @@ from __future__ import annotations
 from collections.abc import Generator
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from components.afu import (
-    AddressFetchUnit,
-    AfuConfig,
-    AfuRequest,
-    agu_group_cycles,
-)
+from components.afu import AddressFetchUnit, AfuConfig, AfuRequest
+from components.fast_pricing import reserve_agu
 from components.interconnect import InterconnectConfig
 from components.messages import AddressToAfu
 from components.ray_buffer import BankRequest, RayBufferConfig
-from components.stream_control import FastMemorySide, build_memory_side
+from components.stream_control import build_memory_side
 from streamray_des.block import Block, Simulation
 from streamray_des.model_errors import CycleLimitError, ModelError
 from streamray_des.params import ConfigError
 from streamray_des.testing import Sink, Source
+from tests.components.pricer_rig import gather_records, pricer_side
 
 LANES = 4
 
@@ -75,7 +73,14 @@ def test_elements_of_one_bank_share_its_agu() -> None:
     sim, _afu, out = afu_alone([(0, gather(1, [0, 4, 8]))])
     sim.run(max_cycles=100)
     assert [(c, m.slot, m.lane) for c, m in out.log] == [(3, 0, 0), (4, 4, 1), (5, 8, 2)]
-    assert agu_group_cycles([0, 4, 8], AfuConfig(simd_width=4, banks=4), ready=1) == [2, 3, 4]
+    assert fast_agu_cycles([0, 4, 8], ready=1) == [2, 3, 4]
+
+
+def fast_agu_cycles(slots: list[int], ready: int) -> list[int]:
+    """The cycle each slot's address is ready on its bank's AGU (ray engine, 4 banks, one
+    cycle an address), by the AGU rule the fast path's pricing runs (`reserve_agu`)."""
+    free = np.zeros(LANES, dtype=np.int64)
+    return [int(reserve_agu(free, (slot % LANES) % LANES, ready, 1)) for slot in slots]
 
 
 def test_modes_sequential_strided_scatter_fill_and_accesses() -> None:
@@ -108,24 +113,37 @@ def test_simple_interconnect_routes_non_own_elements_through_the_lanes_bank() ->
     assert [r.via_bank for _c, r in out.log] == [-1, 1, -1, -1]
 
 
-def chain(
-    placement: str, groups: int, access_cycles: int = 1
-) -> tuple[list[list[tuple[int, Any]]], Simulation, FastMemorySide]:
-    """Stream control's gathers (own banks) through the whole chain under a placement.
+def configs(
+    placement: str, access_cycles: int = 1
+) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
+    return (
+        AfuConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
+        RayBufferConfig(simd_width=LANES, banks=LANES, buffer_access_cycles=access_cycles),
+        InterconnectConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
+    )
 
-    Under filter_engine the lanes (Sources) also send one AddressToAfu per element at 0.
-    """
-    afu_cfg = AfuConfig(simd_width=LANES, banks=LANES, integer_units=placement)  # type: ignore[arg-type]
-    rb_cfg = RayBufferConfig(simd_width=LANES, banks=LANES, buffer_access_cycles=access_cycles)
-    ic_cfg = InterconnectConfig(simd_width=LANES, banks=LANES, integer_units=placement)  # type: ignore[arg-type]
-    requests = [(0, gather(g, [4 * g + q for q in range(LANES)], group=g)) for g in range(groups)]
+
+def group_slots(groups: int) -> list[list[int]]:
+    """Group g's own-bank slots: 4g, 4g + 1, ... (lane q's element in bank q)."""
+    return [[4 * g + q for q in range(LANES)] for g in range(groups)]
+
+
+def chain(
+    placement: str, groups: int, access_cycles: int = 1, spacing: int = 0
+) -> tuple[list[list[tuple[int, Any]]], Simulation]:
+    """Stream control's gathers (own banks, all sent at 0) through the SimPy chain under a
+    placement; under filter_engine the lanes (Sources) send group g's addresses at
+    ``spacing * g``. Returns each lane's (cycle, operand) log and the simulation."""
+    afu_cfg, rb_cfg, ic_cfg = configs(placement, access_cycles)
+    requests = [(0, gather(g, slots, group=g)) for g, slots in enumerate(group_slots(groups))]
     sim = Simulation()
     control = Source(sim, "control", requests)
     afu, _rb, ic = build_memory_side(sim, afu_cfg, rb_cfg, ic_cfg)
     sinks = [Sink(sim, f"lane{q}", count=groups) for q in range(LANES)]
     sim.connect(control.out, afu.requests, latency_cycles=1, capacity=64)
     addresses = [
-        [(0, AddressToAfu(0, "test", g, q, 0)) for g in range(groups)] for q in range(LANES)
+        [(spacing * g, AddressToAfu(0, "test", g, q, 0)) for g in range(groups)]
+        for q in range(LANES)
     ]
     for q in range(LANES):
         sim.connect(ic.lane_out[q], sinks[q].inp, latency_cycles=1, capacity=64)
@@ -133,18 +151,29 @@ def chain(
             lane = Source(sim, f"filter{q}", addresses[q])
             sim.connect(lane.out, ic.from_lane[q], latency_cycles=1, capacity=64)
     sim.run(max_cycles=10_000)
-    fast = FastMemorySide(afu_cfg, rb_cfg, ic_cfg)
-    for _c, request in requests:
-        fast.afu_request(1, request)
-    if placement == "filter_engine":
-        for q in range(LANES):
-            for _c, address in addresses[q]:
-                fast.lane_message(1, address)
-    fast.run()
-    assert [[(c + 1, m) for c, m in fast.lane_outputs(q)] for q in range(LANES)] == [
-        list(s.log) for s in sinks
-    ]
-    return [list(s.log) for s in sinks], sim, fast
+    return [list(s.log) for s in sinks], sim
+
+
+def priced(
+    placement: str, groups: int, access_cycles: int = 1, spacing: int = 0
+) -> list[tuple[int, int, str]]:
+    """The same gathers priced by the production fast path (`GroupPricer`): per group
+    (operands, the cycle the last reaches its lane, its cause)."""
+    pricer, compute = pricer_side(*configs(placement, access_cycles))
+    slots = [slot for group in group_slots(groups) for slot in group]
+    sends = [spacing * g for g in range(groups)] if placement == "filter_engine" else None
+    return gather_records(pricer, compute, slots, 1, sends)
+
+
+def last_arrivals(logs: list[list[tuple[int, Any]]]) -> list[tuple[int, str]]:
+    """Per group, the cycle its last operand reached its lane and the cause it carries (of
+    the lowest lane's, when several arrive then; each lane's log in group order)."""
+    last = []
+    for g in range(len(logs[0])):
+        latest = max(log[g][0] for log in logs)
+        cause = next(log[g][1].cause for log in logs if log[g][0] == latest)
+        last.append((latest, cause))
+    return last
 
 
 def test_throughput_under_each_placement() -> None:
@@ -155,8 +184,8 @@ def test_throughput_under_each_placement() -> None:
     # 3+g, are forwarded in [3+g, 4+g), bank [5+g, 6+g), data ready at the mux at 7+g; slots
     # 7 and 8 are taken by addresses, so group 0 gets 9 and each later group the next slot:
     # lanes at 11..18. The address traffic halves the mux's data rate.
-    ray, ray_sim, _ = chain("ray_engine", 8)
-    fe, fe_sim, _ = chain("filter_engine", 8)
+    ray, ray_sim = chain("ray_engine", 8)
+    fe, fe_sim = chain("filter_engine", 8)
     assert [c for c, _m in ray[0]] == list(range(7, 15))
     assert [c for c, _m in fe[0]] == list(range(11, 19))
     ray_stats, fe_stats = ray_sim.stats.to_dict(), fe_sim.stats.to_dict()
@@ -164,6 +193,8 @@ def test_throughput_under_each_placement() -> None:
     assert fe_stats["afu.address_computations"] == 0 and fe_stats["afu.addresses_received"] == 32
     assert ray_stats["interconnect.mux_transfers"] == 32
     assert fe_stats["interconnect.mux_transfers"] == 64
+    # the production fast path prices the ray engine's gathers the same, group by group
+    assert priced("ray_engine", 8) == [(LANES, 7 + g, "") for g in range(8)]
 
 
 def test_one_group_latency_under_each_placement() -> None:
@@ -171,6 +202,20 @@ def test_one_group_latency_under_each_placement() -> None:
     # filter_engine: address slot 1, AFU 3, forward [3,4), bank [5,7), mux 8, lane at 10.
     assert [log[0][0] for log in chain("ray_engine", 1, access_cycles=2)[0]] == [8] * LANES
     assert [log[0][0] for log in chain("filter_engine", 1, access_cycles=2)[0]] == [10] * LANES
+    assert priced("ray_engine", 1, access_cycles=2) == [(LANES, 8, "")]
+    assert priced("filter_engine", 1, access_cycles=2) == [(LANES, 10, "")]
+
+
+@pytest.mark.xfail(strict=True, reason="the pricer books a group's data before later groups' "
+                   "addresses: a known difference, kept visible")  # fmt: skip
+def test_fast_path_agrees_when_addresses_come_one_cycle_apart_on_one_cycle_banks() -> None:
+    # Measured: SimPy chain [9, 11, 13, 14, 15, 16, 17, 18]; GroupPricer [9, 10, 11, 12, 13,
+    # 14, 21, 22] (the first groups' data take the mux slots the later addresses take in
+    # the chain). Reachable only with lanes that send a group's addresses every cycle.
+    logs, _sim = chain("filter_engine", 8, 1, spacing=1)
+    assert [latest for _n, latest, _c in priced("filter_engine", 8, 1, spacing=1)] == [
+        latest for latest, _cause in last_arrivals(logs)
+    ]
 
 
 def test_filter_engine_address_without_a_gather_is_only_forwarded() -> None:
@@ -249,14 +294,25 @@ def test_every_element_gets_exactly_one_bank_request_and_fast_agrees(
     if len({cycle for cycle, _s in timed}) == 1:  # one batch: the fast AGU rule applies
         cycle = timed[0][0] + 1
         flat = [s for _c, slots in timed for s in slots]
-        expected = sorted(
-            t + 1 for t in agu_group_cycles(flat, AfuConfig(simd_width=4, banks=4), cycle)
-        )
+        expected = sorted(t + 1 for t in fast_agu_cycles(flat, cycle))
         assert sorted(c for c, _m in out.log) == expected
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(1, 6), st.sampled_from(["ray_engine", "filter_engine"]), st.sampled_from([1, 2]))
-def test_fast_path_agrees_under_each_placement(groups: int, placement: str, access: int) -> None:
-    logs, _sim, _fast = chain(placement, groups, access)  # chain asserts the agreement
+@given(
+    st.integers(1, 8),
+    st.sampled_from(["ray_engine", "filter_engine"]),
+    st.sampled_from([1, 2]),
+    st.sampled_from([2, 3, 5]),
+)
+def test_fast_path_agrees_under_each_placement(
+    groups: int, placement: str, access: int, spacing: int
+) -> None:
+    """The production fast path (`GroupPricer`) gets every group's operands to its lanes when
+    the SimPy chain does (the last one; the lanes send a group's addresses an initiation
+    interval of 2 or more apart, as a kernel that gathers must)."""
+    logs, _sim = chain(placement, groups, access, spacing)
     assert all(len(log) == groups for log in logs)
+    assert priced(placement, groups, access, spacing) == [
+        (LANES, latest, cause) for latest, cause in last_arrivals(logs)
+    ]
