@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from components.afu import AfuConfig, AfuRequest
+from components.fast_pricing import book_route
 from components.interconnect import (
     Interconnect,
     InterconnectConfig,
-    group_transfer_cycles,
     hops,
     operand_cause,
     result_route,
@@ -342,17 +342,23 @@ def test_neighbours_routes_are_booked_in_stream_order_not_entry_order() -> None:
     st.lists(st.tuples(st.integers(0, LANES - 1), st.integers(0, LANES - 1)), max_size=8),
     st.sampled_from(["neighbours", "full"]),
 )
-def test_group_transfer_cycles_agrees_with_the_block(
-    pairs: list[tuple[int, int]], variant: str
-) -> None:
+def test_route_booking_agrees_with_the_block(pairs: list[tuple[int, int]], variant: str) -> None:
     # elements entering together, group g = index (so their order is the list order)
     messages = [(0, data(bank, lane, group=g)) for g, (bank, lane) in enumerate(pairs)]
     counts = [sum(1 for _b, lane in pairs if lane == q) for q in range(LANES)]
     sim, _ic, sinks, _afu = run_interconnect(messages, config(variant), counts=counts)
     sim.run(max_cycles=1000)
-    arrivals, _waited = group_transfer_cycles(
-        [b for b, _l in pairs], [lane for _b, lane in pairs], config(variant), ready=1
+    # the production fast path's route booking (`book_route` on the pricer's calendar)
+    pricer, _compute = pricer_side(
+        AfuConfig(simd_width=LANES, banks=LANES, interconnect=variant),  # type: ignore[arg-type]
+        RayBufferConfig(simd_width=LANES, banks=LANES),
+        config(variant),
     )
+    routes, lengths = pricer.operand_routes
+    arrivals = [
+        book_route(pricer.booked, pricer.counts, routes, lengths, bank, lane, 1, pricer.delay)[0]
+        for bank, lane in pairs
+    ]
     got = sorted((c, m.group) for q in range(LANES) for c, m in sinks[q].log)
     assert got == sorted((a + 1, g) for g, a in enumerate(arrivals))
 
