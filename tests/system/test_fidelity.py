@@ -43,12 +43,6 @@ def assert_stalls_agree(fast, detailed) -> None:
         assert abs(fast.stall_cycles[cause] - cycles) <= STALL_TOLERANCE * detailed.cycles, cause
 
 
-def test_fast_and_detailed_agree_on_a_small_case() -> None:
-    fast, detailed = both("cornell", "simd_width=8")
-    assert_agree(fast, detailed)
-    assert_stalls_agree(fast, detailed)
-
-
 SUITE = list(
     itertools.product(
         ["cornell", "conf", "rtrt"],
@@ -57,10 +51,14 @@ SUITE = list(
         ["ray_engine", "filter_engine"],
     )
 )
+#: The suite's entry the quick loop (``-m "not slow"``) keeps.
+SMALL = ("cornell", 8, "neighbours", "ray_engine")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(("scene", "simd", "interconnect", "placement"), SUITE)
+@pytest.mark.parametrize(
+    ("scene", "simd", "interconnect", "placement"),
+    [entry if entry == SMALL else pytest.param(*entry, marks=pytest.mark.slow) for entry in SUITE],
+)
 def test_fast_and_detailed_agree_on_the_suite(
     scene: str, simd: int, interconnect: str, placement: str
 ) -> None:

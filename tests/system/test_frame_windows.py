@@ -76,6 +76,7 @@ def test_bad_plans_name_the_field() -> None:
         WindowPlan(warmup=-1)
 
 
+@pytest.mark.slow  # 42 s on 2 cores
 def test_every_window_measured_adds_up_to_the_whole_stream() -> None:
     """With one window per group (every window drawn, weight 1) the marginals telescope: op
     counts and buffer accesses exactly, cycles and energy to within the warm-up's error."""
