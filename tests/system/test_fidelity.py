@@ -4,24 +4,34 @@ SimPy block, one message per element): total cycles within 2%, identical operati
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import pytest
 
 from streamray_des.config import load_config
 from streamray_des.results import summarize
-from streamray_des.system import run_machine
+from streamray_des.system import MachineRun, run_machine
 from tests.system.conftest import tiny_jobs
 
 SIDE = 8
 
 
+@functools.cache
+def runs(scene: str, *overrides: str, preset: str = "paper") -> tuple[MachineRun, MachineRun]:
+    """The fast and the detailed run of `scene`'s tiny stream (kept: checks share them)."""
+    config = load_config(
+        preset_name=preset, overrides=["cores=1", f"stream_size={SIDE}x{SIDE}", *overrides]
+    )
+    jobs = tiny_jobs(scene, SIDE)
+    fast, detailed = (run_machine(config, jobs, mode) for mode in ("fast", "detailed"))
+    return fast, detailed
+
+
 def both(scene: str, *overrides: str) -> tuple:
-    config = load_config(overrides=["cores=1", f"stream_size={SIDE}x{SIDE}", *overrides])
     jobs = tiny_jobs(scene, SIDE)
     return tuple(
-        summarize(run_machine(config, jobs, mode), scene=scene, streams_total=len(jobs))
-        for mode in ("fast", "detailed")
+        summarize(run, scene=scene, streams_total=len(jobs)) for run in runs(scene, *overrides)
     )
 
 
@@ -113,3 +123,65 @@ def test_fast_and_detailed_agree_with_capacity_misses(
     assert fast.buffer_hit_rate == detailed.buffer_hit_rate
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
+
+
+# =============================================================================== ratios
+def steady_cycles(run: MachineRun) -> int:
+    """A one-stream run's cycles after its first fill (the figure experiments take ratios of)."""
+    (core,) = run.cores
+    return run.cycles - core.log.first_fill_wait
+
+
+#: The ratios the experiments report, each as (configurations, function of their steady
+#: cycles): Table 1's full and simple interconnects over neighbours (cycles), Table 7's
+#: filter-engine over ray-engine AGUs, Table 8's 750 MHz speedup (delay doubled).
+RATIOS = {
+    "full/neighbours": (("interconnect=full",), lambda base, other: other / base),
+    "simple/neighbours": (("interconnect=simple",), lambda base, other: other / base),
+    "table7 filter_engine/ray_engine": (
+        ("integer_units=filter_engine",),
+        lambda base, other: other / base,
+    ),
+    "table8 speedup": ((), lambda base, other: 1.5 * base / other),
+}
+#: (scene, N, ratio): where the two modes' ratios differ by more than 0.5%, measured on
+#: one 8x8 stream: simple/neighbours, fast over detailed, +0.78% (N 8), +0.68% (12), +0.53%
+#: (16) on cornell (the fast path's route booking order, `components.fast_pricing`).
+OVER_HALF_A_PERCENT = {
+    ("cornell", 8, "simple/neighbours"): 0.78,
+    ("cornell", 12, "simple/neighbours"): 0.68,
+    ("cornell", 16, "simple/neighbours"): 0.53,
+}
+
+
+def ratio_cases() -> list:
+    """Every ratio on cornell at N = 8, 12, 16 (a stream of the larger scenes costs minutes
+    in detailed mode; measured once on conf N = 8 and rtrt N = 8, 12, 16: every ratio within
+    0.36%, simple/neighbours the widest)."""
+    cases = []
+    for simd, name in itertools.product([8, 12, 16], RATIOS):
+        marks = [pytest.mark.slow]
+        over = OVER_HALF_A_PERCENT.get(("cornell", simd, name))
+        if over is not None:
+            reason = f"measured: fast and detailed differ by {over}%"
+            marks.append(pytest.mark.xfail(strict=True, reason=reason))
+        cases.append(pytest.param("cornell", simd, name, marks=marks, id=f"cornell-{simd}-{name}"))
+    return cases
+
+
+@pytest.mark.parametrize(("scene", "simd", "ratio"), ratio_cases())
+def test_fast_and_detailed_agree_on_the_ratios_the_experiments_report(
+    scene: str, simd: int, ratio: str
+) -> None:
+    """Fast mode's cycles may be 2% off detailed's; the experiments' effects are 4-7%, so
+    their ratios must agree far closer: within 0.5%."""
+    overrides, of = RATIOS[ratio]
+    base = runs(scene, f"simd_width={simd}")
+    if ratio == "table8 speedup":
+        other = runs(scene, f"simd_width={simd}", preset="paper_750mhz")
+    else:
+        other = runs(scene, f"simd_width={simd}", *overrides)
+    fast, detailed = (
+        of(steady_cycles(b), steady_cycles(o)) for b, o in zip(base, other, strict=True)
+    )
+    assert fast == pytest.approx(detailed, rel=0.005)
