@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -188,6 +189,55 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
     assert list(seven["N"]) == [12, 16] and (seven["speedup model"] > 1).all()
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["core"]["simd_width"] == 12
+    # every table the report shows is its CSV, cell by cell (to the digits shown)
+    tables = report_tables(report)
+    shown = {
+        "Table 6: operation mix": "table6_op_mix",
+        "Table 7: address/data separation": "table7_address_separation",
+    }
+    for title, stem in shown.items():
+        assert_shows(tables[title], pd.read_csv(tmp_path / f"{stem}.csv"))
+    # the headline's figures are the tables' (Table 7: the mean over N of speedup and saving)
+    headline = tables["Headline"].set_index("figure")
+    speedup = headline.loc["address/data separation speedup, mean (Table 7)", "model"]
+    assert float(speedup) == pytest.approx(seven["speedup model"].mean(), abs=5e-4)
+    saving = headline.loc["address/data separation power saving, mean (Table 7)", "model"]
+    assert float(saving.rstrip("%")) == pytest.approx(
+        seven["power saving model %"].mean(), abs=0.05
+    )
+
+
+def report_tables(report: str) -> dict[str, pd.DataFrame]:
+    """The first pipe table under each ``## `` heading of a report, as text cells."""
+    tables: dict[str, pd.DataFrame] = {}
+    title, rows = "", []
+    for line in [*report.splitlines(), "## end"]:
+        if line.startswith("|"):
+            rows.append([cell.strip() for cell in line.strip("|").split("|")])
+            continue
+        if rows and title not in tables:
+            tables[title] = pd.DataFrame(rows[2:], columns=rows[0])
+        rows = []
+        if line.startswith("## "):
+            title = line[3:]
+    return tables
+
+
+def assert_shows(shown: pd.DataFrame, csv: pd.DataFrame) -> None:
+    """`shown` (a report's text cells) is `csv`: the same columns and rows, numbers equal to
+    the digits shown (3 decimals below 100, 1 above; "–" for a missing value)."""
+    assert list(shown.columns) == list(csv.columns) and len(shown) == len(csv)
+    for column in csv.columns:
+        for text, value in zip(shown[column], csv[column], strict=True):
+            if isinstance(value, float) and math.isnan(value):
+                assert text == "–", (column, text)
+            elif isinstance(value, int | float) and not isinstance(value, bool):
+                digits = 3 if abs(value) < 100 else 1
+                assert float(text.replace(",", "")) == pytest.approx(
+                    value, abs=0.51 * 10**-digits
+                ), (column, text, value)
+            else:
+                assert text == str(value), (column, text, value)
 
 
 def test_reproduce_cli_rejects_bad_input(tmp_path: Path, capsys: Any) -> None:
