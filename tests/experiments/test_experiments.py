@@ -18,6 +18,7 @@ from experiments.runner import Runner, Settings, point
 from streamray_des.cli import main
 from streamray_des.errors import BadInputError
 from streamray_des.frame_estimate import WindowPlan
+from tests.experiments import golden
 from tests.system.conftest import assert_agrees_with_truth
 
 TINY = Settings(
@@ -197,6 +198,9 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
     }
     for title, stem in shown.items():
         assert_shows(tables[title], pd.read_csv(tmp_path / f"{stem}.csv"))
+    # the figures pinned in data/golden_reproduce.json (regenerate: tests/experiments/golden.py)
+    pinned = json.loads(golden.GOLDEN.read_text())["tables"]
+    assert golden.changes(pinned, golden.figures(tmp_path)) == []
     # the headline's figures are the tables' (Table 7: the mean over N of speedup and saving)
     headline = tables["Headline"].set_index("figure")
     speedup = headline.loc["address/data separation speedup, mean (Table 7)", "model"]
