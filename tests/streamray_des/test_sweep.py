@@ -417,3 +417,55 @@ def test_workload_directory_identity_and_stream_size_check(tmp_path: Path) -> No
     assert first.task.options["workload"] == str(tmp_path / "wl")
     manifest.write_text(json.dumps({"settings": {"stream_size": "16x16"}, "seed": 1}))
     assert resolve_points(load_sweep(path))[0].hash != first.hash
+
+
+@pytest.mark.slow
+def test_dask_runner_on_worker_processes_survives_a_dying_worker(tmp_path: Path) -> None:
+    """Simulate points on a cluster of worker processes (every task and result pickled
+    across processes); one worker is killed (SIGKILL) while the sweep runs: its nanny starts
+    another, the scheduler runs the lost work again, and every point's result is the one an
+    in-process run gives."""
+    import signal
+    import threading
+
+    distributed = pytest.importorskip("distributed")
+    body = """
+scene = "cornell"
+width = 8
+height = 8
+spp = 1
+set = ["stream_size=8x8", "cores=1"]
+[axes]
+simd_width = [8, 12, 16]
+"""
+    sweep = load_sweep(write_sweep(tmp_path, body, trace=False))
+    local = tmp_path / "local"
+    assert run_sweep(sweep, local, InProcessRunner()).failed == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        runner = sweep_module.DaskRunner(cluster.scheduler_address)
+        pids = runner._client.run(os.getpid)
+        doomed = sorted(pids.values())[0]
+        killed: list[int] = []
+
+        def kill() -> None:
+            os.kill(doomed, signal.SIGKILL)
+            killed.append(doomed)
+
+        killer = threading.Timer(1.0, kill)
+        killer.start()
+        try:
+            report = run_sweep(sweep, tmp_path / "dask", runner)
+        finally:
+            killer.cancel()
+        killer.join()
+    assert killed == [doomed]  # the worker died while the sweep ran
+    assert (report.computed, report.failed) == (3, 0)
+    workers = set()
+    for ours, theirs in zip(read_index(local), read_index(tmp_path / "dask"), strict=True):
+        record = json.loads((tmp_path / "dask" / f"{theirs['hash']}.json").read_text())
+        workers.add(record["worker"].rpartition(":")[2])
+        ours.pop("seconds"), theirs.pop("seconds")
+        assert ours == theirs
+    assert str(doomed) not in workers or len(workers) > 1
+    assert str(os.getpid()) not in workers  # computed in the worker processes
