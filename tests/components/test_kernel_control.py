@@ -39,8 +39,6 @@ from streamray_des.params import ConfigError
 from streamray_des.testing import Sink, Source
 from tests.components.fast_compute_rig import operands_at, run_fast
 
-BOTH_LOOPS = pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
-
 # One adder, one multiplier, two comparators (so a coherent group partitions at II 2).
 UNITS = ExecutionUnitsConfig(add_sub_units=1, mul_units=1, comparator_units=2)
 
