@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from experiments.runner import Runner, Settings, point
 from streamray_des.analysis.frame_estimate import WindowPlan
 from streamray_des.cli import main
 from streamray_des.kernel.errors import BadInputError
+from tests.experiments import golden
 from tests.system.conftest import assert_agrees_with_truth
 
 TINY = Settings(
@@ -122,7 +124,18 @@ def test_each_point_grows_alone_and_a_ratio_pairs_its_points() -> None:
     assert [[m.stream_id for m in g] for g in both[narrow].measures] == [
         [m.stream_id for m in g] for g in both[wide].measures
     ]
-    assert ratio.low < ratio.value < ratio.high
+
+    # the ratio is the stratified one of the paired streams' totals, and narrow (measured
+    # ±7.5%: paired streams share their randomness)
+    def total(estimate: Any) -> float:
+        return sum(
+            size / len(group) * sum(m.steady_cycles for m in group)
+            for group, size in zip(estimate.measures, estimate.strata_sizes, strict=True)
+            if group
+        )
+
+    assert ratio.value == pytest.approx(total(both[wide]) / total(both[narrow]), rel=1e-12)
+    assert ratio.relative_halfwidth < 0.10
 
 
 def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more() -> None:
@@ -177,6 +190,58 @@ def test_reproduce_writes_the_report(tmp_path: Path) -> None:
     assert list(seven["N"]) == [12, 16] and (seven["speedup model"] > 1).all()
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["core"]["simd_width"] == 12
+    # every table the report shows is its CSV, cell by cell (to the digits shown)
+    tables = report_tables(report)
+    shown = {
+        "Table 6: operation mix": "table6_op_mix",
+        "Table 7: address/data separation": "table7_address_separation",
+    }
+    for title, stem in shown.items():
+        assert_shows(tables[title], pd.read_csv(tmp_path / f"{stem}.csv"))
+    # the figures pinned in data/golden_reproduce.json (regenerate: tests/experiments/golden.py)
+    pinned = json.loads(golden.GOLDEN.read_text())["tables"]
+    assert golden.changes(pinned, golden.figures(tmp_path)) == []
+    # the headline's figures are the tables' (Table 7: the mean over N of speedup and saving)
+    headline = tables["Headline"].set_index("figure")
+    speedup = headline.loc["address/data separation speedup, mean (Table 7)", "model"]
+    assert float(speedup) == pytest.approx(seven["speedup model"].mean(), abs=5e-4)
+    saving = headline.loc["address/data separation power saving, mean (Table 7)", "model"]
+    assert float(saving.rstrip("%")) == pytest.approx(
+        seven["power saving model %"].mean(), abs=0.05
+    )
+
+
+def report_tables(report: str) -> dict[str, pd.DataFrame]:
+    """The first pipe table under each ``## `` heading of a report, as text cells."""
+    tables: dict[str, pd.DataFrame] = {}
+    title, rows = "", []
+    for line in [*report.splitlines(), "## end"]:
+        if line.startswith("|"):
+            rows.append([cell.strip() for cell in line.strip("|").split("|")])
+            continue
+        if rows and title not in tables:
+            tables[title] = pd.DataFrame(rows[2:], columns=rows[0])
+        rows = []
+        if line.startswith("## "):
+            title = line[3:]
+    return tables
+
+
+def assert_shows(shown: pd.DataFrame, csv: pd.DataFrame) -> None:
+    """`shown` (a report's text cells) is `csv`: the same columns and rows, numbers equal to
+    the digits shown (3 decimals below 100, 1 above; "–" for a missing value)."""
+    assert list(shown.columns) == list(csv.columns) and len(shown) == len(csv)
+    for column in csv.columns:
+        for text, value in zip(shown[column], csv[column], strict=True):
+            if isinstance(value, float) and math.isnan(value):
+                assert text == "–", (column, text)
+            elif isinstance(value, int | float) and not isinstance(value, bool):
+                digits = 3 if abs(value) < 100 else 1
+                assert float(text.replace(",", "")) == pytest.approx(
+                    value, abs=0.51 * 10**-digits
+                ), (column, text, value)
+            else:
+                assert text == str(value), (column, text, value)
 
 
 def test_reproduce_cli_rejects_bad_input(tmp_path: Path, capsys: Any) -> None:
@@ -196,9 +261,27 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
         assert isinstance(result, ExperimentResult) and result.tables
         for path in result.figures:
             assert path.exists() and path.stat().st_size > 0
+    # model figures against what the machine must show (not against the paper): the full
+    # crossbar is faster than neighbours, the simple interconnect slower (measured 1.104,
+    # 0.941); at 750 MHz with the delay doubled a stream takes more cycles (the DRAM's ns
+    # do not scale), so the speedup lies between 1 and the clock ratio 1.5 (measured
+    # 1.39-1.46); address separation speeds the machine up (measured 1.65-1.68)
     one = pd.read_csv(tmp_path / "table1_interconnect.csv").set_index("interconnect")
-    assert one.loc["neighbours", "mean perf model"] == pytest.approx(1.0)
-    assert one.loc["full", "area model"] == pytest.approx(3.0)
+    assert one.loc["full", "mean perf model"] > 1.02
+    assert one.loc["simple", "mean perf model"] < 0.98
+    eight = pd.read_csv(tmp_path / "table8_frequency.csv")
+    assert (eight["cycles 750 / 500"] > 1.0).all()
+    assert ((eight["speedup model"] > 1.2) & (eight["speedup model"] < 1.5)).all()
+    seven = pd.read_csv(tmp_path / "table7_address_separation.csv")
+    assert (seven["speedup model"] > 1.2).all()
+    # utilisation: below the oracle's (stalls, partition and barriers only lower it), and
+    # falling with N at each stream size (measured T 13.9, 10.0, 8.2% at N = 8, 12, 16)
+    four = pd.read_csv(tmp_path / "table4_utilization.csv")
+    for letter in "TIS":
+        model = four[f"{letter} model %"]
+        assert ((model > 0) & (model <= four[f"{letter} oracle %"])).all()
+        for _stream, rows in four.sort_values("N").groupby("stream"):
+            assert rows[f"{letter} model %"].is_monotonic_decreasing, (letter, rows)
     sweep = pd.read_csv(tmp_path / "simd_sweep.csv")
     assert sorted(sweep["N"]) == [4, 8, 12, 16, 24, 32]
     assert (sweep["streams"] >= 1).all() and (sweep["I ±"] >= 0).all()
