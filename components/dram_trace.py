@@ -25,6 +25,14 @@ _READ_OPS = frozenset({"READ", "read", "P_MEM_RD", "P_LOCK_RD", "P_LOCK_WR"})
 _WRITE_OPS = frozenset({"WRITE", "write", "P_MEM_WR", "BOFF"})
 
 
+#: Widest address: DRAMsim3 reads trace addresses as 64-bit unsigned integers.
+MAX_TRACE_ADDRESS = 2**64 - 1
+#: Latest cycle a trace may name. The controller skips idle cycles but still refreshes every
+#: tREFI / ranks cycles, so the replay's time grows with the trace's span.
+MAX_TRACE_CYCLE = 10**10
+CYCLE_WHY = "12.5 s of DDR3-1600 time; the idle DRAM still refreshes, so replay time grows with it"
+
+
 class TraceError(BadInputError):
     """A trace line that is not ``0xADDRESS READ|WRITE CYCLE``."""
 
@@ -59,6 +67,9 @@ def parse_trace_lines(lines: Iterable[str], source: str = "<trace>") -> Iterator
             ) from None
         if address < 0:
             raise TraceError(source, where, f"address {address_text!r} is negative")
+        if address > MAX_TRACE_ADDRESS:
+            raise TraceError(source, where, f"address {address_text!r} is wider than 64 bits "
+                             "(DRAMsim3 addresses are 64-bit)")  # fmt: skip
         if op in _READ_OPS:
             is_write = False
         elif op in _WRITE_OPS:
@@ -69,7 +80,12 @@ def parse_trace_lines(lines: Iterable[str], source: str = "<trace>") -> Iterator
             raise TraceError(
                 source, where, f"cycle {cycle_text!r} is not a whole number of DRAM cycles"
             )
-        yield TraceRequest(address, is_write, int(cycle_text))
+        cycle = int(cycle_text)
+        if cycle > MAX_TRACE_CYCLE:
+            raise TraceError(
+                source, where, f"cycle {cycle_text} is past {MAX_TRACE_CYCLE:,} ({CYCLE_WHY})"
+            )
+        yield TraceRequest(address, is_write, cycle)
 
 
 def read_trace(path: str | Path) -> list[TraceRequest]:

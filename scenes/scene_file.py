@@ -22,6 +22,8 @@ from scenes.framing import framing_camera
 from scenes.geometry import box_triangles, quad_triangles, sphere_triangles, transform_triangles
 from scenes.mesh_io import load_mesh
 from scenes.model import Camera, Material, MaterialType, RenderSettings, Scene, Vec3
+from streamray_des.errors import BadInputError
+from streamray_des.limits import check_image_size
 
 MATERIAL_TYPES: tuple[str, ...] = ("lambert", "dielectric", "coupled")
 SHAPE_TYPES: tuple[str, ...] = ("mesh", "sphere", "quad", "box")
@@ -271,12 +273,17 @@ def _read_render(table: _Reader | None) -> RenderSettings:
         return RenderSettings()
     table.check_keys(_RENDER_KEYS)
     default = RenderSettings()
-    return RenderSettings(
+    settings = RenderSettings(
         width=table.integer("width", default.width, 1),
         height=table.integer("height", default.height, 1),
         spp=table.integer("spp", default.spp, 1),
         max_depth=table.integer("max_depth", default.max_depth, 1),
     )
+    try:  # the upper bounds, with their reasons
+        check_image_size(settings.width, settings.height, settings.spp, settings.max_depth)
+    except BadInputError as error:
+        raise table.error(error.field or "width", error.reason) from None
+    return settings
 
 
 def _read_background(table: _Reader | None) -> Vec3:

@@ -21,3 +21,11 @@ class BadInputError(Exception):
         where = ": ".join(part for part in (self.source, self.field) if part)
         text = f"{where}: {self.reason}" if where else self.reason
         return " ".join(text.split())  # always one line
+
+
+def warn(source: str | Path | None, field: str | None, reason: str) -> None:
+    """Print a one-line warning (file, field, reason, as a `BadInputError` names them) on
+    stderr: for input that is accepted but probably not what the user meant."""
+    import sys
+
+    print(f"streamray: warning: {BadInputError(source, field, reason)}", file=sys.stderr)

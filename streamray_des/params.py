@@ -21,6 +21,7 @@ line reports them on one line naming the file and the dotted key. `merge_mapping
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -47,10 +48,13 @@ def param(
     max: float | None = None,
     choices: Iterable[Any] | None = None,
     check: Callable[[Any], str | None] | None = None,
+    max_why: str | None = None,
 ) -> Any:
     """A config field with its unit, the one-line reason for its default, and its checks.
 
-    min/max: inclusive bounds (for numbers; None values skip them).
+    min/max: inclusive bounds (for numbers; None values skip them). A number without `max`
+    gets the default ceiling of its unit (`default_ceiling`); every float must be finite.
+    max_why: the reason for `max`, quoted in the error when a value passes it.
     choices: the allowed values (a `Literal` annotation gives the same check for free).
     check: a function returning None if the value is fine, else the reason it is not.
     """
@@ -63,6 +67,7 @@ def param(
         "max": max,
         "choices": None if choices is None else tuple(choices),
         "check": check,
+        "max_why": max_why,
     }
     if isinstance(default, list | dict | set):
         raise TypeError("param() defaults must be immutable (use a tuple)")
@@ -253,6 +258,23 @@ class Config:
         return dataclasses.replace(self, **changes)
 
 
+#: A latency or count of cycles longer than this is no machine's: a million cycles is 2 ms at
+#: 500 MHz, longer than a whole stream takes, and larger values only run into the max-cycle
+#: guard (`streamray_des.system.DEFAULT_MAX_CYCLES`) after a long wait.
+CYCLES_CEILING = 10**6
+#: No other parameter of a modelled chip reaches 10^9 of its unit (bytes, KB, lanes, mA, pJ,
+#: mm^2), and below it a product of two parameters stays inside a 64-bit integer.
+PARAMETER_CEILING = 10**9
+_CYCLE_UNITS = ("cycles", "tCK")
+
+
+def default_ceiling(unit: str) -> tuple[int, str]:
+    """(the largest value, the reason) for a number of `unit` declared without a `max`."""
+    if unit in _CYCLE_UNITS:
+        return CYCLES_CEILING, "a million cycles outlasts a whole stream"
+    return PARAMETER_CEILING, "no modelled chip reaches 10^9 of this unit"
+
+
 def _check_bounds(f: dataclasses.Field[Any], value: Any) -> None:
     meta = f.metadata
     if value is None or isinstance(value, Config):
@@ -263,10 +285,19 @@ def _check_bounds(f: dataclasses.Field[Any], value: Any) -> None:
         meta.get("choices"),
         meta.get("check"),
     )
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(None, f.name, f"must be a finite number of {meta['unit']}, got {value!r}")
     if low is not None and value < low:
         raise ConfigError(None, f.name, f"must be >= {low} {meta['unit']}, got {value!r}")
+    why = meta.get("max_why")
+    if high is None and number and choices is None:
+        high, why = default_ceiling(meta["unit"])
     if high is not None and value > high:
-        raise ConfigError(None, f.name, f"must be <= {high} {meta['unit']}, got {value!r}")
+        reason = f" ({why})" if why else ""
+        raise ConfigError(
+            None, f.name, f"must be <= {high:,} {meta['unit']}{reason}, got {value!r}"
+        )
     if choices is not None and value not in choices:
         shown = ", ".join(repr(c) for c in choices)
         raise ConfigError(None, f.name, f"must be one of {shown}, got {value!r}")
@@ -352,6 +383,11 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(handle)
     except OSError as error:
         raise ConfigError(path, None, f"cannot read: {error.strerror or error}") from None
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            path, None, f"not UTF-8 text (byte 0x{error.object[error.start]:02x} at offset "
+            f"{error.start})",
+        ) from None  # fmt: skip
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(path, None, f"not valid TOML: {error}") from None
 

@@ -34,7 +34,6 @@ Definitions (see also `streamray_des/SYSTEM.md`):
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +44,7 @@ import pandas as pd
 from components.energy import energy_by_block, energy_inputs
 from components.kernel_control import plan_request, useful_lane_cycles
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import Staging, check_output_dir, dumps_strict
 from streamray_des.replay import LINKS, StreamJob, WorkloadSource, kernel_request, stream_job
 from streamray_des.system import MachineRun, compute_params, microcode_for, run_machine
 from streamray_des.trace import Cause
@@ -106,16 +106,12 @@ class SimulationResult:
 
     def write(self, directory: str | Path) -> list[Path]:
         """Write every table as ``<name>.csv`` and the figures as ``result.json``."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        written = []
-        for name, frame in self.frames.items():
-            path = out / f"{name}.csv"
-            frame.to_csv(path, index=False)
-            written.append(path)
-        path = out / "result.json"
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        written.append(path)
+        out = check_output_dir(directory)
+        written = [out / f"{name}.csv" for name in self.frames] + [out / "result.json"]
+        with Staging() as staging:  # every file or none
+            for frame, path in zip(self.frames.values(), written, strict=False):
+                frame.to_csv(staging.path(path), index=False)
+            staging.path(written[-1]).write_text(dumps_strict(self.to_dict(), indent=2) + "\n")
         return written
 
 

@@ -126,14 +126,11 @@ class RenderResult:
 
 
 def check_settings(settings: RenderSettings) -> None:
-    """Raise `BadInputError` for a zero-size image, spp < 1 or max_depth < 1."""
-    if settings.width < 1 or settings.height < 1:
-        size = f"{settings.width}x{settings.height}"
-        raise BadInputError(None, "width/height", f"image size must be positive, got {size}")
-    if settings.spp < 1:
-        raise BadInputError(None, "spp", f"samples per pixel must be >= 1, got {settings.spp}")
-    if settings.max_depth < 1:
-        raise BadInputError(None, "max_depth", f"must be >= 1, got {settings.max_depth}")
+    """Raise `BadInputError` for an image size, spp or max_depth out of range
+    (`streamray_des.limits`)."""
+    from streamray_des.limits import check_image_size
+
+    check_image_size(settings.width, settings.height, settings.spp, settings.max_depth)
 
 
 def image_tiles(width: int, height: int, stream_size: tuple[int, int]) -> list[Tile]:

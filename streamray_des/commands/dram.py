@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 from components.dram import DRAM_PRESETS, DramConfig, dram_preset
-from components.dram_trace import replay_file
-from streamray_des.errors import BadInputError
+from components.dram_trace import CYCLE_WHY, MAX_TRACE_CYCLE, read_trace, replay
+from streamray_des.errors import BadInputError, warn
+from streamray_des.outputs import check_output_file, dumps_strict, write_file
 from streamray_des.params import apply_overrides, merge_mapping, read_toml
 
 NAME = "dram"
@@ -63,7 +62,20 @@ def run(args: argparse.Namespace) -> int:
     config = resolve_config(args.config, args.set)
     if args.cycles is not None and args.cycles < 1:
         raise BadInputError("--cycles", None, f"must be a whole number >= 1, got {args.cycles}")
-    result = replay_file(args.trace, config, args.cycles)
+    if args.cycles is not None and args.cycles > MAX_TRACE_CYCLE:
+        raise BadInputError("--cycles", None, f"must be <= {MAX_TRACE_CYCLE:,} ({CYCLE_WHY})")
+    if args.json:
+        check_output_file(args.json)
+    requests = read_trace(args.trace)
+    if not requests:
+        raise BadInputError(args.trace, None, "holds no requests (only blank or # lines)")
+    late = next((i for i in range(1, len(requests))
+                 if requests[i].cycle < requests[i - 1].cycle), None)  # fmt: skip
+    if late is not None:
+        warn(args.trace, f"request {late + 1}", f"cycle {requests[late].cycle} is before the "
+             f"previous request's {requests[late - 1].cycle}: the trace is not sorted, and "
+             "requests enter in file order (as DRAMsim3's trace CPU)")  # fmt: skip
+    result = replay(requests, config, args.cycles).result
     figures = result.summary()
     figures["trace"] = str(args.trace)
     figures["config"] = config.to_dict()
@@ -77,8 +89,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"bandwidth             {result.bandwidth_gbps:.3f} GB/s over {result.cycles} cycles")
     print(f"energy                {result.energy_pj:.1f} pJ")
     if args.json:
-        try:
-            Path(args.json).write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
-        except OSError as error:
-            raise BadInputError(args.json, None, f"cannot write: {error.strerror}") from None
+        write_file(args.json, dumps_strict(figures, indent=2) + "\n")
     return 0

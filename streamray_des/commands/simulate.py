@@ -19,13 +19,14 @@ same number of simulated streams.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from streamray_des.errors import BadInputError
+from streamray_des.limits import check_image_size
+from streamray_des.outputs import check_output_dir, check_output_file, dumps_strict, write_file
 
 NAME = "simulate"
 HELP = "replay a workload through the hardware model: cycles, stalls, utilisation, energy, fps"
@@ -160,11 +161,11 @@ def workload_source(args: argparse.Namespace, arch: Any) -> Any:
 def traced_frame(args: argparse.Namespace, arch: Any) -> dict[str, Any]:
     """The frame to trace (``--width/--height/--spp/--max-depth/--seed``), checked, as the
     keyword arguments of `traced_workload` and `traced_population`."""
-    for option, value in (("--width", args.width), ("--height", args.height), ("--spp", args.spp)):
-        if value < 1:
-            raise BadInputError(None, option, f"must be >= 1, got {value}")
-    if args.max_depth is not None and args.max_depth < 1:
-        raise BadInputError(None, "--max-depth", f"must be >= 1, got {args.max_depth}")
+    try:
+        check_image_size(args.width, args.height, args.spp, args.max_depth)
+    except BadInputError as error:
+        option = "--" + (error.field or "width").replace("_", "-").replace(" x ", "/--")
+        raise BadInputError(None, option, error.reason) from None
     return {
         "width": args.width,
         "height": args.height,
@@ -298,6 +299,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     if args.target_ci is not None and not args.target_ci > 0:
         raise BadInputError(None, "--target-ci", f"must be > 0, got {args.target_ci}")
+    check_outputs(args)
     arch = load_config(args.config, overrides=args.overrides)
     sampling = args.streams is not None or args.target_ci is not None
     _resolve_frame(args, arch, sampling)
@@ -345,8 +347,7 @@ def _run_sampled(args: argparse.Namespace, arch: Any) -> int:
     payload = main.to_dict()
     _finish(args, results, payload, arch.core.integer_units)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "result.json").write_text(json.dumps(payload, indent=2) + "\n")
+        write_file(args.out / "result.json", dumps_strict(payload, indent=2) + "\n")
     return 0
 
 
@@ -363,8 +364,16 @@ def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str
             f"{table7['filter_engine_power_mw_per_core']:.1f} mW)"
         )
     if args.json is not None:
-        text = json.dumps(payload, indent=2)
+        text = dumps_strict(payload, indent=2)
         if str(args.json) == "-":
             print(text)
         else:
-            args.json.write_text(text + "\n")
+            write_file(args.json, text + "\n")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """`--json FILE` and `--out DIR` checked writable before any work (`BadInputError`)."""
+    if args.json is not None and str(args.json) != "-":
+        check_output_file(args.json)
+    if args.out is not None:
+        check_output_dir(args.out)

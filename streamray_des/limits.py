@@ -1,0 +1,57 @@
+"""Upper bounds on the sizes a user chooses, each with the reason it sits where it does.
+
+Every bound is checked before any work starts, and its error names the bound and its reason,
+so a typo such as ``--width 100000`` fails in milliseconds instead of allocating for minutes.
+"""
+
+from __future__ import annotations
+
+from streamray_des.errors import BadInputError
+
+#: Widest or tallest image or traced frame, pixels: 16K, past any display or the paper's
+#: 1024 x 1024 frame; the tile grid and per-row buffers stay small.
+MAX_IMAGE_SIDE = 16384
+#: Most pixels in one image or traced frame: 8192 x 8192. The tracer holds the frame's
+#: radiance as float64 RGB (24 bytes a pixel): 1.5 GiB at this size.
+MAX_IMAGE_PIXELS = 8192 * 8192
+#: Most samples per pixel: 65536, 1000x the paper's 64 and far past convergence.
+MAX_SPP = 65536
+#: Deepest path (surface interactions): 1024, far past the depth any path survives to in
+#: the built-in scenes (their default is 5-8); deeper values only risk integer overflow.
+MAX_DEPTH = 1024
+
+_SIDE_REASON = f"at most {MAX_IMAGE_SIDE} pixels (16K, past any display)"
+_PIXELS_REASON = (
+    f"at most {MAX_IMAGE_PIXELS:,} pixels (8192 x 8192: the tracer holds 24 bytes of "
+    "radiance a pixel, 1.5 GiB at that size)"
+)
+
+
+def check_image_size(
+    width: int, height: int, spp: int, max_depth: int | None = None, source: str | None = None
+) -> None:
+    """Raise `BadInputError` naming the field if an image or frame size is out of range."""
+    for field, value in (("width", width), ("height", height)):
+        if value < 1:
+            raise BadInputError(source, field, f"must be >= 1 pixel, got {value}")
+        if value > MAX_IMAGE_SIDE:
+            raise BadInputError(source, field, f"must be {_SIDE_REASON}, got {value}")
+    if width * height > MAX_IMAGE_PIXELS:
+        raise BadInputError(
+            source, "width x height", f"must be {_PIXELS_REASON}, got {width}x{height}"
+        )
+    if spp < 1:
+        raise BadInputError(source, "spp", f"samples per pixel must be >= 1, got {spp}")
+    if spp > MAX_SPP:
+        raise BadInputError(
+            source, "spp", f"must be at most {MAX_SPP} samples per pixel (1000x the paper's "
+            f"64, far past convergence), got {spp}",
+        )  # fmt: skip
+    if max_depth is not None:
+        if max_depth < 1:
+            raise BadInputError(source, "max_depth", f"must be >= 1, got {max_depth}")
+        if max_depth > MAX_DEPTH:
+            raise BadInputError(
+                source, "max_depth", f"must be at most {MAX_DEPTH} (far deeper than any path "
+                f"survives in these scenes), got {max_depth}",
+            )  # fmt: skip
