@@ -13,6 +13,7 @@ PLY face lists are taken raw from trimesh's parser and triangulated here.
 from __future__ import annotations
 
 from pathlib import Path
+from struct import error as struct_error
 
 import numpy as np
 
@@ -53,8 +54,43 @@ def load_mesh(path: str | Path) -> np.ndarray:
     elif extension == ".ply":
         vertices, faces = _load_ply(path)
     else:
+        _check_container(path, extension, data)
         vertices, faces = _load_with_trimesh(path)
     return _to_triangles(path, vertices, faces)
+
+
+def _check_container(path: Path, extension: str, data: bytes) -> None:
+    """The outer structure of an STL, GLB or glTF file, checked here so that a file of the
+    wrong kind gets a reason of ours, not an error from inside the parser."""
+    if extension == ".stl":
+        if data.lstrip()[:5].lower() == b"solid" and b"facet" in data[:4096].lower():
+            return  # ASCII STL
+        if len(data) >= 84:
+            count = int.from_bytes(data[80:84], "little")
+            if len(data) == 84 + 50 * count:
+                return  # binary STL: 80-byte header, count, 50 bytes a triangle
+            raise SceneError(
+                path, None, f"not an STL file: its binary header counts {count} triangles "
+                f"({84 + 50 * count} bytes) but the file has {len(data)} bytes, and it is not "
+                "ASCII STL ('solid ... facet')",
+            )  # fmt: skip
+        raise SceneError(path, None, "not an STL file: neither ASCII ('solid ... facet') nor "
+                         "binary (an 84-byte header, then 50 bytes a triangle)")  # fmt: skip
+    if extension == ".glb":
+        if data[:4] != b"glTF":
+            raise SceneError(path, None, "not a GLB file: it does not start with 'glTF'")
+        if len(data) < 12 or int.from_bytes(data[8:12], "little") != len(data):
+            raise SceneError(path, None, "truncated GLB file: its header's length does not "
+                             "match the file's size")  # fmt: skip
+    if extension == ".gltf":
+        import json
+
+        try:
+            document = json.loads(data)
+        except ValueError:
+            raise SceneError(path, None, "not a glTF file: not JSON text") from None
+        if not isinstance(document, dict) or "asset" not in document:
+            raise SceneError(path, None, "not a glTF file: no 'asset' object")
 
 
 def _to_triangles(path: Path, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -292,6 +328,9 @@ def _trimesh_load(path: Path) -> object:
         return trimesh.load(str(path), process=False, maintain_order=True, skip_materials=True)
     except SceneError:
         raise
-    except Exception as error:  # trimesh raises many types for malformed files
+    except (ValueError, KeyError, IndexError, struct_error) as error:  # malformed contents
         reason = " ".join(str(error).split()) or type(error).__name__
-        raise SceneError(path, None, f"unreadable or truncated mesh ({reason})") from None
+        raise SceneError(path, None, f"malformed or truncated mesh ({reason})") from None
+    except Exception:  # an error inside the parser says nothing about the file
+        raise SceneError(path, None, "malformed or truncated mesh (the parser rejects "
+                         "it)") from None  # fmt: skip

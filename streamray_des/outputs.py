@@ -41,21 +41,21 @@ def _probe_directory(directory: Path, target: Path) -> None:
     os.unlink(name)
 
 
-def _make_directory(directory: Path, target: Path) -> None:
+def _existing_ancestor(directory: Path, target: Path) -> Path:
+    """The nearest existing directory at or above `directory` (an existing file on the way
+    is a `BadInputError` naming `target`)."""
     for parent in (directory, *directory.parents):
         if parent.exists():
             if not parent.is_dir():
                 raise BadInputError(target, None, f"{parent} is a file, not a directory")
-            break
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise BadInputError(target, None, f"cannot create {directory}: {_reason(error)}") from None
+            return parent
+    return Path.cwd()  # pragma: no cover - a relative path's ancestors end at '.'
 
 
 def check_output_file(path: str | Path) -> Path:
-    """`path` as a `Path` once it is known to be writable: not a directory, its directory
-    created if missing and writable (a temporary file is created there and removed)."""
+    """`path` as a `Path` once it is known to be writable: not a directory, and its nearest
+    existing directory writable (a temporary file is created there and removed). Missing
+    directories are created when the file is written."""
     target = Path(path)
     if target.is_dir():
         raise BadInputError(target, None, "is a directory; give a file name")
@@ -63,18 +63,16 @@ def check_output_file(path: str | Path) -> Path:
         if not os.access(target, os.W_OK):
             raise BadInputError(target, None, "cannot write: permission denied")
         return target
-    _make_directory(target.parent, target)
-    _probe_directory(target.parent, target)
+    _probe_directory(_existing_ancestor(target.parent, target), target)
     return target
 
 
 def check_output_dir(path: str | Path) -> Path:
-    """`path` as a `Path` once it is a writable directory (created if missing)."""
+    """`path` as a `Path` once it is, or can be created as, a writable directory."""
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise BadInputError(target, None, "exists and is not a directory")
-    _make_directory(target, target)
-    _probe_directory(target, target)
+    _probe_directory(_existing_ancestor(target, target), target)
     return target
 
 
@@ -96,16 +94,29 @@ class Staging:
         final = Path(target)
         if final.exists() and not final.is_file() and not final.is_dir():
             return final
-        handle, name = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{final.name}.", dir=final.parent)
+        try:
+            final.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise BadInputError(
+                final, None, f"cannot create its directory: {_reason(error)}"
+            ) from None
+        handle, name = tempfile.mkstemp(  # the target's suffix kept: writers pick formats by it
+            prefix=f"{TEMP_PREFIX}{final.stem}.", suffix=final.suffix, dir=final.parent
+        )
         os.close(handle)
         self._pending.append((Path(name), final))
         return Path(name)
 
     def commit(self) -> None:
         """Rename every temporary file onto its target."""
-        for temporary, final in self._pending:
-            os.replace(temporary, final)
-        self._pending = []
+        while self._pending:
+            temporary, final = self._pending[0]
+            try:
+                os.replace(temporary, final)
+            except OSError as error:
+                self.discard()
+                raise BadInputError(final, None, f"cannot write: {_reason(error)}") from None
+            self._pending.pop(0)
 
     def discard(self) -> None:
         """Remove every temporary file not yet renamed."""
@@ -118,13 +129,13 @@ class Staging:
 
     def __exit__(self, kind: Any, value: Any, traceback: Any) -> None:
         if kind is None:
-            try:
-                self.commit()
-            except OSError as error:
-                self.discard()
-                raise BadInputError(None, None, f"cannot write outputs: {_reason(error)}") from None
-        else:
-            self.discard()
+            self.commit()
+            return
+        targets = {str(temporary): final for temporary, final in self._pending}
+        self.discard()
+        if isinstance(value, OSError):  # a writer failed (a full disk, a lost directory)
+            where = targets.get(str(value.filename), value.filename)
+            raise BadInputError(where, None, f"cannot write: {_reason(value)}") from None
 
 
 def _write(path: Path, data: str | bytes) -> None:
@@ -138,12 +149,8 @@ def _write(path: Path, data: str | bytes) -> None:
 def write_file(path: str | Path, data: str | bytes) -> None:
     """Write `data` (text as UTF-8) to `path` whole or not at all; `BadInputError` naming
     the file if it cannot be written (e.g. a full disk)."""
-    target = Path(path)
-    try:
-        with Staging() as staging:
-            _write(staging.path(target), data)
-    except OSError as error:
-        raise BadInputError(target, None, f"cannot write: {_reason(error)}") from None
+    with staged_file(path) as temporary:
+        _write(temporary, data)
 
 
 @contextmanager
@@ -153,8 +160,10 @@ def staged_file(path: str | Path) -> Iterator[Path]:
     try:
         with Staging() as staging:
             yield staging.path(target)
-    except OSError as error:
-        raise BadInputError(target, None, f"cannot write: {_reason(error)}") from None
+    except BadInputError as error:
+        if error.source is None:  # a device written directly: its error names no file
+            raise BadInputError(target, error.field, error.reason) from None
+        raise
 
 
 def finite_or_none(value: Any) -> Any:

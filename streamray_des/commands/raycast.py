@@ -15,10 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import check_output_file, staged_file
 
 NAME = "raycast"
 HELP = "trace a .npy batch of rays against a scene; write closest hits (t, prim) to a .npz"
 
+#: The first bytes of every .npy file (format 1.0 and later).
+NPY_MAGIC = b"\x93NUMPY"
 #: Columns of a ray record in the rays file.
 RAY_COLUMNS = 8
 
@@ -40,8 +43,17 @@ def load_rays(path: Path) -> np.ndarray:
     """The rays of a .npy file as (M, 8) float64; `BadInputError` naming the file otherwise."""
     from workloads.ray_queries import validate_rays
 
+    if path.is_dir():
+        raise BadInputError(path, None, "is a directory, not a .npy file")
     if not path.is_file():
         raise BadInputError(path, None, "no such file")
+    try:
+        with path.open("rb") as handle:
+            magic = handle.read(len(NPY_MAGIC))
+    except OSError as error:
+        raise BadInputError(path, None, f"cannot read: {error.strerror or error}") from None
+    if magic != NPY_MAGIC:
+        raise BadInputError(path, None, "not a .npy file (it does not start with the NumPy header)")
     try:
         rays = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as error:
@@ -65,8 +77,7 @@ def run(args: argparse.Namespace) -> int:
     from workloads.ray_queries import closest_hit
 
     rays = load_rays(args.rays)
-    if not args.out.parent.is_dir():
-        raise BadInputError(args.out, None, "its directory does not exist")
+    check_output_file(args.out)
     if args.leaf_size < 1:
         raise BadInputError(None, "--leaf-size", "must be >= 1")
     if args.bins < 2:
@@ -80,11 +91,8 @@ def run(args: argparse.Namespace) -> int:
     hits = closest_hit(bvh, rays)
     trace_seconds = time.perf_counter() - start
 
-    try:
-        with args.out.open("wb") as handle:  # exactly this path (np.savez would append .npz)
-            np.savez(handle, t=hits.t, prim=hits.prim)
-    except OSError as error:
-        raise BadInputError(args.out, None, f"cannot write: {error.strerror or error}") from None
+    with staged_file(args.out) as temporary, temporary.open("wb") as handle:
+        np.savez(handle, t=hits.t, prim=hits.prim)  # into a handle: savez appends no .npz
 
     ray_total = rays.shape[0]
     hit_fraction = float(np.mean(hits.prim >= 0)) if ray_total else 0.0

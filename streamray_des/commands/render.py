@@ -8,12 +8,14 @@ Writes a PNG tone-mapped to sRGB (``--out``) and/or the linear radiance as float
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import Staging, check_output_file
 
 NAME = "render"
 HELP = "render an image with the stream-filtering path tracer (PNG and/or linear .npy)"
@@ -84,14 +86,22 @@ def parse_stream_size(text: str) -> tuple[int, int]:
 
 
 def _prepare_output(path: str | None) -> Path | None:
-    if path is None:
-        return None
-    target = Path(path)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise BadInputError(path, None, f"cannot create its directory: {error}") from error
-    return target
+    return None if path is None else check_output_file(path)
+
+
+#: Largest exposure: the scenes' radiance is of order 1, so 10^6 already saturates a pixel
+#: a millionth as bright as the light; larger scales only overflow.
+MAX_EXPOSURE = 1e6
+
+
+def check_exposure(exposure: float) -> None:
+    """`--exposure` must be a finite number in (0, MAX_EXPOSURE]: 0, negative or NaN would
+    write an all-black image."""
+    if not (math.isfinite(exposure) and 0 < exposure <= MAX_EXPOSURE):
+        raise BadInputError(
+            None, "--exposure", f"must be > 0 and <= {MAX_EXPOSURE:g} (0, negative or NaN make "
+            f"a black image; 10^6 saturates any pixel), got {exposure}",
+        )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -102,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     from workloads.tracer import check_settings, render
 
     stream_size = parse_stream_size(args.stream)
+    check_exposure(args.exposure)
     if args.simd < 1:
         raise BadInputError("--simd", None, f"SIMD width must be >= 1, got {args.simd}")
     if args.threads is not None and args.threads < 1:
@@ -125,10 +136,11 @@ def run(args: argparse.Namespace) -> int:
         result = render(scene, settings, args.mode, args.seed, bar.update, args.simd,
                         stream_size, args.threads)  # fmt: skip
     seconds = time.perf_counter() - start
-    if png_path is not None:
-        write_png(png_path, result.radiance, args.exposure)
-    if npy_path is not None:
-        write_radiance_npy(npy_path, result.radiance)
+    with Staging() as staging:  # both outputs or neither
+        if png_path is not None:
+            write_png(staging.path(png_path), result.radiance, args.exposure)
+        if npy_path is not None:
+            write_radiance_npy(staging.path(npy_path), result.radiance)
     written = ", ".join(str(p) for p in (png_path, npy_path) if p is not None)
     print(
         f"{scene.name}: {settings.width}x{settings.height}, {settings.spp} spp, max depth "

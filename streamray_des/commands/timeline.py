@@ -17,6 +17,7 @@ from pathlib import Path
 
 from streamray_des.commands.simulate import add_machine_arguments
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import Staging, check_output_file
 
 NAME = "timeline"
 HELP = "trace a short detailed run: Gantt chart, stall breakdown, VCD (GTKWave), Perfetto JSON"
@@ -134,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
     if args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     window = timeline.parse_window(args.window)
+    for path in (args.out, args.stalls, args.vcd, args.perfetto):
+        if path is not None:
+            check_output_file(path)
     arch = load_config(args.config, overrides=args.overrides)
     source = workload_source(args, arch)
     tally = LaneTally((arch.core.simd_width,))
@@ -182,40 +186,43 @@ def run(args: argparse.Namespace) -> int:
         f"N = {arch.core.simd_width}, {arch.core.cores} core(s), {clock}"
     )
     written: list[str] = []
-    figure = timeline.plot_gantt(
-        intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
-    )
-    written.append(f"Gantt chart     {timeline.save_figure(figure, args.out)}")
-    if args.stalls is not None:
-        breakdown = timeline.interval_breakdown(intervals, span)
-        if not args.all_blocks:
-            breakdown = breakdown.loc[
-                timeline.active_blocks(timeline.clip_intervals(intervals, span))
-            ]
-        figure = timeline.plot_stalls(
-            breakdown, title=f"{heading}\ntime by state per block over {span.label(intervals)}"
-        )
-        written.append(f"stall chart     {timeline.save_figure(figure, args.stalls)}")
     levels = timeline.busy_count_levels(intervals)
     if machine.levels is not None and len(machine.levels):
         import pandas as pd
 
         levels = pd.concat([levels, machine.levels], ignore_index=True)
-    if args.vcd is not None:
-        args.vcd.parent.mkdir(parents=True, exist_ok=True)
-        timeline.write_vcd(args.vcd, intervals, clock, levels=levels, window=span)
-        written.append(f"VCD             {args.vcd}  (gtkwave {args.vcd})")
-    if args.perfetto is not None:
-        timeline.write_perfetto(
-            args.perfetto,
-            intervals,
-            clock,
-            levels=levels,
-            window=span,
-            include_idle=args.perfetto_idle,
-            name=source.scene,
+    with Staging() as staging:  # every output or none
+        figure = timeline.plot_gantt(
+            intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
         )
-        written.append(f"Perfetto trace  {args.perfetto}  (open in https://ui.perfetto.dev)")
+        timeline.save_figure(figure, staging.path(args.out))
+        written.append(f"Gantt chart     {args.out}")
+        if args.stalls is not None:
+            breakdown = timeline.interval_breakdown(intervals, span)
+            if not args.all_blocks:
+                breakdown = breakdown.loc[
+                    timeline.active_blocks(timeline.clip_intervals(intervals, span))
+                ]
+            figure = timeline.plot_stalls(
+                breakdown,
+                title=f"{heading}\ntime by state per block over {span.label(intervals)}",
+            )
+            timeline.save_figure(figure, staging.path(args.stalls))
+            written.append(f"stall chart     {args.stalls}")
+        if args.vcd is not None:
+            timeline.write_vcd(staging.path(args.vcd), intervals, clock, levels=levels, window=span)
+            written.append(f"VCD             {args.vcd}  (gtkwave {args.vcd})")
+        if args.perfetto is not None:
+            timeline.write_perfetto(
+                staging.path(args.perfetto),
+                intervals,
+                clock,
+                levels=levels,
+                window=span,
+                include_idle=args.perfetto_idle,
+                name=source.scene,
+            )
+            written.append(f"Perfetto trace  {args.perfetto}  (open in https://ui.perfetto.dev)")
     print(
         f"timeline of {span.label(intervals)} "
         f"({clock.cycles_to_ns(end - start) / 1000:,.3f} us at {clock}):"
