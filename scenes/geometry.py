@@ -14,6 +14,26 @@ import numpy as np
 ArrayLike3 = Sequence[float] | np.ndarray
 
 
+#: Largest coordinate magnitude in a scene. The BVH keeps its boxes as float32 (largest
+#: 3.4e38) and squares extents for surface areas, so 1e18 keeps every square finite.
+MAX_COORDINATE = 1e18
+
+
+def coordinate_problem(triangles: np.ndarray) -> str | None:
+    """None if every vertex is finite and within `MAX_COORDINATE`, else the reason."""
+    if triangles.size == 0:
+        return None
+    if not np.isfinite(triangles).all():
+        return "a vertex coordinate overflows to infinity or NaN"
+    largest = float(np.abs(triangles).max())
+    if largest > MAX_COORDINATE:
+        return (
+            f"a vertex coordinate is {largest:.3g}, beyond +-{MAX_COORDINATE:g} (the BVH's "
+            "float32 boxes square their extents)"
+        )
+    return None
+
+
 def as_vec3(value: ArrayLike3) -> np.ndarray:
     """A float64 3-vector from any 3-sequence."""
     vector = np.asarray(value, dtype=np.float64).reshape(3)

@@ -7,6 +7,7 @@ from pathlib import Path
 from scenes.builder import SceneBuilder
 from scenes.errors import SceneError
 from scenes.framing import MESH_ALBEDO, add_framing_lights, framing_camera
+from scenes.geometry import coordinate_problem
 from scenes.mesh_io import MESH_EXTENSIONS, load_mesh
 from scenes.model import Material, Scene
 from scenes.registry import BUILTIN_SCENES, build_builtin
@@ -43,6 +44,9 @@ def mesh_scene(path: str | Path) -> Scene:
     """A bare mesh file as a scene: white Lambertian, two area lights, a framing camera."""
     path = Path(path)
     triangles = load_mesh(path)
+    problem = coordinate_problem(triangles)
+    if problem:
+        raise SceneError(path, None, problem)
     builder = SceneBuilder(path.stem, source=str(path))
     builder.add_material(Material("white", "lambert", albedo=(MESH_ALBEDO,) * 3))
     builder.add_shape(triangles, "white")

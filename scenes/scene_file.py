@@ -19,7 +19,13 @@ import numpy as np
 from scenes.builder import SceneBuilder
 from scenes.errors import SceneError
 from scenes.framing import framing_camera
-from scenes.geometry import box_triangles, quad_triangles, sphere_triangles, transform_triangles
+from scenes.geometry import (
+    box_triangles,
+    coordinate_problem,
+    quad_triangles,
+    sphere_triangles,
+    transform_triangles,
+)
 from scenes.mesh_io import load_mesh
 from scenes.model import Camera, Material, MaterialType, RenderSettings, Scene, Vec3
 from streamray_des.errors import BadInputError
@@ -348,7 +354,6 @@ def _read_shape(file: Path, table: _Reader, builder: SceneBuilder) -> tuple[np.n
     material = table.string("material")
     if not builder.has_material(material):
         raise table.error("material", f"no [[material]] is named {material!r}")
-    triangles = _shape_triangles(file, table, kind)
     scale: float | Vec3 = 1.0
     if table.has("scale"):
         if isinstance(table.table["scale"], list):
@@ -357,7 +362,13 @@ def _read_shape(file: Path, table: _Reader, builder: SceneBuilder) -> tuple[np.n
             scale = table.number("scale", check=_positive)
     rotate = table.vec3("rotate_deg", (0.0, 0.0, 0.0))
     translate = table.vec3("translate", (0.0, 0.0, 0.0))
-    return transform_triangles(triangles, scale, rotate, translate), material
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+        triangles = _shape_triangles(file, table, kind)
+        triangles = transform_triangles(triangles, scale, rotate, translate)
+    problem = coordinate_problem(triangles)
+    if problem:
+        raise table.error(None, problem)
+    return triangles, material
 
 
 def _shape_triangles(file: Path, table: _Reader, kind: str) -> np.ndarray:

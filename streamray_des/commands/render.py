@@ -14,7 +14,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from streamray_des.errors import BadInputError
+from streamray_des.errors import BadInputError, warn
 from streamray_des.outputs import Staging, check_output_file
 
 NAME = "render"
@@ -118,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
     if args.threads is not None and args.threads < 1:
         raise BadInputError("--threads", None, f"must be >= 1, got {args.threads}")
     scene = load_scene(args.scene)
+    if not scene.lights and not any(scene.background):
+        warn(scene.source or args.scene, None, "the scene has no lights (no emissive material) "
+             "and a black background: the image will be black")  # fmt: skip
     settings = scene.render
     overrides = {"width": args.width, "height": args.height, "spp": args.spp,
                  "max_depth": args.max_depth}  # fmt: skip
