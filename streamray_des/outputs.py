@@ -25,6 +25,18 @@ from streamray_des.errors import BadInputError
 TEMP_PREFIX = ".streamray-tmp-"
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _usual_mode(path: Path, directory: bool = False) -> None:
+    """Give a temporary file (0600) or directory (0700) the mode a plain open() or mkdir()
+    would have given it."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 def _reason(error: OSError) -> str:
     return error.strerror or str(error)
 
@@ -104,6 +116,7 @@ class Staging:
             prefix=f"{TEMP_PREFIX}{final.stem}.", suffix=final.suffix, dir=final.parent
         )
         os.close(handle)
+        _usual_mode(Path(name))
         self._pending.append((Path(name), final))
         return Path(name)
 
@@ -182,3 +195,28 @@ def finite_or_none(value: Any) -> Any:
 def dumps_strict(value: Any, **options: Any) -> str:
     """JSON text of `value` with no NaN or Infinity tokens (they become null)."""
     return json.dumps(finite_or_none(value), allow_nan=False, **options)
+
+
+@contextmanager
+def staged_directory(path: str | Path) -> Iterator[Path]:
+    """A fresh temporary directory beside `path` to fill; on success it replaces `path` (an
+    old directory there is moved aside, then removed), on any error or Ctrl-C it is removed
+    and `path` is left exactly as it was."""
+    import shutil
+
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temporary = Path(tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}{target.name}.", dir=target.parent))
+    _usual_mode(temporary, directory=True)
+    try:
+        yield temporary
+    except BaseException:
+        shutil.rmtree(temporary, ignore_errors=True)
+        raise
+    old = None
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}{target.name}.old.", dir=target.parent))
+        os.replace(target, old / target.name)
+    os.replace(temporary, target)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -19,6 +19,7 @@ from streamray_des.commands.utilization import (
     tile_count,
 )
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import check_output_dir, staged_directory
 
 NAME = "workload"
 HELP = "record the filter steps of a (sampled) frame into a workload directory"
@@ -37,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
 
     from scenes import load_scene
     from workloads.frame_sampling import choose_tiles, parse_tiles
-    from workloads.workload_format import MANIFEST_NAME, STREAMS_DIR, record_workload
+    from workloads.workload_format import MANIFEST_NAME, record_workload
 
     (simd_width,) = parse_simd_list(args.simd) if "," not in args.simd else (0,)
     if simd_width == 0:
@@ -51,19 +52,20 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError(out, None, "exists and is not an empty or workload directory")
     if not out.parent.is_dir():
         raise BadInputError(out, None, "its parent directory does not exist")
+    check_output_dir(out.parent)
     scene = load_scene(args.scene)
     settings = frame_settings(args, scene)
-    if reuse:  # overwrite an earlier workload: drop its stream files first
-        (out / MANIFEST_NAME).unlink()
-        for old in (out / STREAMS_DIR).glob("stream_*.srw"):
-            old.unlink()
     tiles = tile_count(args, settings.width, settings.height, stream_size)
     sample = choose_tiles(settings.width, settings.height, stream_size, tiles, args.seed)
     passes = settings.spp * len(sample.tiles)
-    with tqdm(total=passes, unit="stream", desc=f"recording {scene.name}", file=sys.stderr,
-              disable=None) as bar:  # fmt: skip
+    # Recorded into a temporary directory that replaces `out` only once complete: an earlier
+    # workload there survives a failure or Ctrl-C untouched.
+    with staged_directory(out) as staging, tqdm(
+        total=passes, unit="stream", desc=f"recording {scene.name}", file=sys.stderr,
+        disable=None,
+    ) as bar:  # fmt: skip
         summary = record_workload(scene, settings, simd_width, stream_size, tiles, args.seed,
-                                  out, bar.update, args.threads)  # fmt: skip
+                                  staging, bar.update, args.threads)  # fmt: skip
     print(f"{out}: {summary.stream_count} streams, {summary.rays} rays, {summary.steps} filter "
           f"steps, {summary.bytes_written / 2**20:.1f} MiB")  # fmt: skip
     print(summary.sampling)
