@@ -17,6 +17,10 @@ class BadInputError(Exception):
         self.reason = reason
         super().__init__(self._line())
 
+    def __reduce__(self) -> tuple[type[BadInputError], tuple[str | None, str | None, str]]:
+        # Rebuilt from its three parts, so it survives pickling (a sweep's worker processes).
+        return (type(self), (self.source, self.field, self.reason))
+
     def _line(self) -> str:
         where = ": ".join(part for part in (self.source, self.field) if part)
         text = f"{where}: {self.reason}" if where else self.reason

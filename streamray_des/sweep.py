@@ -36,7 +36,9 @@ from typing import Any
 
 from streamray_des import __version__
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import check_output_dir, dumps_strict
 from streamray_des.params import read_toml
+from streamray_des.worker_guard import claim, process_identity, watch_submitter
 
 #: Packages whose source files make up the code version (a change to any re-runs every point).
 CODE_PACKAGES: tuple[str, ...] = ("streamray_des", "components", "workloads", "scenes")
@@ -49,6 +51,11 @@ INDEX_NAME = "index.csv"
 INDEX_INTERVAL_S = 10.0
 MANIFEST_NAME = "sweep.json"
 _TEMP_PREFIX = ".tmp-"
+#: A temporary file older than this (seconds) is a killed run's leftover: writing a record
+#: takes milliseconds.
+STALE_TEMP_S = 60.0
+#: Marks a record a worker found already stored (by another sweep) instead of computing it.
+REUSED_KEY = "_reused"
 
 
 # ===================================================================================== jobs
@@ -575,12 +582,18 @@ class ResultStore:
 
     def prepare(self) -> None:
         """Create the directory and remove temporary files a killed run left behind."""
+        check_output_dir(self.directory)
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise BadInputError(self.directory, None, f"cannot create: {error.strerror}") from None
+        now = time.time()
         for stale in self.directory.glob(f"{_TEMP_PREFIX}*"):
-            stale.unlink(missing_ok=True)
+            try:  # a young one may be another sweep's write into the same directory
+                if now - stale.stat().st_mtime > STALE_TEMP_S:
+                    stale.unlink(missing_ok=True)
+            except OSError:
+                continue
 
     def path(self, digest: str, failed: bool = False) -> Path:
         return self.directory / (f"{digest}.failed.json" if failed else f"{digest}.json")
@@ -588,6 +601,11 @@ class ResultStore:
     def load(self, digest: str) -> dict[str, Any] | None:
         """The finished record of `digest`, or its last failure, or None."""
         for failed in (False, True):
+            if self.path(digest, failed).is_dir():
+                raise BadInputError(
+                    self.path(digest, failed), None, "is a directory where a stored result "
+                    "belongs; move it away",
+                )  # fmt: skip
             try:
                 record = json.loads(self.path(digest, failed).read_text(encoding="utf-8"))
             except (OSError, ValueError):
@@ -603,8 +621,12 @@ class ResultStore:
     def save(self, record: Mapping[str, Any]) -> None:
         """Store a finished or failed record atomically (a success clears an old failure)."""
         ok = record["status"] == "ok"
-        text = json.dumps(record, indent=1, sort_keys=False, default=str) + "\n"
-        write_atomic(self.path(record["hash"], failed=not ok), text)
+        text = dumps_strict(record, indent=1, sort_keys=False, default=str) + "\n"
+        path = self.path(record["hash"], failed=not ok)
+        try:
+            write_atomic(path, text)
+        except OSError as error:
+            raise BadInputError(path, None, f"cannot store: {error.strerror or error}") from None
         if ok:
             self.path(record["hash"], failed=True).unlink(missing_ok=True)
 
@@ -665,6 +687,16 @@ def execute_point(task: PointTask) -> dict[str, Any]:
     """Run one point on a worker; return its record (status ok with the result, or failed
     with the error). Never raises for a failing job. With `task.store` set the worker also
     stores the record itself, so a finished point survives the death of the submitter."""
+    if task.store is not None:  # one computation per config, however many sweeps run
+        with claim(task.store, task.hash):
+            stored = ResultStore(task.store).load(task.hash)
+            if stored is not None and stored.get("status") == "ok":
+                return {**stored, REUSED_KEY: True}
+            return _execute(task)
+    return _execute(task)
+
+
+def _execute(task: PointTask) -> dict[str, Any]:
     started = time.perf_counter()
     record: dict[str, Any] = dict(task.record)
     try:
@@ -722,7 +754,12 @@ class LocalRunner(Runner):
         if not tasks:
             return
         workers = min(self.workers, len(tasks))
-        self._executor = ProcessPoolExecutor(workers, mp_context=self._context)
+        self._executor = ProcessPoolExecutor(
+            workers,
+            mp_context=self._context,
+            initializer=watch_submitter,  # a worker ends when this process dies
+            initargs=(process_identity(os.getpid()),),
+        )
         futures: dict[Future[dict[str, Any]], PointTask] = {
             self._executor.submit(execute_point, task): task for task in tasks
         }
@@ -847,6 +884,12 @@ def run_sweep(
     index_written = time.monotonic()
     try:
         for record in runner.run(todo):
+            if record.pop(REUSED_KEY, False):  # another sweep computed it meanwhile
+                records[record["hash"]] = record
+                reused += 1
+                if progress is not None:
+                    progress(record)
+                continue
             if not (runner.stores_in_worker and store.finished(record["hash"])):
                 store.save(record)  # (a local worker has already stored its own record)
             records[record["hash"]] = record

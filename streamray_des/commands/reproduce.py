@@ -32,10 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from experiments.report import parse_tables, reproduce, settings_for
     from streamray_des.errors import BadInputError
+    from streamray_des.outputs import check_output_dir
 
     if args.workers < 1:
         raise BadInputError("--workers", str(args.workers), "must be >= 1")
     tables = parse_tables(args.tables)
+    check_output_dir(args.out)
     settings = settings_for(args.quick, args.workers, args.seed)
     results = reproduce(settings, args.out, tables)
     print(f"{len(results)} experiments written to {args.out / 'report.md'}")

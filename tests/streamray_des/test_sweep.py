@@ -6,8 +6,10 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import os
 import shutil
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +21,7 @@ from streamray_des.cli import main
 from streamray_des.errors import BadInputError
 from streamray_des.sweep import (
     JOBS,
+    STALE_TEMP_S,
     PointTask,
     ResultStore,
     Runner,
@@ -334,10 +337,27 @@ def test_write_atomic_keeps_the_old_file_when_writing_fails(
 def test_store_ignores_damaged_files_and_stale_temporaries(tmp_path: Path) -> None:
     store = ResultStore(tmp_path)
     (tmp_path / "0123456789abcdef.json").write_text('{"hash": "0123')  # torn by hand
-    (tmp_path / ".tmp-0123456789abcdef.json.x").write_text("partial")
+    stale = tmp_path / ".tmp-0123456789abcdef.json.x"
+    stale.write_text("partial")
+    old = time.time() - STALE_TEMP_S - 1
+    os.utime(stale, (old, old))  # a killed run's leftover
+    (tmp_path / ".tmp-fedcba9876543210.json.y").write_text("being written")  # another sweep's
     store.prepare()
     assert store.load("0123456789abcdef") is None
-    assert not list(tmp_path.glob(".tmp-*"))
+    assert [p.name for p in tmp_path.glob(".tmp-*")] == [".tmp-fedcba9876543210.json.y"]
+
+
+def test_store_refuses_a_directory_where_a_result_belongs(tmp_path: Path) -> None:
+    (tmp_path / "0123456789abcdef.json").mkdir()
+    with pytest.raises(BadInputError, match="is a directory where a stored result belongs"):
+        ResultStore(tmp_path).load("0123456789abcdef")
+
+
+def test_store_writes_strict_json(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    store.save({"hash": "0123456789abcdef", "status": "ok", "result": {"x": math.nan}})
+    text = (tmp_path / "0123456789abcdef.json").read_text()
+    assert "NaN" not in text and json.loads(text)["result"]["x"] is None
 
 
 # --------------------------------------------------------------------------------- dask
