@@ -80,6 +80,11 @@ _DRAM_EVENTS = ("dram_activate", "dram_burst")
 _HOROWITZ_SRAM_KB = (8.0, 32.0, 1024.0)  # Horowitz ISSCC 2014: 64-bit reads at 45 nm
 
 
+def _log_axis(value: float) -> str | None:
+    """SRAM energies are interpolated on log-log axes (`sram_access_pj`): they must be > 0."""
+    return None if value > 0 else "must be > 0 (SRAM sizes are interpolated on log-log axes)"
+
+
 @dataclass(frozen=True)
 class EnergyConfig(Config):
     """The energy table's anchors (45 nm figures scaled to 90 nm), areas and leakage."""
@@ -92,13 +97,13 @@ class EnergyConfig(Config):
     int_add_pj_45nm: float = param(0.1, "pJ", "Horowitz ISSCC 2014: 32-bit int add, 45 nm", min=0)
     int_mul_pj_45nm: float = param(3.1, "pJ", "Horowitz ISSCC 2014: 32-bit int mult, 45 nm", min=0)
     sram_8kb_pj_45nm: float = param(
-        10.0, "pJ per 64-bit read", "Horowitz ISSCC 2014: 8 KB SRAM, 45 nm", min=0
+        10.0, "pJ per 64-bit read", "Horowitz ISSCC 2014: 8 KB SRAM, 45 nm", check=_log_axis
     )
     sram_32kb_pj_45nm: float = param(
-        20.0, "pJ per 64-bit read", "Horowitz ISSCC 2014: 32 KB SRAM, 45 nm", min=0
+        20.0, "pJ per 64-bit read", "Horowitz ISSCC 2014: 32 KB SRAM, 45 nm", check=_log_axis
     )
     sram_1mb_pj_45nm: float = param(
-        100.0, "pJ per 64-bit read", "Horowitz ISSCC 2014: 1 MB SRAM, 45 nm", min=0
+        100.0, "pJ per 64-bit read", "Horowitz ISSCC 2014: 1 MB SRAM, 45 nm", check=_log_axis
     )
     sram_write_factor: float = param(
         1.0, "x read", "CACTI: write energy of an SRAM array is close to its read energy", min=0

@@ -65,7 +65,10 @@ class ScratchpadConfig(Config):
     scratchpad_kb: int = param(
         32, "KB", "paper silent; texture tiles plus a few staged scene records", min=1
     )
-    scratchpad_ports: int = param(2, "ports", "Section 3: a dual-ported scratchpad", min=1)
+    scratchpad_ports: int = param(
+        2, "ports", "Section 3: a dual-ported scratchpad", min=1, max=16,
+        max_why="no SRAM macro has more; each port is a modelled block",
+    )  # fmt: skip
     scratchpad_access_cycles: int = param(
         2, "cycles", "paper gives no figure; same SRAM technology as the 2-cycle ray buffers", min=1
     )

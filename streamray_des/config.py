@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from components.afu import AfuConfig
-from components.dram import DramConfig
+from components.dram import DramClocks, DramConfig
 from components.energy import EnergyConfig
 from components.filter_accelerator import FilterAcceleratorConfig
 from components.interconnect import InterconnectConfig
@@ -32,6 +32,8 @@ from components.scratchpad import ScratchpadConfig
 from streamray_des.choices import IntegerUnits as IntegerUnits
 from streamray_des.choices import Interconnect as Interconnect
 from streamray_des.clock import Clock
+from streamray_des.errors import BadInputError
+from streamray_des.limits import MAX_IMAGE_SIDE, MAX_SPP, check_image_size
 from streamray_des.params import (
     Config,
     ConfigError,
@@ -57,7 +59,12 @@ class CoreConfig(Config):
     """Whole-core parameters (Table 2 and Sections 3-4 of the paper)."""
 
     clock_mhz: float = param(
-        500.0, "MHz", "Section 4: the achievable 90 nm clock, limited by the interconnect", min=1
+        500.0,
+        "MHz",
+        "Section 4: the achievable 90 nm clock, limited by the interconnect",
+        min=1,
+        max=10_000,
+        max_why="10 GHz, past any CMOS logic clock",
     )
     simd_width: int = param(
         12, "lanes", "Section 4.2: N = 12 is the paper's optimum (Tables 4, 5)", min=1, max=64
@@ -67,6 +74,8 @@ class CoreConfig(Config):
         "cores",
         "paper silent; 16 SIMD cores as in the 90 nm G80 it compares with (~6 W at 350 mW/core)",
         min=1,
+        max=256,
+        max_why="16x the paper's 16; every core is built and stepped, ~0.3 s each even idle",
     )
     stream_size: str = param(
         "64x64",
@@ -104,15 +113,34 @@ class CoreConfig(Config):
 class FrameConfig(Config):
     """The rendered frame whose time gives frames per second (Table 2)."""
 
-    width_px: int = param(1024, "pixels", "Table 2: 1024 x 1024 image", min=1)
-    height_px: int = param(1024, "pixels", "Table 2: 1024 x 1024 image", min=1)
-    samples_per_pixel: int = param(64, "samples/pixel", "Table 2: 64 samples per pixel", min=1)
+    width_px: int = param(
+        1024, "pixels", "Table 2: 1024 x 1024 image", min=1, max=MAX_IMAGE_SIDE,
+        max_why="16K, past any display (streamray_des.limits)",
+    )  # fmt: skip
+    height_px: int = param(
+        1024, "pixels", "Table 2: 1024 x 1024 image", min=1, max=MAX_IMAGE_SIDE,
+        max_why="16K, past any display (streamray_des.limits)",
+    )  # fmt: skip
+    samples_per_pixel: int = param(
+        64, "samples/pixel", "Table 2: 64 samples per pixel", min=1, max=MAX_SPP,
+        max_why="1000x the paper's 64 (streamray_des.limits)",
+    )  # fmt: skip
+
+    def validate(self) -> None:
+        try:
+            check_image_size(self.width_px, self.height_px, self.samples_per_pixel)
+        except BadInputError as error:
+            raise ConfigError(None, "width_px", error.reason) from None
 
     @property
     def primary_rays(self) -> int:
         """Camera rays per frame."""
         return self.width_px * self.height_px * self.samples_per_pixel
 
+
+#: Largest numerator or denominator of the DRAM-cycles-per-core-cycle fraction: the fast
+#: model multiplies cycles (up to the 10^11-cycle guard) by them in 64-bit integers.
+MAX_CLOCK_RATIO_TERM = 10**7
 
 #: Fields a block's config repeats from another section: (section, field) -> owner (dotted).
 #: The owner is the one source of truth; `ArchConfig` copies it into the repeats (in this
@@ -199,6 +227,16 @@ class ArchConfig(Config):
             except ConfigError as error:
                 raise ConfigError(None, f"{section}.{error.field}", error.reason) from None
         super().__post_init__()
+
+    def validate(self) -> None:
+        ratio = DramClocks(self.core.clock_mhz, self.dram.tck_ns).core_to_dram
+        if max(ratio.numerator, ratio.denominator) > MAX_CLOCK_RATIO_TERM:
+            raise ConfigError(
+                None, "core.clock_mhz", f"with dram.tck_ns = {self.dram.tck_ns} the DRAM cycles "
+                f"per core cycle are {ratio}, a fraction with terms past {MAX_CLOCK_RATIO_TERM:,} "
+                "(cycle conversions up to the 10^11-cycle guard must fit 64 bits): give the "
+                "clock and tck_ns fewer decimals",
+            )  # fmt: skip
 
     def clock(self) -> Clock:
         """The core clock (time unit of the simulation)."""

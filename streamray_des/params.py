@@ -258,20 +258,24 @@ class Config:
         return dataclasses.replace(self, **changes)
 
 
-#: A latency or count of cycles longer than this is no machine's: a million cycles is 2 ms at
-#: 500 MHz, longer than a whole stream takes, and larger values only run into the max-cycle
-#: guard (`streamray_des.system.DEFAULT_MAX_CYCLES`) after a long wait.
-CYCLES_CEILING = 10**6
+#: Longest latency or overhead in core cycles: 1000 is 100x the paper's slowest unit
+#: (8 cycles) and keeps a group's bookings within the fast model's 8192-cycle bank ring
+#: (`components.fast_pricing.BANK_RING_SLOTS`); beyond it the fast path cannot run.
+CYCLES_CEILING = 1000
+#: Longest DRAM timing in DRAM clocks (tCK): 10^6 tCK is 1.25 ms at DDR3-1600, 100x the
+#: refresh interval tREFI (7800), the longest timing any DRAM standard has.
+TCK_CEILING = 10**6
 #: No other parameter of a modelled chip reaches 10^9 of its unit (bytes, KB, lanes, mA, pJ,
 #: mm^2), and below it a product of two parameters stays inside a 64-bit integer.
 PARAMETER_CEILING = 10**9
-_CYCLE_UNITS = ("cycles", "tCK")
 
 
 def default_ceiling(unit: str) -> tuple[int, str]:
     """(the largest value, the reason) for a number of `unit` declared without a `max`."""
-    if unit in _CYCLE_UNITS:
-        return CYCLES_CEILING, "a million cycles outlasts a whole stream"
+    if unit == "cycles":
+        return CYCLES_CEILING, "100x the slowest unit; the fast model books 8192 cycles ahead"
+    if unit == "tCK":
+        return TCK_CEILING, "1.25 ms at DDR3-1600, 100x the refresh interval"
     return PARAMETER_CEILING, "no modelled chip reaches 10^9 of this unit"
 
 
