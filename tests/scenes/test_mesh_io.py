@@ -208,7 +208,7 @@ BAD_MESHES = [
         "m.glb",
         b"glTF\x02\x00\x00\x00garbage",
         None,
-        "unreadable or truncated",
+        "truncated GLB file",
         id="glb-garbage",
     ),
 ]

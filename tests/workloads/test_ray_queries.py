@@ -448,7 +448,7 @@ def test_cli_raycast_not_an_npy_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     rays_path.write_text("not numpy")
     code = cli.main(["raycast", str(mesh), "--rays", str(rays_path), "--out", str(tmp_path / "h")])
     assert code == 2
-    assert "not a readable .npy array" in capsys.readouterr().err
+    assert "not a .npy file" in capsys.readouterr().err
 
 
 # --- scalar building blocks (called by other compiled code) ---------------------------------
