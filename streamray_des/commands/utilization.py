@@ -9,11 +9,11 @@ trace per stream size serves every SIMD width: the filter sequence does not depe
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
 from streamray_des.errors import BadInputError
+from streamray_des.outputs import dumps_strict
 
 NAME = "utilization"
 HELP = "oracle SIMD utilisation T/I/S (Table 4) and per-frame ray/step counts (Table 3)"
@@ -220,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
         study = measure_utilization(scene, settings, widths, stream_sizes, tiles, args.seed,
                                     bar.update, args.threads)  # fmt: skip
     if args.json:
-        print(json.dumps(study.rows(), indent=2))
+        print(dumps_strict(study.rows(), indent=2))
     else:
         print(format_report(study))
     return 0
