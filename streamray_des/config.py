@@ -33,7 +33,7 @@ from streamray_des.choices import IntegerUnits as IntegerUnits
 from streamray_des.choices import Interconnect as Interconnect
 from streamray_des.clock import Clock
 from streamray_des.errors import BadInputError
-from streamray_des.limits import MAX_IMAGE_SIDE, MAX_SPP, check_image_size
+from streamray_des.limits import MAX_IMAGE_SIDE, MAX_SPP, check_image_size, check_stream_size
 from streamray_des.params import (
     Config,
     ConfigError,
@@ -51,7 +51,14 @@ _STREAM_SIZE = re.compile(r"^([1-9][0-9]*)x([1-9][0-9]*)$")
 
 
 def _check_stream_size(value: str) -> str | None:
-    return None if _STREAM_SIZE.match(value) else "must be WIDTHxHEIGHT in rays, e.g. '64x64'"
+    match = _STREAM_SIZE.match(value)
+    if not match:
+        return "must be WIDTHxHEIGHT in rays, e.g. '64x64'"
+    try:
+        check_stream_size(int(match[1]), int(match[2]), "stream_size")
+    except BadInputError as error:
+        return error.reason.rsplit(", got ", 1)[0]  # the caller adds the value
+    return None
 
 
 @dataclass(frozen=True)

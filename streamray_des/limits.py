@@ -55,3 +55,41 @@ def check_image_size(
                 source, "max_depth", f"must be at most {MAX_DEPTH} (far deeper than any path "
                 f"survives in these scenes), got {max_depth}",
             )  # fmt: skip
+
+
+#: Most rays in one stream (a ray-buffer load): 65536 = 256 x 256, 16x the paper's 64 x 64;
+#: the tracer and the address map allocate per ray of a stream.
+MAX_STREAM_RAYS = 65536
+#: Most threads or worker processes a command starts: 1024, past the cores of any one machine;
+#: each holds its own buffers, so more only costs memory.
+MAX_PARALLEL = 1024
+#: Most SAH bins per axis: 1024, far past where a finer split stops improving the BVH
+#: (the builder allocates bins per node).
+MAX_BINS = 1024
+#: Most triangles in a BVH leaf: 1024, far past where a larger leaf only slows tracing.
+MAX_LEAF_SIZE = 1024
+
+
+def check_stream_size(width: int, height: int, field: str, source: str | None = None) -> None:
+    """Raise `BadInputError` unless a WxH stream has 1..MAX_STREAM_RAYS rays."""
+    if width < 1 or height < 1:
+        raise BadInputError(source, field, f"stream size must be positive, got {width}x{height}")
+    if width * height > MAX_STREAM_RAYS:
+        raise BadInputError(
+            source, field, f"must hold at most {MAX_STREAM_RAYS} rays (256x256, 16x the "
+            f"paper's 64x64; the tracer allocates per ray of a stream), got {width}x{height}",
+        )  # fmt: skip
+
+
+def check_count(value: int | None, field: str, low: int, high: int, why: str) -> None:
+    """Raise `BadInputError` naming `field` unless `value` (None: not given) is in
+    [low, high]; `why` is the reason for `high`."""
+    if value is None:
+        return
+    if value < low:
+        raise BadInputError(None, field, f"must be >= {low}, got {value}")
+    if value > high:
+        raise BadInputError(None, field, f"must be <= {high} ({why}), got {value}")
+
+
+PARALLEL_WHY = "past the cores of any one machine"

@@ -13,8 +13,9 @@ A block's config is a frozen dataclass deriving from `Config`, each field declar
 
 Construction type-checks every field against its annotation, applies `min`/`max`/`choices`/
 `check` (every float must be finite, and a number without its own `max` gets its unit's
-ceiling, `default_ceiling`), then calls `validate()`. Errors are `ConfigError` (a `BadInputError`), so the command
-line reports them on one line naming the file and the dotted key. `merge_mapping` overlays a
+ceiling, `default_ceiling`), then calls `validate()`. Errors are `ConfigError` (a
+`BadInputError`), so the command line reports them on one line naming the file and the
+dotted key. `merge_mapping` overlays a
 (TOML) mapping, rejecting unknown keys; `apply_overrides` applies ``key=value`` strings
 (``--set``); `to_dict` and `describe` list every parameter.
 """

@@ -63,6 +63,37 @@ def test_huge_sizes_are_refused_before_any_work(
     assert reason in one_error_line(capsys)
 
 
+@pytest.mark.parametrize(
+    ("argv", "reason"),
+    [
+        (["render", "cornell", "--threads", "100000"], "--threads: must be <= 1024"),
+        (["render", "cornell", "--simd", "100000"], "--simd: must be <= 64"),
+        (["render", "cornell", "--stream", "100000x100000"], "at most 65536 rays"),
+        (["simulate", "cornell", "--set", "stream_size=1024x1024"], "at most 65536 rays"),
+        (["workload", "cornell", "--simd", "8", "--stream", "512x512", "--out", "w"], "65536"),
+        (["sweep", "s.toml", "--out", "o", "--workers", "100000"], "--workers: must be <= 1024"),
+        (["reproduce", "--workers", "100000"], "--workers: must be <= 1024"),
+    ],
+)
+def test_huge_counts_are_refused_before_any_work(
+    argv: list[str], reason: str, capsys: pytest.CaptureFixture[str], no_work: None
+) -> None:
+    assert main(argv) == 2
+    assert reason in one_error_line(capsys)
+
+
+def test_raycast_bins_and_leaf_size_are_bounded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rays = tmp_path / "rays.npy"
+    np.save(rays, np.array([[0, 0, 0, 1, 0, 0, 0, np.inf]], dtype=np.float64))
+    argv = ["raycast", "cornell", "--rays", str(rays), "--out", str(tmp_path / "h.npz")]
+    assert main([*argv, "--bins", str(10**9)]) == 2
+    assert "--bins: must be <= 1024" in one_error_line(capsys)
+    assert main([*argv, "--leaf-size", str(10**30)]) == 2
+    assert "--leaf-size: must be <= 1024" in one_error_line(capsys)
+
+
 def test_huge_image_in_a_scene_file_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from streamray_des.errors import BadInputError
+from streamray_des.limits import MAX_BINS, MAX_LEAF_SIZE, check_count
 from streamray_des.outputs import check_output_file, staged_file
 
 NAME = "raycast"
@@ -78,10 +79,8 @@ def run(args: argparse.Namespace) -> int:
 
     rays = load_rays(args.rays)
     check_output_file(args.out)
-    if args.leaf_size < 1:
-        raise BadInputError(None, "--leaf-size", "must be >= 1")
-    if args.bins < 2:
-        raise BadInputError(None, "--bins", "must be >= 2")
+    check_count(args.leaf_size, "--leaf-size", 1, MAX_LEAF_SIZE, "a bigger leaf only slows tracing")
+    check_count(args.bins, "--bins", 2, MAX_BINS, "finer SAH splits stop improving the BVH")
     scene = load_scene(args.scene)
 
     start = time.perf_counter()

@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from streamray_des.errors import BadInputError, warn
+from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count, check_stream_size
 from streamray_des.outputs import Staging, check_output_file
 
 NAME = "render"
@@ -80,8 +81,7 @@ def parse_stream_size(text: str) -> tuple[int, int]:
         width, height = (int(p) for p in parts)
     except ValueError:
         raise BadInputError("--stream", None, f"expected WxH such as 64x64, got {text!r}") from None
-    if width < 1 or height < 1:
-        raise BadInputError("--stream", None, f"stream size must be positive, got {text!r}")
+    check_stream_size(width, height, "--stream")
     return width, height
 
 
@@ -89,6 +89,8 @@ def _prepare_output(path: str | None) -> Path | None:
     return None if path is None else check_output_file(path)
 
 
+#: Widest SIMD of the lane accounting: the model's widest (`core.simd_width`).
+MAX_SIMD = 64
 #: Largest exposure: the scenes' radiance is of order 1, so 10^6 already saturates a pixel
 #: a millionth as bright as the light; larger scales only overflow.
 MAX_EXPOSURE = 1e6
@@ -113,10 +115,8 @@ def run(args: argparse.Namespace) -> int:
 
     stream_size = parse_stream_size(args.stream)
     check_exposure(args.exposure)
-    if args.simd < 1:
-        raise BadInputError("--simd", None, f"SIMD width must be >= 1, got {args.simd}")
-    if args.threads is not None and args.threads < 1:
-        raise BadInputError("--threads", None, f"must be >= 1, got {args.threads}")
+    check_count(args.simd, "--simd", 1, MAX_SIMD, "the widest SIMD the model has, core.simd_width")
+    check_count(args.threads, "--threads", 1, MAX_PARALLEL, PARALLEL_WHY)
     scene = load_scene(args.scene)
     if not scene.lights and not any(scene.background):
         warn(scene.source or args.scene, None, "the scene has no lights (no emissive material) "

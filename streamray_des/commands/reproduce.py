@@ -31,11 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from experiments.report import parse_tables, reproduce, settings_for
-    from streamray_des.errors import BadInputError
+    from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count
     from streamray_des.outputs import check_output_dir
 
-    if args.workers < 1:
-        raise BadInputError("--workers", str(args.workers), "must be >= 1")
+    check_count(args.workers, "--workers", 1, MAX_PARALLEL, PARALLEL_WHY)
     tables = parse_tables(args.tables)
     check_output_dir(args.out)
     settings = settings_for(args.quick, args.workers, args.seed)

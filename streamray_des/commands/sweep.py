@@ -17,6 +17,7 @@ from types import FrameType
 from typing import Any
 
 from streamray_des.errors import BadInputError
+from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count
 
 NAME = "sweep"
 HELP = "run a grid of configurations (local processes or a Dask cluster) into a result store"
@@ -51,8 +52,7 @@ def run(args: argparse.Namespace) -> int:
         run_sweep,
     )
 
-    if args.workers is not None and args.workers < 1:
-        raise BadInputError(None, "--workers", f"must be >= 1, got {args.workers}")
+    check_count(args.workers, "--workers", 1, MAX_PARALLEL, PARALLEL_WHY)
     if args.scheduler is not None and args.workers is not None:
         raise BadInputError(None, "--workers", "local workers do not apply with --scheduler")
     sweep = load_sweep(args.sweep)

@@ -13,6 +13,7 @@ import sys
 from typing import Any
 
 from streamray_des.errors import BadInputError
+from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count, check_stream_size
 from streamray_des.outputs import dumps_strict
 
 NAME = "utilization"
@@ -50,8 +51,7 @@ def parse_stream_size(text: str, option: str = "--stream") -> tuple[int, int]:
         width, height = (int(p) for p in parts)
     except ValueError:
         raise BadInputError(None, option, f"must be WxH (e.g. 64x64), got {text!r}") from None
-    if width < 1 or height < 1:
-        raise BadInputError(None, option, f"stream sides must be >= 1, got {text!r}")
+    check_stream_size(width, height, option)
     return width, height
 
 
@@ -116,8 +116,7 @@ def frame_settings(args: argparse.Namespace, scene: Any) -> Any:
         max_depth=args.max_depth if args.max_depth is not None else render.max_depth,
     )
     check_settings(settings)
-    if args.threads is not None and args.threads < 1:
-        raise BadInputError(None, "--threads", f"must be >= 1, got {args.threads}")
+    check_count(args.threads, "--threads", 1, MAX_PARALLEL, PARALLEL_WHY)
     return settings
 
 
