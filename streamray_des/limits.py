@@ -93,3 +93,22 @@ def check_count(value: int | None, field: str, low: int, high: int, why: str) ->
 
 
 PARALLEL_WHY = "past the cores of any one machine"
+
+
+#: Largest random seed: the tracer's and the sampler's random keys are 64-bit integers.
+MAX_SEED = 2**63 - 1
+
+
+def seed_argument(text: str) -> int:
+    """An argparse ``type`` for seeds: a whole number in 0..MAX_SEED."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(
+            f"must be in 0..2^63-1 (random keys are 64-bit integers), got {value}"
+        )
+    return value

@@ -36,6 +36,7 @@ from typing import Any
 
 from streamray_des import __version__
 from streamray_des.errors import BadInputError
+from streamray_des.limits import MAX_SEED, check_image_size
 from streamray_des.outputs import check_output_dir, dumps_strict
 from streamray_des.params import read_toml
 from streamray_des.worker_guard import claim, process_identity, watch_submitter
@@ -191,6 +192,13 @@ def _resolve_simulate(
         if value is not None and (not isinstance(value, int) or isinstance(value, bool)
                                   or value < least):  # fmt: skip
             raise BadInputError(sweep.path, name, f"{context}must be a whole number >= {least}")
+    if options["seed"] is not None and options["seed"] > MAX_SEED:
+        raise BadInputError(sweep.path, "seed", f"{context}must be <= 2^63-1 (64-bit keys)")
+    try:  # the upper bounds of a traced frame (streamray_des.limits)
+        check_image_size(options["width"] or 1, options["height"] or 1, options["spp"] or 1,
+                         options["max_depth"])  # fmt: skip
+    except BadInputError as error:
+        raise BadInputError(sweep.path, error.field, f"{context}{error.reason}") from None
     if options["mode"] not in ("fast", "detailed"):
         raise BadInputError(sweep.path, "mode", f"{context}must be 'fast' or 'detailed'")
     config_path = options["config"]

@@ -82,6 +82,31 @@ def test_huge_counts_are_refused_before_any_work(
     assert reason in one_error_line(capsys)
 
 
+@pytest.mark.parametrize(
+    ("argv", "reason"),
+    [
+        (["render", "cornell", "--seed", str(10**25)], "--seed: must be in 0..2^63-1"),
+        (["simulate", "cornell", "--sample-seed", "-1"], "--sample-seed: must be in 0..2^63-1"),
+    ],
+)
+def test_seeds_past_64_bits_are_usage_errors(
+    argv: list[str], reason: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_status:
+        main(argv)
+    assert exit_status.value.code == 2
+    assert reason in one_error_line(capsys)
+
+
+def test_sweep_frame_sizes_are_bounded(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('job = "simulate"\nscene = "cornell"\nwidth = 100000\n[axes]\ncores = [1]\n')
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "o"), "--dry-run"]) == 2
+    assert "s.toml: width: point 0 (cores=1): must be at most 16384 pixels" in one_error_line(
+        capsys
+    )
+
+
 def test_raycast_bins_and_leaf_size_are_bounded(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

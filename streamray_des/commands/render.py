@@ -15,7 +15,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from streamray_des.errors import BadInputError, warn
-from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count, check_stream_size
+from streamray_des.limits import (
+    MAX_PARALLEL,
+    PARALLEL_WHY,
+    check_count,
+    check_stream_size,
+    seed_argument,
+)
 from streamray_des.outputs import Staging, check_output_file
 
 NAME = "render"
@@ -36,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seed",
-        type=int,
+        type=seed_argument,
         default=0,
         metavar="N",
         help="random seed (default 0); same seed, same image",

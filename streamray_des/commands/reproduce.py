@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count, seed_argument
+
 NAME = "reproduce"
 HELP = "regenerate the paper's tables from the model and write report/report.md"
 
@@ -26,12 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", type=Path, default=Path("report"), help="report directory")
     parser.add_argument("--workers", type=int, default=2, help="measuring processes (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling and tracing seed")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="sampling and tracing seed")
 
 
 def run(args: argparse.Namespace) -> int:
     from experiments.report import parse_tables, reproduce, settings_for
-    from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count
     from streamray_des.outputs import check_output_dir
 
     check_count(args.workers, "--workers", 1, MAX_PARALLEL, PARALLEL_WHY)

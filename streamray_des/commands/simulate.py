@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from streamray_des.errors import BadInputError
-from streamray_des.limits import check_image_size
+from streamray_des.limits import check_image_size, seed_argument
 from streamray_des.outputs import check_output_dir, check_output_file, dumps_strict, write_file
 
 NAME = "simulate"
@@ -85,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "far tighter for the same --streams (e.g. 2048; default 0: one phase)",
     )
     parser.add_argument(
-        "--sample-seed", type=int, default=0, help="seed of the stream sample (default 0)"
+        "--sample-seed", type=seed_argument, default=0, help="seed of the stream sample (default 0)"
     )
     parser.add_argument(
         "--mode",
@@ -134,7 +134,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-depth", type=int, default=None, help="most bounces per path (default the scene's)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="tracer random seed")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="tracer random seed")
 
 
 def workload_source(args: argparse.Namespace, arch: Any) -> Any:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from streamray_des.commands.simulate import add_machine_arguments
 from streamray_des.errors import BadInputError
+from streamray_des.limits import seed_argument
 from streamray_des.outputs import Staging, check_output_file
 
 NAME = "timeline"
@@ -69,7 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-depth", type=int, default=None, help="most bounces per path (default the scene's)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="tracer random seed")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="tracer random seed")
     parser.add_argument(
         "--out",
         type=Path,

@@ -13,7 +13,13 @@ import sys
 from typing import Any
 
 from streamray_des.errors import BadInputError
-from streamray_des.limits import MAX_PARALLEL, PARALLEL_WHY, check_count, check_stream_size
+from streamray_des.limits import (
+    MAX_PARALLEL,
+    PARALLEL_WHY,
+    check_count,
+    check_stream_size,
+    seed_argument,
+)
 from streamray_des.outputs import dumps_strict
 
 NAME = "utilization"
@@ -91,7 +97,9 @@ def add_frame_arguments(parser: argparse.ArgumentParser, width: int | None, heig
         default=None,
         help="most surface interactions per path (default the scene's)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (rays and tile choice)")
+    parser.add_argument(
+        "--seed", type=seed_argument, default=0, help="random seed (rays and tile choice)"
+    )
     parser.add_argument(
         "--tiles",
         default=None,
