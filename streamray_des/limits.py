@@ -6,6 +6,8 @@ so a typo such as ``--width 100000`` fails in milliseconds instead of allocating
 
 from __future__ import annotations
 
+import math
+
 from streamray_des.errors import BadInputError
 
 #: Widest or tallest image or traced frame, pixels: 16K, past any display or the paper's
@@ -19,6 +21,26 @@ MAX_SPP = 65536
 #: Deepest path (surface interactions): 1024, far past the depth any path survives to in
 #: the built-in scenes (their default is 5-8); deeper values only risk integer overflow.
 MAX_DEPTH = 1024
+#: Most rays in one stream (a ray-buffer load): 65536 = 256 x 256, 16x the paper's 64 x 64;
+#: the tracer and the address map allocate per ray of a stream.
+MAX_STREAM_RAYS = 65536
+#: Most threads or worker processes a command starts: 1024, past the cores of any one machine;
+#: each holds its own buffers, so more only costs memory.
+MAX_PARALLEL = 1024
+#: Most SAH bins per axis: 1024, far past where a finer split stops improving the BVH
+#: (the builder allocates bins per node).
+MAX_BINS = 1024
+#: Most triangles in a BVH leaf: 1024, far past where a larger leaf only slows tracing.
+MAX_LEAF_SIZE = 1024
+#: Largest random seed: the tracer's and the sampler's random keys are 64-bit integers.
+MAX_SEED = 2**63 - 1
+#: Widest SIMD a command's lane accounting takes: the model's widest (`core.simd_width`).
+MAX_SIMD = 64
+#: Largest exposure: the scenes' radiance is of order 1, so 10^6 already saturates a pixel
+#: a millionth as bright as the light; larger scales only overflow.
+MAX_EXPOSURE = 1e6
+#: The reason `MAX_PARALLEL` gives in its error.
+PARALLEL_WHY = "past the cores of any one machine"
 
 _SIDE_REASON = f"at most {MAX_IMAGE_SIDE} pixels (16K, past any display)"
 _PIXELS_REASON = (
@@ -57,19 +79,6 @@ def check_image_size(
             )  # fmt: skip
 
 
-#: Most rays in one stream (a ray-buffer load): 65536 = 256 x 256, 16x the paper's 64 x 64;
-#: the tracer and the address map allocate per ray of a stream.
-MAX_STREAM_RAYS = 65536
-#: Most threads or worker processes a command starts: 1024, past the cores of any one machine;
-#: each holds its own buffers, so more only costs memory.
-MAX_PARALLEL = 1024
-#: Most SAH bins per axis: 1024, far past where a finer split stops improving the BVH
-#: (the builder allocates bins per node).
-MAX_BINS = 1024
-#: Most triangles in a BVH leaf: 1024, far past where a larger leaf only slows tracing.
-MAX_LEAF_SIZE = 1024
-
-
 def check_stream_size(width: int, height: int, field: str, source: str | None = None) -> None:
     """Raise `BadInputError` unless a WxH stream has 1..MAX_STREAM_RAYS rays."""
     if width < 1 or height < 1:
@@ -92,13 +101,6 @@ def check_count(value: int | None, field: str, low: int, high: int, why: str) ->
         raise BadInputError(None, field, f"must be <= {high} ({why}), got {value}")
 
 
-PARALLEL_WHY = "past the cores of any one machine"
-
-
-#: Largest random seed: the tracer's and the sampler's random keys are 64-bit integers.
-MAX_SEED = 2**63 - 1
-
-
 def seed_argument(text: str) -> int:
     """An argparse ``type`` for seeds: a whole number in 0..MAX_SEED."""
     import argparse
@@ -112,3 +114,13 @@ def seed_argument(text: str) -> int:
             f"must be in 0..2^63-1 (random keys are 64-bit integers), got {value}"
         )
     return value
+
+
+def check_exposure(exposure: float, field: str = "--exposure") -> None:
+    """Raise `BadInputError` unless `exposure` is finite and in (0, MAX_EXPOSURE]: 0, a
+    negative or NaN exposure would write an all-black image."""
+    if not (math.isfinite(exposure) and 0 < exposure <= MAX_EXPOSURE):
+        raise BadInputError(
+            None, field, f"must be > 0 and <= {MAX_EXPOSURE:g} (0, negative or NaN make a "
+            f"black image; 10^6 saturates any pixel), got {exposure}",
+        )  # fmt: skip

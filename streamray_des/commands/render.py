@@ -8,7 +8,6 @@ Writes a PNG tone-mapped to sRGB (``--out``) and/or the linear radiance as float
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from dataclasses import replace
@@ -17,8 +16,10 @@ from pathlib import Path
 from streamray_des.errors import BadInputError, warn
 from streamray_des.limits import (
     MAX_PARALLEL,
+    MAX_SIMD,
     PARALLEL_WHY,
     check_count,
+    check_exposure,
     check_stream_size,
     seed_argument,
 )
@@ -95,23 +96,6 @@ def _prepare_output(path: str | None) -> Path | None:
     return None if path is None else check_output_file(path)
 
 
-#: Widest SIMD of the lane accounting: the model's widest (`core.simd_width`).
-MAX_SIMD = 64
-#: Largest exposure: the scenes' radiance is of order 1, so 10^6 already saturates a pixel
-#: a millionth as bright as the light; larger scales only overflow.
-MAX_EXPOSURE = 1e6
-
-
-def check_exposure(exposure: float) -> None:
-    """`--exposure` must be a finite number in (0, MAX_EXPOSURE]: 0, negative or NaN would
-    write an all-black image."""
-    if not (math.isfinite(exposure) and 0 < exposure <= MAX_EXPOSURE):
-        raise BadInputError(
-            None, "--exposure", f"must be > 0 and <= {MAX_EXPOSURE:g} (0, negative or NaN make "
-            f"a black image; 10^6 saturates any pixel), got {exposure}",
-        )  # fmt: skip
-
-
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -121,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
 
     stream_size = parse_stream_size(args.stream)
     check_exposure(args.exposure)
-    check_count(args.simd, "--simd", 1, MAX_SIMD, "the widest SIMD the model has, core.simd_width")
+    check_count(args.simd, "--simd", 1, MAX_SIMD, "the widest SIMD the model has")
     check_count(args.threads, "--threads", 1, MAX_PARALLEL, PARALLEL_WHY)
     scene = load_scene(args.scene)
     if not scene.lights and not any(scene.background):
