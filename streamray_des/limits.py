@@ -18,8 +18,8 @@ MAX_IMAGE_SIDE = 16384
 MAX_IMAGE_PIXELS = 8192 * 8192
 #: Most samples per pixel: 65536, 1000x the paper's 64 and far past convergence.
 MAX_SPP = 65536
-#: Deepest path (surface interactions): 1024, far past the depth any path survives to in
-#: the built-in scenes (their default is 5-8); deeper values only risk integer overflow.
+#: Deepest path (surface interactions): 1024, 128x the scenes' default of 8: Russian
+#: roulette and escaping rays end almost every path long before.
 MAX_DEPTH = 1024
 #: Most rays in one stream (a ray-buffer load): 65536 = 256 x 256, 16x the paper's 64 x 64;
 #: the tracer and the address map allocate per ray of a stream.
