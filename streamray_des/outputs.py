@@ -64,27 +64,33 @@ def _existing_ancestor(directory: Path, target: Path) -> Path:
     return Path.cwd()  # pragma: no cover - a relative path's ancestors end at '.'
 
 
-def check_output_file(path: str | Path) -> Path:
+def check_output_file(path: str | Path, option: str | None = None) -> Path:
     """`path` as a `Path` once it is known to be writable: not a directory, and its nearest
     existing directory writable (a temporary file is created there and removed). Missing
-    directories are created when the file is written."""
+    directories are created when the file is written. Errors name `option` (e.g. --json)."""
     target = Path(path)
-    if target.is_dir():
-        raise BadInputError(target, None, "is a directory; give a file name")
-    if target.exists() and not target.is_file():  # a device or pipe (/dev/null): written as is
-        if not os.access(target, os.W_OK):
-            raise BadInputError(target, None, "cannot write: permission denied")
-        return target
-    _probe_directory(_existing_ancestor(target.parent, target), target)
+    try:
+        if target.is_dir():
+            raise BadInputError(target, None, "is a directory; give a file name")
+        if target.exists() and not target.is_file():  # a device or pipe: written as is
+            if not os.access(target, os.W_OK):
+                raise BadInputError(target, None, "cannot write: permission denied")
+            return target
+        _probe_directory(_existing_ancestor(target.parent, target), target)
+    except BadInputError as error:
+        raise BadInputError(error.source, option, error.reason) from None
     return target
 
 
-def check_output_dir(path: str | Path) -> Path:
+def check_output_dir(path: str | Path, option: str | None = None) -> Path:
     """`path` as a `Path` once it is, or can be created as, a writable directory."""
     target = Path(path)
-    if target.exists() and not target.is_dir():
-        raise BadInputError(target, None, "exists and is not a directory")
-    _probe_directory(_existing_ancestor(target, target), target)
+    try:
+        if target.exists() and not target.is_dir():
+            raise BadInputError(target, None, "exists and is not a directory")
+        _probe_directory(_existing_ancestor(target, target), target)
+    except BadInputError as error:
+        raise BadInputError(error.source, option, error.reason) from None
     return target
 
 

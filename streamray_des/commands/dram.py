@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles is not None and args.cycles > MAX_TRACE_CYCLE:
         raise BadInputError("--cycles", None, f"must be <= {MAX_TRACE_CYCLE:,} ({CYCLE_WHY})")
     if args.json:
-        check_output_file(args.json)
+        check_output_file(args.json, "--json")
     requests = read_trace(args.trace)
     if not requests:
         raise BadInputError(args.trace, None, "holds no requests (only blank or # lines)")

@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from workloads.ray_queries import closest_hit
 
     rays = load_rays(args.rays)
-    check_output_file(args.out)
+    check_output_file(args.out, "--out")
     check_count(args.leaf_size, "--leaf-size", 1, MAX_LEAF_SIZE, "a bigger leaf only slows tracing")
     check_count(args.bins, "--bins", 2, MAX_BINS, "finer SAH splits stop improving the BVH")
     scene = load_scene(args.scene)

@@ -92,8 +92,8 @@ def parse_stream_size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def _prepare_output(path: str | None) -> Path | None:
-    return None if path is None else check_output_file(path)
+def _prepare_output(path: str | None, option: str) -> Path | None:
+    return None if path is None else check_output_file(path, option)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,8 +119,8 @@ def run(args: argparse.Namespace) -> int:
     out = args.out
     if out is None and args.radiance is None:
         out = f"{scene.name}.png"
-    png_path = _prepare_output(out)
-    npy_path = _prepare_output(args.radiance)
+    png_path = _prepare_output(out, "--out")
+    npy_path = _prepare_output(args.radiance, "--radiance")
 
     total = settings.width * settings.height * settings.spp
     start = time.perf_counter()

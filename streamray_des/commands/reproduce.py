@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_count(args.workers, "--workers", 1, MAX_PARALLEL, PARALLEL_WHY)
     tables = parse_tables(args.tables)
-    check_output_dir(args.out)
+    check_output_dir(args.out, "--out")
     settings = settings_for(args.quick, args.workers, args.seed)
     results = reproduce(settings, args.out, tables)
     print(f"{len(results)} experiments written to {args.out / 'report.md'}")

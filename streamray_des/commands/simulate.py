@@ -374,6 +374,6 @@ def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str
 def check_outputs(args: argparse.Namespace) -> None:
     """`--json FILE` and `--out DIR` checked writable before any work (`BadInputError`)."""
     if args.json is not None and str(args.json) != "-":
-        check_output_file(args.json)
+        check_output_file(args.json, "--json")
     if args.out is not None:
-        check_output_dir(args.out)
+        check_output_dir(args.out, "--out")

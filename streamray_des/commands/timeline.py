@@ -136,9 +136,10 @@ def run(args: argparse.Namespace) -> int:
     if args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
     window = timeline.parse_window(args.window)
-    for path in (args.out, args.stalls, args.vcd, args.perfetto):
+    for option, path in (("--out", args.out), ("--stalls", args.stalls), ("--vcd", args.vcd),
+                         ("--perfetto", args.perfetto)):  # fmt: skip
         if path is not None:
-            check_output_file(path)
+            check_output_file(path, option)
     arch = load_config(args.config, overrides=args.overrides)
     source = workload_source(args, arch)
     tally = LaneTally((arch.core.simd_width,))

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInputError(out, None, "exists and is not an empty or workload directory")
     if not out.parent.is_dir():
         raise BadInputError(out, None, "its parent directory does not exist")
-    check_output_dir(out.parent)
+    check_output_dir(out.parent, "--out")
     scene = load_scene(args.scene)
     settings = frame_settings(args, scene)
     tiles = tile_count(args, settings.width, settings.height, stream_size)
