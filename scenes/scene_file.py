@@ -20,6 +20,7 @@ from scenes.builder import SceneBuilder
 from scenes.errors import SceneError
 from scenes.framing import framing_camera
 from scenes.geometry import (
+    MAX_COORDINATE,
     box_triangles,
     coordinate_problem,
     quad_triangles,
@@ -166,6 +167,12 @@ def _non_negative(value: float) -> str | None:
     return None if value >= 0 else "must be >= 0"
 
 
+def _coordinate(value: float) -> str | None:
+    if abs(value) <= MAX_COORDINATE:
+        return None
+    return f"must be within +-{MAX_COORDINATE:g} (the BVH's float32 boxes square their extents)"
+
+
 def _unit_interval(value: float) -> str | None:
     return None if 0.0 <= value <= 1.0 else "must be in [0, 1]"
 
@@ -252,9 +259,9 @@ def _build_scene(file: Path, top: _Reader) -> Scene:
 
 def _read_camera(table: _Reader) -> Camera:
     table.check_keys(_CAMERA_KEYS, required=("position", "look_at"))
-    position = table.vec3("position")
-    look_at = table.vec3("look_at")
-    up = table.vec3("up", (0.0, 1.0, 0.0))
+    position = table.vec3("position", check=_coordinate)
+    look_at = table.vec3("look_at", check=_coordinate)
+    up = table.vec3("up", (0.0, 1.0, 0.0), check=_coordinate)
     view = np.subtract(look_at, position)
     if not np.linalg.norm(view) > 0:
         raise table.error("look_at", "must differ from position")

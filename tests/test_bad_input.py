@@ -213,6 +213,18 @@ def test_overflowing_geometry_is_refused_without_numpy_warnings(
     assert "huge.toml: shape[0]: a vertex coordinate" in one_error_line(capsys)
 
 
+def test_a_camera_too_far_away_is_refused_without_numpy_warnings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scene = tmp_path / "far.toml"
+    scene.write_text("[camera]\nposition = [1e300, 1, 3]\nlook_at = [0, 0, 0]\n" + LIT_BOX)
+    with np.errstate(all="raise"):
+        assert main(["scenes", str(scene)]) == 2
+    assert "far.toml: camera.position: every component must be within +-1e+18" in (
+        one_error_line(capsys)
+    )
+
+
 # --------------------------------------------------------- 5. outputs checked, written whole
 @pytest.mark.parametrize(
     "option", [["--json", "{file}/r.json"], ["--out", "{file}"], ["--out", "{file}/sub"]]
