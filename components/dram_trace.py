@@ -3,7 +3,9 @@
 A trace has one request a line, ``0xADDRESS OP CYCLE``: a hexadecimal byte address (the
 ``0x`` is optional), ``READ`` or ``WRITE`` (DRAMsim3 also accepts ``read``/``write`` and the
 ``P_MEM_RD``/``P_MEM_WR`` family), and the DRAM cycle at which the request is ready. Blank
-lines and lines starting with ``#`` are skipped.
+lines and lines starting with ``#`` are skipped. An address wider than 64 bits or a cycle past
+`MAX_TRACE_CYCLE` is a `TraceError` naming the line; `streamray dram` also refuses a trace
+with no requests and warns when the cycles are not sorted.
 
 Replay follows DRAMsim3's trace CPU: requests enter in file order, at most one per cycle; a
 request ready at cycle t is added after the controller's cycle t, so the controller first
