@@ -155,6 +155,8 @@ class Staging:
         if isinstance(value, OSError):  # a writer failed (a full disk, a lost directory)
             where = targets.get(str(value.filename), value.filename)
             raise BadInputError(where, None, f"cannot write: {_reason(value)}") from None
+        if isinstance(value, BadInputError) and value.source in targets:  # name the target
+            raise BadInputError(targets[value.source], value.field, value.reason) from None
 
 
 def _write(path: Path, data: str | bytes) -> None:

@@ -284,6 +284,15 @@ def test_staging_writes_every_file_or_none(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
 
 
+def test_a_failed_write_names_the_target_not_the_temporary(tmp_path: Path) -> None:
+    target = tmp_path / "image.png"
+    with pytest.raises(BadInputError) as caught, Staging() as staging:
+        temporary = staging.path(target)
+        raise BadInputError(temporary, None, "cannot write: No space left on device")
+    assert str(caught.value) == f"{target}: cannot write: No space left on device"
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize("command", ["reproduce", "sweep"])
 def test_report_and_sweep_directories_under_a_file(
     command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
