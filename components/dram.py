@@ -35,6 +35,12 @@ from streamray_des.trace import Cause
 _DS3 = "DRAMsim3 DDR3_4Gb_x8_1600.ini"
 
 
+#: Deepest command queue, transaction queue or write buffer: 1024, 16x DRAMsim3's deepest
+#: presets; the controller allocates its arrays per slot.
+MAX_QUEUE = 1024
+_QUEUE_WHY = "16x DRAMsim3's deepest presets; the controller allocates per slot"
+
+
 def _power_of_two(value: int) -> str | None:
     return None if value >= 1 and not value & (value - 1) else "must be a power of two"
 
@@ -75,7 +81,10 @@ class DramConfig(Config):
         check=_power_of_two,
     )
     device_width_bits: int = param(8, "bits", f"x8 devices, {_DS3}", choices=(4, 8, 16, 32))
-    bus_width_bits: int = param(64, "bits", f"standard 64-bit channel, {_DS3}", min=8)
+    bus_width_bits: int = param(
+        64, "bits", f"standard 64-bit channel, {_DS3}", min=8, max=1024, check=_power_of_two,
+        max_why="an HBM channel's 1024 bits is the widest there is",
+    )  # fmt: skip
     burst_length: int = param(
         8, "beats", f"DDR3 BL8: 64 B per access, {_DS3}", min=2, check=_power_of_two
     )
@@ -114,13 +123,18 @@ class DramConfig(Config):
         f"row-channel-rank-bank-bankgroup-column-offset, {_DS3}",
         check=_mapping_fields,
     )
-    cmd_queue_size: int = param(8, "requests", f"per-bank command queue depth, {_DS3}", min=1)
+    cmd_queue_size: int = param(
+        8, "requests", f"per-bank command queue depth, {_DS3}", min=1, max=MAX_QUEUE,
+        max_why=_QUEUE_WHY,
+    )  # fmt: skip
     trans_queue_size: int = param(
-        16, "requests", f"read queue and write buffer depth, {_DS3}", min=1
-    )
+        16, "requests", f"read queue and write buffer depth, {_DS3}", min=1, max=MAX_QUEUE,
+        max_why=_QUEUE_WHY,
+    )  # fmt: skip
     write_buf_size: int = param(
-        16, "requests", "DRAMsim3's default write-drain threshold (drain when full)", min=1
-    )
+        16, "requests", "DRAMsim3's default write-drain threshold (drain when full)", min=1,
+        max=MAX_QUEUE, max_why=_QUEUE_WHY,
+    )  # fmt: skip
     fixed_latency_cycles: int = param(
         27,
         "tCK",
@@ -140,6 +154,12 @@ class DramConfig(Config):
             raise ConfigError(None, "tRCD", "must exceed AL")
         if self.refresh and (self.tREFI // self.ranks) <= self.tRFC:
             raise ConfigError(None, "tREFI", "tREFI / ranks must exceed tRFC")
+        if self.refresh and self.row_cycle_tck >= self.tREFI // self.ranks:
+            raise ConfigError(
+                None, "tREFI", f"tREFI / ranks ({self.tREFI // self.ranks}) must exceed the "
+                f"longest open-to-refreshed sequence, tRCD + CL + CWL + BL/2 + tRAS + tRTP + "
+                f"tWR + tRP + tRFC = {self.row_cycle_tck} tCK, or refreshes pile up",
+            )  # fmt: skip
         if self.ranks * self.banks > MAX_BANKS:
             raise ConfigError(
                 None,
@@ -149,6 +169,15 @@ class DramConfig(Config):
             )
 
     # ---------------------------------------------------------------- derived quantities
+    @property
+    def row_cycle_tck(self) -> int:
+        """A bound on the cycles from opening a row to having refreshed its rank: every row
+        timing in turn, then the precharge and the refresh (tCK)."""
+        return (
+            self.tRCD + self.CL + self.CWL + self.burst_cycles + self.tRAS + self.tRTP
+            + self.tWR + self.tRP + self.tRFC
+        )  # fmt: skip
+
     @property
     def burst_cycles(self) -> int:
         """Data-bus cycles of one burst: BL / 2 (double data rate)."""

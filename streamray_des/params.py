@@ -464,6 +464,10 @@ def apply_overrides(
         except ConfigError as error:
             if error.field == dotted and key != dotted:  # name it as the user typed it
                 raise ConfigError(source, key, error.reason) from None
+            if error.field is not None and error.field != dotted:  # a rule across fields
+                raise ConfigError(
+                    source, key, f"{error.reason} (a rule on {error.field})"
+                ) from None
             raise
     return config
 

@@ -50,10 +50,13 @@ def _toml_value(value: float | int) -> str:
 
 
 def _check_refusal(error: ConfigError, source: str, names: set[str]) -> None:
+    """One line from `source` naming the key (as its field, or, for a rule across fields
+    found in a file, in the reason)."""
     line = str(error)
     assert "\n" not in line and error.reason
     assert error.source == source
-    assert error.field in names, line
+    leaf = next(iter(names)).split(".")[-1]
+    assert error.field in names or (source != "--set" and leaf in error.reason), line
 
 
 def _check_valid(arch: ArchConfig) -> None:
