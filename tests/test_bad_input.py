@@ -351,6 +351,14 @@ def test_raycast_rays_that_are_not_an_array(
 
 
 # --------------------------------------------------------------- 7. inputs that do nothing
+@pytest.mark.parametrize("target", ["nan", "inf", "1", "0", "-0.5"])
+def test_simulate_refuses_a_target_interval_that_says_nothing(
+    target: str, capsys: pytest.CaptureFixture[str], no_work: None
+) -> None:
+    assert main(["simulate", "cornell", "--target-ci", target]) == 2
+    assert "--target-ci: must be > 0 and < 1" in one_error_line(capsys)
+
+
 @pytest.mark.parametrize("exposure", ["nan", "-1", "0", "inf", "1e300"])
 def test_render_refuses_an_exposure_that_makes_no_image(
     exposure: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], no_work: None

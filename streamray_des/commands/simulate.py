@@ -297,8 +297,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.streams is not None and args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
-    if args.target_ci is not None and not args.target_ci > 0:
-        raise BadInputError(None, "--target-ci", f"must be > 0, got {args.target_ci}")
+    if args.target_ci is not None and not 0 < args.target_ci < 1:
+        raise BadInputError(None, "--target-ci", "must be > 0 and < 1 (a relative half-width; "
+                            f"100% or more says nothing), got {args.target_ci}")  # fmt: skip
     check_outputs(args)
     arch = load_config(args.config, overrides=args.overrides)
     sampling = args.streams is not None or args.target_ci is not None
