@@ -19,9 +19,18 @@ import numpy as np
 from scenes.builder import SceneBuilder
 from scenes.errors import SceneError
 from scenes.framing import framing_camera
-from scenes.geometry import box_triangles, quad_triangles, sphere_triangles, transform_triangles
+from scenes.geometry import (
+    MAX_COORDINATE,
+    box_triangles,
+    coordinate_problem,
+    quad_triangles,
+    sphere_triangles,
+    transform_triangles,
+)
 from scenes.mesh_io import load_mesh
 from scenes.model import Camera, Material, MaterialType, RenderSettings, Scene, Vec3
+from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.limits import check_image_size
 
 MATERIAL_TYPES: tuple[str, ...] = ("lambert", "dielectric", "coupled")
 SHAPE_TYPES: tuple[str, ...] = ("mesh", "sphere", "quad", "box")
@@ -158,6 +167,12 @@ def _non_negative(value: float) -> str | None:
     return None if value >= 0 else "must be >= 0"
 
 
+def _coordinate(value: float) -> str | None:
+    if abs(value) <= MAX_COORDINATE:
+        return None
+    return f"must be within +-{MAX_COORDINATE:g} (the BVH's float32 boxes square their extents)"
+
+
 def _unit_interval(value: float) -> str | None:
     return None if 0.0 <= value <= 1.0 else "must be in [0, 1]"
 
@@ -244,9 +259,9 @@ def _build_scene(file: Path, top: _Reader) -> Scene:
 
 def _read_camera(table: _Reader) -> Camera:
     table.check_keys(_CAMERA_KEYS, required=("position", "look_at"))
-    position = table.vec3("position")
-    look_at = table.vec3("look_at")
-    up = table.vec3("up", (0.0, 1.0, 0.0))
+    position = table.vec3("position", check=_coordinate)
+    look_at = table.vec3("look_at", check=_coordinate)
+    up = table.vec3("up", (0.0, 1.0, 0.0), check=_coordinate)
     view = np.subtract(look_at, position)
     if not np.linalg.norm(view) > 0:
         raise table.error("look_at", "must differ from position")
@@ -271,12 +286,17 @@ def _read_render(table: _Reader | None) -> RenderSettings:
         return RenderSettings()
     table.check_keys(_RENDER_KEYS)
     default = RenderSettings()
-    return RenderSettings(
+    settings = RenderSettings(
         width=table.integer("width", default.width, 1),
         height=table.integer("height", default.height, 1),
         spp=table.integer("spp", default.spp, 1),
         max_depth=table.integer("max_depth", default.max_depth, 1),
     )
+    try:  # the upper bounds, with their reasons
+        check_image_size(settings.width, settings.height, settings.spp, settings.max_depth)
+    except BadInputError as error:
+        raise table.error(error.field or "width", error.reason) from None
+    return settings
 
 
 def _read_background(table: _Reader | None) -> Vec3:
@@ -341,7 +361,6 @@ def _read_shape(file: Path, table: _Reader, builder: SceneBuilder) -> tuple[np.n
     material = table.string("material")
     if not builder.has_material(material):
         raise table.error("material", f"no [[material]] is named {material!r}")
-    triangles = _shape_triangles(file, table, kind)
     scale: float | Vec3 = 1.0
     if table.has("scale"):
         if isinstance(table.table["scale"], list):
@@ -350,7 +369,13 @@ def _read_shape(file: Path, table: _Reader, builder: SceneBuilder) -> tuple[np.n
             scale = table.number("scale", check=_positive)
     rotate = table.vec3("rotate_deg", (0.0, 0.0, 0.0))
     translate = table.vec3("translate", (0.0, 0.0, 0.0))
-    return transform_triangles(triangles, scale, rotate, translate), material
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+        triangles = _shape_triangles(file, table, kind)
+        triangles = transform_triangles(triangles, scale, rotate, translate)
+    problem = coordinate_problem(triangles)
+    if problem:
+        raise table.error(None, problem)
+    return triangles, material
 
 
 def _shape_triangles(file: Path, table: _Reader, kind: str) -> np.ndarray:

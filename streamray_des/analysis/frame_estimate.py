@@ -84,6 +84,7 @@ from components.kernel_control import ComputeParams, plan_request, useful_lane_c
 from components.messages import MaskedKernelRequest
 from streamray_des.analysis.results import COMPUTE_KINDS
 from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.outputs import Staging, check_output_dir, dumps_strict
 from streamray_des.kernel.params import apply_overrides
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.replay import (
@@ -1204,20 +1205,14 @@ class FrameEstimate:
         }
 
     def write(self, directory: Any) -> list[Any]:
-        """Write every table as ``<name>.csv`` and the figures as ``result.json``."""
-        import json
-        from pathlib import Path
-
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        written = []
-        for name, frame in self.frames.items():
-            path = out / f"{name}.csv"
-            frame.to_csv(path, index=False)
-            written.append(path)
-        path = out / "result.json"
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        written.append(path)
+        """Write every table as ``<name>.csv`` and the figures as ``result.json`` (strict JSON,
+        every file or none)."""
+        out = check_output_dir(directory)
+        written = [out / f"{name}.csv" for name in self.frames] + [out / "result.json"]
+        with Staging() as staging:
+            for frame, path in zip(self.frames.values(), written, strict=False):
+                frame.to_csv(staging.path(path), index=False)
+            staging.path(written[-1]).write_text(dumps_strict(self.to_dict(), indent=2) + "\n")
         return written
 
     @property

@@ -13,7 +13,17 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.errors import BadInputError, warn
+from streamray_des.kernel.limits import (
+    MAX_PARALLEL,
+    MAX_SIMD,
+    PARALLEL_WHY,
+    check_count,
+    check_exposure,
+    check_stream_size,
+    seed_argument,
+)
+from streamray_des.kernel.outputs import Staging, check_output_file
 
 NAME = "render"
 HELP = "render an image with the stream-filtering path tracer (PNG and/or linear .npy)"
@@ -33,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seed",
-        type=int,
+        type=seed_argument,
         default=0,
         metavar="N",
         help="random seed (default 0); same seed, same image",
@@ -78,20 +88,12 @@ def parse_stream_size(text: str) -> tuple[int, int]:
         width, height = (int(p) for p in parts)
     except ValueError:
         raise BadInputError("--stream", None, f"expected WxH such as 64x64, got {text!r}") from None
-    if width < 1 or height < 1:
-        raise BadInputError("--stream", None, f"stream size must be positive, got {text!r}")
+    check_stream_size(width, height, "--stream")
     return width, height
 
 
-def _prepare_output(path: str | None) -> Path | None:
-    if path is None:
-        return None
-    target = Path(path)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise BadInputError(path, None, f"cannot create its directory: {error}") from error
-    return target
+def _prepare_output(path: str | None, option: str) -> Path | None:
+    return None if path is None else check_output_file(path, option)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,14 +105,16 @@ def run(args: argparse.Namespace) -> int:
     from workloads.tracer import check_settings
 
     stream_size = parse_stream_size(args.stream)
-    if args.simd < 1:
-        raise BadInputError("--simd", None, f"SIMD width must be >= 1, got {args.simd}")
-    if args.threads is not None and args.threads < 1:
-        raise BadInputError("--threads", None, f"must be >= 1, got {args.threads}")
+    check_exposure(args.exposure)
+    check_count(args.simd, "--simd", 1, MAX_SIMD, "the widest SIMD the model has")
+    check_count(args.threads, "--threads", 1, MAX_PARALLEL, PARALLEL_WHY)
     if args.out is not None and Path(args.out).suffix.lower() != ".png":
         suffix = Path(args.out).suffix
         raise BadInputError(args.out, "--out", f"writes PNG: name it .png, not {suffix!r}")
     scene = load_scene(args.scene)
+    if not scene.lights and not any(scene.background):
+        warn(scene.source or args.scene, None, "the scene has no lights (no emissive material) "
+             "and a black background: the image will be black")  # fmt: skip
     settings = scene.render
     overrides = {"width": args.width, "height": args.height, "spp": args.spp,
                  "max_depth": args.max_depth}  # fmt: skip
@@ -119,8 +123,8 @@ def run(args: argparse.Namespace) -> int:
     out = args.out
     if out is None and args.radiance is None:
         out = f"{scene.name}.png"
-    png_path = _prepare_output(out)
-    npy_path = _prepare_output(args.radiance)
+    png_path = _prepare_output(out, "--out")
+    npy_path = _prepare_output(args.radiance, "--radiance")
 
     total = settings.width * settings.height * settings.spp
     start = time.perf_counter()
@@ -129,10 +133,11 @@ def run(args: argparse.Namespace) -> int:
         result = render(scene, settings, args.mode, args.seed, bar.update, args.simd,
                         stream_size, args.threads)  # fmt: skip
     seconds = time.perf_counter() - start
-    if png_path is not None:
-        write_png(png_path, result.radiance, args.exposure)
-    if npy_path is not None:
-        write_radiance_npy(npy_path, result.radiance)
+    with Staging() as staging:  # both outputs or neither
+        if png_path is not None:
+            write_png(staging.path(png_path), result.radiance, args.exposure)
+        if npy_path is not None:
+            write_radiance_npy(staging.path(npy_path), result.radiance)
     written = ", ".join(str(p) for p in (png_path, npy_path) if p is not None)
     print(
         f"{scene.name}: {settings.width}x{settings.height}, {settings.spp} spp, max depth "

@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from streamray_des.kernel.limits import MAX_PARALLEL, PARALLEL_WHY, check_count, seed_argument
+
 NAME = "reproduce"
 HELP = "regenerate the paper's tables from the model and write report/report.md"
 
@@ -26,17 +28,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", type=Path, default=Path("report"), help="report directory")
     parser.add_argument("--workers", type=int, default=2, help="measuring processes (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling and tracing seed")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="sampling and tracing seed")
 
 
 def run(args: argparse.Namespace) -> int:
     from experiments.report import parse_tables, reproduce
     from experiments.runner import settings_for
-    from streamray_des.kernel.errors import BadInputError
+    from streamray_des.kernel.outputs import check_output_dir
 
-    if args.workers < 1:
-        raise BadInputError("--workers", str(args.workers), "must be >= 1")
+    check_count(args.workers, "--workers", 1, MAX_PARALLEL, PARALLEL_WHY)
     tables = parse_tables(args.tables)
+    check_output_dir(args.out, "--out")
     settings = settings_for(args.quick, args.workers, args.seed)
     results = reproduce(settings, args.out, tables)
     print(f"{len(results)} experiments written to {args.out / 'report.md'}")

@@ -31,6 +31,13 @@ from pathlib import Path
 from typing import Any
 
 from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.limits import check_image_size, seed_argument
+from streamray_des.kernel.outputs import (
+    check_output_dir,
+    check_output_file,
+    dumps_strict,
+    write_file,
+)
 
 NAME = "simulate"
 HELP = "replay a workload through the hardware model: cycles, stalls, utilisation, energy, fps"
@@ -90,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "far tighter for the same --streams (e.g. 2048; default 0: one phase)",
     )
     parser.add_argument(
-        "--sample-seed", type=int, default=0, help="seed of the stream sample (default 0)"
+        "--sample-seed", type=seed_argument, default=0, help="seed of the stream sample (default 0)"
     )
     parser.add_argument(
         "--mode",
@@ -149,7 +156,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-depth", type=int, default=None, help="most bounces per path (default the scene's)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="tracer random seed")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="tracer random seed")
 
 
 def workload_source(args: argparse.Namespace, arch: Any) -> Any:
@@ -192,11 +199,11 @@ def workload_stream_size(args: argparse.Namespace) -> list[str]:
 def traced_frame(args: argparse.Namespace, arch: Any) -> dict[str, Any]:
     """The frame to trace (``--width/--height/--spp/--max-depth/--seed``), checked, as the
     keyword arguments of `traced_workload` and `traced_population`."""
-    for option, value in (("--width", args.width), ("--height", args.height), ("--spp", args.spp)):
-        if value < 1:
-            raise BadInputError(None, option, f"must be >= 1, got {value}")
-    if args.max_depth is not None and args.max_depth < 1:
-        raise BadInputError(None, "--max-depth", f"must be >= 1, got {args.max_depth}")
+    try:
+        check_image_size(args.width, args.height, args.spp, args.max_depth)
+    except BadInputError as error:
+        option = "--" + (error.field or "width").replace("_", "-").replace(" x ", "/--")
+        raise BadInputError(None, option, error.reason) from None
     return {
         "width": args.width,
         "height": args.height,
@@ -299,8 +306,10 @@ def _estimate(args: argparse.Namespace, machine: Any, placement: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     if args.streams is not None and args.streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {args.streams}")
-    if args.target_ci is not None and not args.target_ci > 0:
-        raise BadInputError(None, "--target-ci", f"must be > 0, got {args.target_ci}")
+    if args.target_ci is not None and not 0 < args.target_ci < 1:
+        raise BadInputError(None, "--target-ci", "must be > 0 and < 1 (a relative half-width; "
+                            f"100% or more says nothing), got {args.target_ci}")  # fmt: skip
+    check_outputs(args)
     variants = machine_variants(args)
     sampling = args.streams is not None or args.target_ci is not None
     _resolve_frame(args, next(iter(variants.values())), sampling)
@@ -399,8 +408,16 @@ def _finish(args: argparse.Namespace, results: dict[str, Any], payload: dict[str
             f"{table7['filter_engine_power_mw_per_core']:.1f} mW)"
         )
     if args.json is not None:
-        text = json.dumps(payload, indent=2)
+        text = dumps_strict(payload, indent=2)
         if str(args.json) == "-":
             print(text)
         else:
-            args.json.write_text(text + "\n")
+            write_file(args.json, text + "\n")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """`--json FILE` and `--out DIR` checked writable before any work (`BadInputError`)."""
+    if args.json is not None and str(args.json) != "-":
+        check_output_file(args.json, "--json")
+    if args.out is not None:
+        check_output_dir(args.out, "--out")

@@ -18,6 +18,8 @@ from typing import Any
 
 from streamray_des.cli.simulate import add_machine_arguments
 from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.limits import seed_argument
+from streamray_des.kernel.outputs import Staging, check_output_file
 
 NAME = "timeline"
 HELP = "trace a short detailed run: Gantt chart, stall breakdown, VCD (GTKWave), Perfetto JSON"
@@ -68,7 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-depth", type=int, default=None, help="most bounces per path (default the scene's)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="tracer random seed")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="tracer random seed")
     parser.add_argument(
         "--out",
         type=Path,
@@ -139,6 +141,10 @@ def check_outputs(args: argparse.Namespace) -> None:
             raise BadInputError(
                 path, option, f"must end in {', '.join(IMAGE_SUFFIXES)}, got {path.suffix!r}"
             )
+    for option, path in (("--out", args.out), ("--stalls", args.stalls), ("--vcd", args.vcd),
+                         ("--perfetto", args.perfetto)):  # fmt: skip
+        if path is not None:
+            check_output_file(path, option)
 
 
 def _run_traced(arch: Any, jobs: Any, stop_at: int | None, what: str) -> Any:
@@ -225,41 +231,44 @@ def run(args: argparse.Namespace) -> int:
         f"N = {arch.core.simd_width}, {arch.core.cores} core(s), {clock}"
     )
     written: list[str] = []
-    if args.out is not None:
-        figure = timeline.plot_gantt(
-            intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
-        )
-        written.append(f"Gantt chart     {timeline.save_figure(figure, args.out)}")
-    if args.stalls is not None:
-        breakdown = timeline.interval_breakdown(intervals, span)
-        if not args.all_blocks:
-            breakdown = breakdown.loc[
-                timeline.active_blocks(timeline.clip_intervals(intervals, span))
-            ]
-        figure = timeline.plot_stalls(
-            breakdown, title=f"{heading}\ntime by state per block over {span.label(intervals)}"
-        )
-        written.append(f"stall chart     {timeline.save_figure(figure, args.stalls)}")
     levels = timeline.busy_count_levels(intervals)
     if machine.levels is not None and len(machine.levels):
         import pandas as pd
 
         levels = pd.concat([levels, machine.levels], ignore_index=True)
-    if args.vcd is not None:
-        args.vcd.parent.mkdir(parents=True, exist_ok=True)
-        timeline.write_vcd(args.vcd, intervals, clock, levels=levels, window=span)
-        written.append(f"VCD             {args.vcd}  (gtkwave {args.vcd})")
-    if args.perfetto is not None:
-        timeline.write_perfetto(
-            args.perfetto,
-            intervals,
-            clock,
-            levels=levels,
-            window=span,
-            include_idle=args.perfetto_idle,
-            name=source.scene,
-        )
-        written.append(f"Perfetto trace  {args.perfetto}  (open in https://ui.perfetto.dev)")
+    with Staging() as staging:  # every output or none
+        if args.out is not None:
+            figure = timeline.plot_gantt(
+                intervals, window=span, hide_idle_blocks=not args.all_blocks, title=heading
+            )
+            timeline.save_figure(figure, staging.path(args.out))
+            written.append(f"Gantt chart     {args.out}")
+        if args.stalls is not None:
+            breakdown = timeline.interval_breakdown(intervals, span)
+            if not args.all_blocks:
+                breakdown = breakdown.loc[
+                    timeline.active_blocks(timeline.clip_intervals(intervals, span))
+                ]
+            figure = timeline.plot_stalls(
+                breakdown,
+                title=f"{heading}\ntime by state per block over {span.label(intervals)}",
+            )
+            timeline.save_figure(figure, staging.path(args.stalls))
+            written.append(f"stall chart     {args.stalls}")
+        if args.vcd is not None:
+            timeline.write_vcd(staging.path(args.vcd), intervals, clock, levels=levels, window=span)
+            written.append(f"VCD             {args.vcd}  (gtkwave {args.vcd})")
+        if args.perfetto is not None:
+            timeline.write_perfetto(
+                staging.path(args.perfetto),
+                intervals,
+                clock,
+                levels=levels,
+                window=span,
+                include_idle=args.perfetto_idle,
+                name=source.scene,
+            )
+            written.append(f"Perfetto trace  {args.perfetto}  (open in https://ui.perfetto.dev)")
     print(
         f"timeline of {span.label(intervals)} "
         f"({clock.cycles_to_ns(end - start) / 1000:,.3f} us at {clock}):"

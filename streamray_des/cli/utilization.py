@@ -9,11 +9,18 @@ trace per stream size serves every SIMD width: the filter sequence does not depe
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
 from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.limits import (
+    MAX_PARALLEL,
+    PARALLEL_WHY,
+    check_count,
+    check_stream_size,
+    seed_argument,
+)
+from streamray_des.kernel.outputs import dumps_strict
 
 NAME = "utilization"
 HELP = "oracle SIMD utilisation T/I/S (Table 4) and per-frame ray/step counts (Table 3)"
@@ -50,8 +57,7 @@ def parse_stream_size(text: str, option: str = "--stream") -> tuple[int, int]:
         width, height = (int(p) for p in parts)
     except ValueError:
         raise BadInputError(None, option, f"must be WxH (e.g. 64x64), got {text!r}") from None
-    if width < 1 or height < 1:
-        raise BadInputError(None, option, f"stream sides must be >= 1, got {text!r}")
+    check_stream_size(width, height, option)
     return width, height
 
 
@@ -91,7 +97,9 @@ def add_frame_arguments(parser: argparse.ArgumentParser, width: int | None, heig
         default=None,
         help="most surface interactions per path (default the scene's)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (rays and tile choice)")
+    parser.add_argument(
+        "--seed", type=seed_argument, default=0, help="random seed (rays and tile choice)"
+    )
     parser.add_argument(
         "--tiles",
         default=None,
@@ -116,8 +124,7 @@ def frame_settings(args: argparse.Namespace, scene: Any) -> Any:
         max_depth=args.max_depth if args.max_depth is not None else render.max_depth,
     )
     check_settings(settings)
-    if args.threads is not None and args.threads < 1:
-        raise BadInputError(None, "--threads", f"must be >= 1, got {args.threads}")
+    check_count(args.threads, "--threads", 1, MAX_PARALLEL, PARALLEL_WHY)
     return settings
 
 
@@ -220,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
         study = measure_utilization(scene, settings, widths, stream_sizes, tiles, args.seed,
                                     bar.update, args.threads)  # fmt: skip
     if args.json:
-        print(json.dumps(study.rows(), indent=2))
+        print(dumps_strict(study.rows(), indent=2))
     else:
         print(format_report(study))
     return 0

@@ -17,7 +17,19 @@ class BadInputError(Exception):
         self.reason = reason
         super().__init__(self._line())
 
+    def __reduce__(self) -> tuple[type[BadInputError], tuple[str | None, str | None, str]]:
+        # Rebuilt from its three parts, so it survives pickling (a sweep's worker processes).
+        return (type(self), (self.source, self.field, self.reason))
+
     def _line(self) -> str:
         where = ": ".join(part for part in (self.source, self.field) if part)
         text = f"{where}: {self.reason}" if where else self.reason
         return " ".join(text.split())  # always one line
+
+
+def warn(source: str | Path | None, field: str | None, reason: str) -> None:
+    """Print a one-line warning (file, field, reason, as a `BadInputError` names them) on
+    stderr: for input that is accepted but probably not what the user meant."""
+    import sys
+
+    print(f"streamray: warning: {BadInputError(source, field, reason)}", file=sys.stderr)

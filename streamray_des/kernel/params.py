@@ -12,8 +12,10 @@ A block's config is a frozen dataclass deriving from `Config`, each field declar
             ...                             # raise ConfigError(None, "field", "reason")
 
 Construction type-checks every field against its annotation, applies `min`/`max`/`choices`/
-`check`, then calls `validate()`. Errors are `ConfigError` (a `BadInputError`), so the command
-line reports them on one line naming the file and the dotted key. `merge_mapping` overlays a
+`check` (every float must be finite, and a number without its own `max` gets its unit's
+ceiling, `default_ceiling`), then calls `validate()`. Errors are `ConfigError` (a
+`BadInputError`), so the command line reports them on one line naming the file and the
+dotted key. `merge_mapping` overlays a
 (TOML) mapping, rejecting unknown keys; `apply_overrides` applies ``key=value`` strings
 (``--set``); `to_dict` and `describe` list every parameter.
 """
@@ -21,6 +23,7 @@ line reports them on one line naming the file and the dotted key. `merge_mapping
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -47,10 +50,13 @@ def param(
     max: float | None = None,
     choices: Iterable[Any] | None = None,
     check: Callable[[Any], str | None] | None = None,
+    max_why: str | None = None,
 ) -> Any:
     """A config field with its unit, the one-line reason for its default, and its checks.
 
-    min/max: inclusive bounds (for numbers; None values skip them).
+    min/max: inclusive bounds (for numbers; None values skip them). A number without `max`
+    gets the default ceiling of its unit (`default_ceiling`); every float must be finite.
+    max_why: the reason for `max`, quoted in the error when a value passes it.
     choices: the allowed values (a `Literal` annotation gives the same check for free).
     check: a function returning None if the value is fine, else the reason it is not.
     """
@@ -63,6 +69,7 @@ def param(
         "max": max,
         "choices": None if choices is None else tuple(choices),
         "check": check,
+        "max_why": max_why,
     }
     if isinstance(default, list | dict | set):
         raise TypeError("param() defaults must be immutable (use a tuple)")
@@ -253,6 +260,27 @@ class Config:
         return dataclasses.replace(self, **changes)
 
 
+#: Longest latency or overhead in core cycles: 1000 is 100x the paper's slowest unit
+#: (8 cycles) and keeps a group's bookings within the fast model's 8192-cycle bank ring
+#: (`components.fast_pricing.BANK_RING_SLOTS`); beyond it the fast path cannot run.
+CYCLES_CEILING = 1000
+#: Longest DRAM timing in DRAM clocks (tCK): 10^6 tCK is 1.25 ms at DDR3-1600, 100x the
+#: refresh interval tREFI (7800), the longest timing any DRAM standard has.
+TCK_CEILING = 10**6
+#: No other parameter of a modelled chip reaches 10^9 of its unit (bytes, KB, lanes, mA, pJ,
+#: mm^2), and below it a product of two parameters stays inside a 64-bit integer.
+PARAMETER_CEILING = 10**9
+
+
+def default_ceiling(unit: str) -> tuple[int, str]:
+    """(the largest value, the reason) for a number of `unit` declared without a `max`."""
+    if unit == "cycles":
+        return CYCLES_CEILING, "100x the slowest unit; the fast model books 8192 cycles ahead"
+    if unit == "tCK":
+        return TCK_CEILING, "1.25 ms at DDR3-1600, 100x the refresh interval"
+    return PARAMETER_CEILING, "no modelled chip reaches 10^9 of this unit"
+
+
 def _check_bounds(f: dataclasses.Field[Any], value: Any) -> None:
     meta = f.metadata
     if value is None or isinstance(value, Config):
@@ -263,10 +291,19 @@ def _check_bounds(f: dataclasses.Field[Any], value: Any) -> None:
         meta.get("choices"),
         meta.get("check"),
     )
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(None, f.name, f"must be a finite number of {meta['unit']}, got {value!r}")
     if low is not None and value < low:
         raise ConfigError(None, f.name, f"must be >= {low} {meta['unit']}, got {value!r}")
+    why = meta.get("max_why")
+    if high is None and number and choices is None:
+        high, why = default_ceiling(meta["unit"])
     if high is not None and value > high:
-        raise ConfigError(None, f.name, f"must be <= {high} {meta['unit']}, got {value!r}")
+        reason = f" ({why})" if why else ""
+        raise ConfigError(
+            None, f.name, f"must be <= {high:,} {meta['unit']}{reason}, got {value!r}"
+        )
     if choices is not None and value not in choices:
         shown = ", ".join(repr(c) for c in choices)
         raise ConfigError(None, f.name, f"must be one of {shown}, got {value!r}")
@@ -352,6 +389,11 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(handle)
     except OSError as error:
         raise ConfigError(path, None, f"cannot read: {error.strerror or error}") from None
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            path, None, f"not UTF-8 text (byte 0x{error.object[error.start]:02x} at offset "
+            f"{error.start})",
+        ) from None  # fmt: skip
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(path, None, f"not valid TOML: {error}") from None
 
@@ -422,6 +464,10 @@ def apply_overrides(
         except ConfigError as error:
             if error.field == dotted and key != dotted:  # name it as the user typed it
                 raise ConfigError(source, key, error.reason) from None
+            if error.field is not None and error.field != dotted:  # a rule across fields
+                raise ConfigError(
+                    source, key, f"{error.reason} (a rule on {error.field})"
+                ) from None
             raise
     return config
 
