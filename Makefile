@@ -41,6 +41,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 	$(BIN)/lint-imports --no-cache
+	$(BIN)/python -m pytest -q -p no:xdist -p no:cacheprovider tests/test_layers.py
 
 clean:
 	rm -rf $(VENV) out report .pytest_cache .mypy_cache .ruff_cache

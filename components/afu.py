@@ -440,17 +440,6 @@ class FastAfu(AfuLogic):
             super().handle([pair])
 
 
-def agu_group_cycles(slots: list[int], config: AfuConfig, ready: int = 0) -> list[int]:
-    """Fast path: the cycle each element's address is ready (ray_engine; AGU = bank's home)."""
-    agus = AguSchedule(config)
-    return [
-        agus.reserve(home_lane_of_bank(bank_of_slot(slot, config.banks), config.simd_width), ready)[
-            1
-        ]
-        for slot in slots
-    ]
-
-
 __all__ = [
     "FILL_STEP",
     "MODES",
@@ -462,5 +451,4 @@ __all__ = [
     "AguLane",
     "AguSchedule",
     "FastAfu",
-    "agu_group_cycles",
 ]

@@ -408,25 +408,6 @@ class FastInterconnect(InterconnectLogic):
         self.pricer.broadcast(now)
 
 
-def group_transfer_cycles(
-    bank_lanes: list[int], lanes: list[int], config: InterconnectConfig, ready: int = 0
-) -> tuple[list[int], int]:
-    """Fast path: arrival cycle of each element's data at its lane, and the slot waits.
-
-    Element i's data leaves the bank at position ``bank_lanes[i]`` at `ready` for lane
-    ``lanes[i]``; elements book their routes in list order (give them in (group, lane)
-    order). Under ``simple`` every element must already be in its lane's own bank.
-    """
-    calendar = MuxCalendar(config.simd_width, config.interconnect_delay_cycles)
-    arrivals: list[int] = []
-    waited = 0
-    for source, lane in zip(bank_lanes, lanes, strict=True):
-        arrival, booked = calendar.transfer(route(source, lane, config.interconnect), ready)
-        waited += sum(slot - hop_ready for _mux, hop_ready, slot in booked)
-        arrivals.append(arrival)
-    return arrivals, waited
-
-
 __all__ = [
     "FastInterconnect",
     "Interconnect",
@@ -434,7 +415,6 @@ __all__ = [
     "InterconnectLogic",
     "Mux",
     "MuxCalendar",
-    "group_transfer_cycles",
     "hops",
     "operand_cause",
     "result_route",

@@ -22,10 +22,11 @@ come from the mask (`components.filter_accelerator.partition_timing`).
    ``barrier_sync_cycles`` for the lanes' done flags (KERNEL_DEPENDENCY);
 5. `KernelDone` when the last phase's barrier is passed; every request is answered once.
 
-`plan_request` builds the sequence of `GroupIssue`s a request needs; `request_timing` is the
-transaction-level (fast) path: it computes the same cycles from that plan arithmetically,
-and the `KernelControl` SimPy process runs the plan against the `FilterEngine` (detailed
-path). Tests check that both agree exactly.
+`plan_request` builds the sequence of `GroupIssue`s a request needs. The `KernelControl` SimPy
+process runs the plan against the `FilterEngine` (detailed); the fast path
+(`streamray_des.machine.replay.FastCompute` and its compiled loop) runs the same plan, with the
+barrier's cycles from `phase_barrier` and each group's completion from
+`filter_accelerator.group_span`. Tests check the two against hand-worked cycles and each other.
 """
 
 from __future__ import annotations
@@ -738,92 +739,6 @@ def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> Gr
         work=Cause.PARTITION.value,
         spill=tuple(records),
     )
-
-
-# --------------------------------------------------------------------------- fast path
-@dataclass
-class RequestTiming:
-    """Cycles of one request on the transaction-level path (absolute cycles)."""
-
-    start: int
-    done: int
-    phase_end: dict[str, int] = field(default_factory=dict)
-    groups: int = 0
-    cycles_by_cause: dict[str, int] = field(default_factory=dict)  # kernel control's timeline
-    spill_cycles: int = 0
-    microcode_words: int = 0
-    lane_busy: list[int] = field(default_factory=list)  # per lane: BUSY cycles
-    lane_partition: list[int] = field(default_factory=list)  # per lane: PARTITION cycles
-    lane_stall: int = 0  # operand-stall cycles of every lane (lock step)
-
-    @property
-    def cycles(self) -> int:
-        """Cycles from the request's acceptance to its KernelDone."""
-        return self.done - self.start
-
-
-def request_timing(
-    request: KernelRequest,
-    micro: KernelMicroCode,
-    params: ComputeParams,
-    *,
-    start: int = 0,
-    operand_arrivals: Mapping[int, int] | None = None,
-    operand_cause: str | None = None,
-) -> RequestTiming:
-    """The cycles of one kernel request, computed from its plan (the fast path).
-
-    start: the cycle kernel control accepts the request. operand_arrivals: for the operand
-    phase, {group: cycle the last of its operands reaches its lane} (None: operands present).
-    """
-    cause = operand_cause or params.accelerator.operand_wait_cause
-    by_cause: dict[str, int] = {}
-
-    def account(state: str, length: int) -> None:
-        if length:
-            by_cause[state] = by_cause.get(state, 0) + length
-
-    control = params.control
-    t = start + control.request_decode_cycles
-    account(Cause.BUSY.value, control.request_decode_cycles)
-    timing = RequestTiming(start=start, done=t)
-    busy = timing.lane_busy = [0] * params.simd_width
-    partition = timing.lane_partition = [0] * params.simd_width
-    for phase in plan_request(request, micro, params):
-        ends: list[int] = []
-        for issue in phase.groups:
-            begin = t
-            if issue.needs_operands and operand_arrivals is not None:
-                begin = max(t, operand_arrivals[issue.group])
-                account(cause, begin - t)
-                timing.lane_stall += begin - t
-            work_slots = issue.initiation_interval - issue.partition_slots
-            own = partition if issue.work == Cause.PARTITION.value else busy
-            for lane in range(issue.elements):
-                own[lane] += work_slots
-                partition[lane] += issue.partition_slots
-            ends.append(begin + _group_span(issue.latency_cycles, issue.initiation_interval))
-            account(issue.work, issue.initiation_interval - issue.partition_slots)
-            account(Cause.PARTITION.value, issue.partition_slots)
-            timing.microcode_words += issue.initiation_interval
-            timing.groups += 1
-            t = begin + issue.initiation_interval
-        spill = 0
-        if phase.spill is not None:
-            spill = _group_span(phase.spill.latency_cycles, phase.spill.initiation_interval)
-            account(phase.spill.work, phase.spill.initiation_interval)
-            for lane, records in enumerate(phase.spill.spill):
-                if records:
-                    partition[lane] += phase.spill.initiation_interval
-            timing.spill_cycles += phase.spill.initiation_interval
-            timing.microcode_words += phase.spill.initiation_interval
-            timing.groups += 1
-        t, waited = _phase_barrier(max(ends), t, spill, control.barrier_sync_cycles)
-        account(Cause.KERNEL_DEPENDENCY.value, waited)
-        timing.phase_end[phase.phase] = t
-    timing.done = t
-    timing.cycles_by_cause = by_cause
-    return timing
 
 
 # --------------------------------------------------------------------------- the block

@@ -20,7 +20,7 @@ Stream control then, per stream (double-buffered, buffer ``index mod 2`` active)
 Two implementations of the one protocol, with the same link latencies (the config's `links`):
 - `ReplayStreamControl`, a SimPy block (detailed mode, with the SimPy blocks);
 - `FastStreamControl`, plus `FastCompute` (kernel control and filter engine at one event per
-  SIMD group, the timing rules of `components.kernel_control.request_timing`) and
+  SIMD group, `kernel_control.phase_barrier` and `filter_accelerator.group_span`) and
   `components.fast_dram.FastDram` (the DRAM block's clocking over the same `DramEngine`):
   logics on a `streamray_des.kernel.fast_engine.FastEngine`, together with the memory side's
   own fast logics.
@@ -678,7 +678,7 @@ def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCac
 
 class FastCompute:
     """Kernel control and the filter engine at one event per SIMD group (a `FastEngine`
-    logic). Timing rules are those of `components.kernel_control.request_timing`, with the
+    logic). Timing rules are `kernel_control.phase_barrier` and `group_span`, with the
     operands' arrival taken from the memory side as it runs; results and (filter_engine
     placement) addresses are sent to the interconnect at the cycles the lanes send them."""
 

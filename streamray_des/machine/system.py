@@ -40,12 +40,12 @@ from components.interconnect import FastInterconnect, Interconnect, Interconnect
 from components.kernel_control import ComputeParams, KernelControl, MicroCodeStore
 from components.ray_buffer import FastRayBuffer, RayBuffer, RayBufferConfig
 from components.scratchpad import FastScratchpad, Scratchpad, ScratchpadConfig
-from components.stream_control import wire_memory_side
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.fast_engine import FastEngine
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.config import ArchConfig
 from streamray_des.machine.counter_docs import counter_doc
+from streamray_des.machine.memory_side import wire_memory_side
 from streamray_des.machine.replay import (
     BURST_CAPACITY,
     LANE_RESULT_BYTES,
@@ -57,7 +57,7 @@ from streamray_des.machine.replay import (
     WorkQueue,
     require_finished,
 )
-from streamray_des.machine.topology import LinkConfig
+from streamray_des.machine.topology import MEMORY_SIDE_LINK_CYCLES, LinkConfig
 
 Mode = Literal["fast", "detailed"]
 MODES: tuple[str, ...] = ("fast", "detailed")
@@ -436,10 +436,11 @@ def _fast_core(
     ) -> None:
         engine.route(names[src], port, dst, latency, eager, last)
 
-    route("afu", "to_buffer", ray_buffer, 1)
+    memory_side = MEMORY_SIDE_LINK_CYCLES
+    route("afu", "to_buffer", ray_buffer, memory_side)
     for bank in range(configs.ray_buffer.banks):
-        route("ray_buffer", f"bank_out{bank}", interconnect, 1)
-    route("interconnect", "to_afu", afu, 1)
+        route("ray_buffer", f"bank_out{bank}", interconnect, memory_side)
+    route("interconnect", "to_afu", afu, memory_side)
     route("ray_buffer", "acks", control, links.acks_to_control)
     route("ray_buffer", "dram_req", DramDoor(dram, ray_buffer), links.to_dram)
     route("scratchpad", "dram_req", DramDoor(dram, scratchpad), links.to_dram)

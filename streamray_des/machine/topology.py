@@ -9,8 +9,8 @@ build from these figures (`streamray_des.machine.system`).
 
 Kernel control and the filter engine sit side by side and exchange issue and completion within
 a cycle (latency 0, part of the lanes' pipeline, not a link). The memory side's three links
-(AFU -> ray buffer, bank -> interconnect, interconnect -> AFU) are one cycle each and are not
-yet parameters: the fast path's compiled pricing assumes them.
+(AFU -> ray buffer, bank -> interconnect, interconnect -> AFU) are `MEMORY_SIDE_LINK_CYCLES`
+each and not yet parameters: the fast path's compiled pricing assumes one cycle.
 """
 
 from __future__ import annotations
@@ -21,6 +21,10 @@ from streamray_des.kernel.params import Config, param
 
 #: A wire longer than this is no on-core wire (a DRAM read takes ~30 core cycles).
 MAX_LINK_CYCLES = 64
+#: The memory side's links (AFU -> ray buffer, bank -> interconnect, interconnect -> AFU), one
+#: registered cycle each; not a `LinkConfig` field yet, since the fast path's compiled pricing
+#: (`components.fast_pricing`) counts these hops as one cycle.
+MEMORY_SIDE_LINK_CYCLES = 1
 
 _WIRE = "one registered cycle between neighbouring blocks (the paper gives no wire delay)"
 
@@ -52,4 +56,4 @@ class LinkConfig(Config):
         return (received - self.kernel_to_control) - (sent + self.control_to_kernel)
 
 
-__all__ = ["MAX_LINK_CYCLES", "LinkConfig"]
+__all__ = ["MAX_LINK_CYCLES", "MEMORY_SIDE_LINK_CYCLES", "LinkConfig"]

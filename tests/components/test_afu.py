@@ -15,11 +15,11 @@ from components.fast_pricing import reserve_agu
 from components.interconnect import InterconnectConfig
 from components.messages import AddressToAfu
 from components.ray_buffer import BankRequest, RayBufferConfig
-from components.stream_control import build_memory_side
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.model_errors import CycleLimitError, ModelError
 from streamray_des.kernel.params import ConfigError
 from streamray_des.kernel.testing import Sink, Source
+from streamray_des.machine.memory_side import build_memory_side
 from tests.components.pricer_rig import gather_records, pricer_side
 
 LANES = 4

@@ -20,11 +20,11 @@ from components.interconnect import (
 )
 from components.messages import AddressToAfu, LaneOperand, LaneResult, SceneBroadcast
 from components.ray_buffer import BankData, RayBufferConfig
-from components.stream_control import build_memory_side
 from streamray_des.kernel.block import Simulation
 from streamray_des.kernel.model_errors import CycleLimitError, ModelError
 from streamray_des.kernel.params import ConfigError
 from streamray_des.kernel.testing import Sink, Source
+from streamray_des.machine.memory_side import build_memory_side
 from tests.components.pricer_rig import gather_records, pricer_side
 
 LANES = 4

@@ -16,13 +16,13 @@ from components.interconnect import FastInterconnect, InterconnectConfig
 from components.messages import KernelDone, KernelRequest, LaneOperand, SceneBroadcast
 from components.ray_buffer import FastRayBuffer, RayBufferConfig
 from components.scratchpad import Scratchpad, ScratchpadConfig
-from components.stream_control import build_memory_side
 from streamray_des.analysis.results import summarize
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.fast_engine import FastEngine
 from streamray_des.kernel.model_errors import CycleLimitError, UnansweredRequestError
 from streamray_des.kernel.testing import Sink
 from streamray_des.machine.config import load_config
+from streamray_des.machine.memory_side import build_memory_side
 from streamray_des.machine.replay import (
     LANE_RESULT_BYTES,
     FastStreamControl,
