@@ -37,11 +37,11 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
 
     import streamray_des.analysis.results
     import streamray_des.machine.replay
-    import workloads.tracer
+    import workloads.render_modes
 
     monkeypatch.setattr(streamray_des.machine.replay, "traced_workload", forbidden)
     monkeypatch.setattr(streamray_des.analysis.results, "simulate_workload", forbidden)
-    monkeypatch.setattr(workloads.tracer, "render", forbidden)
+    monkeypatch.setattr(workloads.render_modes, "render", forbidden)
 
 
 # ------------------------------------------------------------- 1. sizes with an upper bound

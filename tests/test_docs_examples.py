@@ -19,7 +19,12 @@ from streamray_des.machine.config import load_config
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = sorted(
     p
-    for p in [ROOT / "README.md", *ROOT.glob("*/README*.md"), *ROOT.glob("streamray_des/*.md")]
+    for p in [
+        ROOT / "README.md",
+        *ROOT.glob("*/README*.md"),
+        *ROOT.glob("streamray_des/*/*.md"),
+        ROOT / "docs" / "EXTENDING.md",
+    ]
     if p.is_file()
 )
 #: Placeholders the docs use for "some key" (not parameters).
@@ -86,8 +91,8 @@ def test_every_documented_set_names_a_real_parameter(doc: str, assignment: str) 
 
 
 def test_sweep_md_sweep_files_plan_their_points(tmp_path: Path, capsys) -> None:
-    blocks = [text for lang, text in code_blocks(ROOT / "streamray_des" / "SWEEP.md")]
-    sweeps = [text for lang, text in code_blocks(ROOT / "streamray_des" / "SWEEP.md")
+    blocks = [text for lang, text in code_blocks(ROOT / "streamray_des" / "cli" / "SWEEP.md")]
+    sweeps = [text for lang, text in code_blocks(ROOT / "streamray_des" / "cli" / "SWEEP.md")
               if lang == "toml"]  # fmt: skip
     assert len(sweeps) == 2 and blocks
     (tmp_path / "arch.toml").write_text("")  # the file the first example names

@@ -45,13 +45,12 @@ def idle_from_the_log(run: Any) -> dict[int, int]:
     """Per core, its idle cycles as its stream control's log shows them: the run's cycles
     less the first fill, the swap waits and every step kernel control held (request
     received to `KernelDone` sent, a link's latency inside the log's send and receipt)."""
-    from streamray_des.machine.replay import LINKS
-
+    links = run.arch.links
     idle = {}
     for core in run.cores:
         log = core.log
         held = sum(
-            (done - LINKS.kernel_to_control) - (sent + LINKS.control_to_kernel)
+            (done - links.kernel_to_control) - (sent + links.control_to_kernel)
             for _step, sent, done in log.steps
         )
         idle[core.core] = run.cycles - log.first_fill_wait - log.swap_wait - held
@@ -63,7 +62,7 @@ def assert_idle_is_the_logs_gaps(run: Any, result: Any) -> None:
     none is negative (`summarize` takes idle as what the causes leave over: this holds only
     if kernel control's causes cover exactly the cycles it held each step)."""
     stalls = result.frames["stalls"]
-    idle = stalls[stalls.cause == "idle"].groupby("core")["cycles"].sum().to_dict()
+    idle = stalls[stalls.cause == "idle"].groupby("core")["core_cycles"].sum().to_dict()
     expected = idle_from_the_log(run)
     assert all(v >= 0 for v in expected.values()), expected
     assert {core: int(idle.get(core, 0)) for core in expected} == expected

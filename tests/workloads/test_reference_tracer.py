@@ -73,7 +73,7 @@ def test_a_ray_that_misses_sees_the_background_and_a_light_seen_from_behind_is_b
 
 def test_bad_settings_are_bad_input():
     scene = lamp_over_floor_scene(0.5, 1.0)
-    with pytest.raises(BadInputError, match="size"):
+    with pytest.raises(BadInputError, match="width"):
         ReferenceTracer(scene, RenderSettings(0, 4, 1, 4))
     with pytest.raises(BadInputError, match="spp"):
         ReferenceTracer(scene, RenderSettings(4, 4, 0, 4))
