@@ -79,10 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from streamray_des.cli.kernel_cache import announce_compiling
+        from streamray_des.cli.kernel_cache import compiling_notice
 
-        announce_compiling(args.command)
-        return int(args.run(args))
+        with compiling_notice(args.command):
+            return int(args.run(args))
     except BadInputError as error:
         print(f"streamray {args.command}: {error}", file=sys.stderr)
         return 2

@@ -9,6 +9,9 @@ a cold start of a command that traces or simulates spends most of its first minu
 from __future__ import annotations
 
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TextIO
 
@@ -28,6 +31,9 @@ ENTRY_MODULES: dict[str, tuple[str, ...]] = {
 }
 #: What the message says a cold start costs (measured on a 2-core machine: 30–60 s).
 COLD_START = "up to a minute"
+#: Seconds a command with uncached kernels runs before it says so: bad input is refused
+#: before any work, well within this, and keeps its one line on stderr; a compile takes 30 s+.
+ANNOUNCE_AFTER_S = 5.0
 
 
 def uncached(command: str, root: Path | None = None) -> list[str]:
@@ -54,4 +60,28 @@ def announce_compiling(command: str, stream: TextIO | None = None) -> bool:
     return True
 
 
-__all__ = ["ENTRY_MODULES", "announce_compiling", "uncached"]
+@contextmanager
+def compiling_notice(
+    command: str, stream: TextIO | None = None, after_s: float = ANNOUNCE_AFTER_S
+) -> Iterator[None]:
+    """Around a command's run: when its kernels are not cached yet, say "compiling kernels" once
+    it has run `after_s` seconds (a first run compiling), never for a command answered sooner."""
+    timer = None
+    if uncached(command):
+        timer = threading.Timer(after_s, announce_compiling, (command, stream))
+        timer.daemon = True
+        timer.start()
+    try:
+        yield
+    finally:
+        if timer is not None:
+            timer.cancel()
+
+
+__all__ = [
+    "ANNOUNCE_AFTER_S",
+    "ENTRY_MODULES",
+    "announce_compiling",
+    "compiling_notice",
+    "uncached",
+]

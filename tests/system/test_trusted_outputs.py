@@ -249,3 +249,23 @@ def test_the_compiling_message_names_the_first_run(monkeypatch) -> None:
     assert stream.getvalue().startswith("compiling kernels (first run only")
     monkeypatch.setattr(kernel_cache, "uncached", lambda command: [])
     assert not kernel_cache.announce_compiling("render", io.StringIO())
+
+
+def test_the_compiling_message_waits_so_a_quick_answer_keeps_one_line(monkeypatch) -> None:
+    """Said only once a run with uncached kernels has lasted `after_s`: a command refused at
+    once (bad input) prints its one line and nothing else."""
+    import io
+    import time
+
+    from streamray_des.cli import kernel_cache
+
+    monkeypatch.setattr(kernel_cache, "uncached", lambda command: ["workloads/tracer"])
+    quick = io.StringIO()
+    with kernel_cache.compiling_notice("render", quick, after_s=0.5):
+        pass
+    time.sleep(0.7)
+    assert quick.getvalue() == ""
+    slow = io.StringIO()
+    with kernel_cache.compiling_notice("render", slow, after_s=0.05):
+        time.sleep(0.5)
+    assert slow.getvalue().startswith("compiling kernels (first run only")
