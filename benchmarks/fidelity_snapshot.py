@@ -21,7 +21,7 @@ from typing import Any
 
 from streamray_des.analysis.results import summarize
 from streamray_des.machine.config import load_config
-from streamray_des.machine.replay import stream_job, traced_workload
+from streamray_des.machine.replay import stream_jobs, traced_workload
 from streamray_des.machine.system import run_machine
 
 SIDE = 8
@@ -40,13 +40,7 @@ REFERENCE += [
 
 
 def _jobs(scene: str) -> list[Any]:
-    source = traced_workload(scene, (SIDE, SIDE), width=SIDE, height=SIDE, spp=1, seed=0)
-    jobs, base = [], 0
-    for steps in source.streams:
-        job = stream_job(steps, source.address_map, base)
-        base += len(job.steps)
-        jobs.append(job)
-    return jobs
+    return stream_jobs(traced_workload(scene, (SIDE, SIDE), width=SIDE, height=SIDE, spp=1))
 
 
 def snapshot() -> dict[str, Any]:

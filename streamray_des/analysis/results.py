@@ -51,10 +51,9 @@ from streamray_des.kernel.errors import BadInputError
 from streamray_des.kernel.outputs import Staging, check_output_dir, dumps_strict
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.replay import (
-    StreamJob,
     WorkloadSource,
     kernel_request,
-    stream_job,
+    stream_jobs,
 )
 from streamray_des.machine.system import MachineRun, compute_params, microcode_for, run_machine
 from workloads.recorder import STAGE_NAMES as STAGES
@@ -444,17 +443,7 @@ def simulate_workload(
     check_stream_size(source, arch)
     lanes = arch.core.simd_width
     tally = LaneTally((lanes,))
-    jobs: list[StreamJob] = []
-    base = 0
-    for steps in source.streams:
-        if streams is not None and len(jobs) >= streams:
-            break
-        tally.add(steps)
-        job = stream_job(steps, source.address_map, base)
-        base += len(job.steps)
-        jobs.append(job)
-    if not jobs:
-        raise BadInputError(source.scene, "streams", "the workload holds no streams")
+    jobs = stream_jobs(source, streams, tally)
     run = run_machine(arch, jobs, mode, progress=progress)
     simulated = simulated_text(source.settings, len(jobs), source.streams_total)
     return summarize(

@@ -174,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
         workload_stream_size,
     )
     from streamray_des.machine.config import load_config
-    from streamray_des.machine.replay import StreamJob, stream_job
+    from streamray_des.machine.replay import stream_jobs
     from workloads.utilization import LaneTally
 
     if args.streams < 1:
@@ -184,17 +184,7 @@ def run(args: argparse.Namespace) -> int:
     arch = load_config(args.config, overrides=[*workload_stream_size(args), *args.overrides])
     source = workload_source(args, arch)
     tally = LaneTally((arch.core.simd_width,))
-    jobs: list[StreamJob] = []
-    base = 0
-    for steps in source.streams:
-        if len(jobs) >= args.streams:
-            break
-        tally.add(steps)
-        job = stream_job(steps, source.address_map, base)
-        base += len(job.steps)
-        jobs.append(job)
-    if not jobs:
-        raise BadInputError(source.scene, "streams", "the workload holds no streams")
+    jobs = stream_jobs(source, args.streams, tally)
     machine = _run_traced(arch, jobs, window.end, f"simulating {source.scene} (detailed)")
     stopped = any(core.log.finish == 0 for core in machine.cores if core.log.streams)
     if stopped:

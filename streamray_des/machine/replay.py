@@ -220,6 +220,25 @@ def stream_job(steps: Any, address_map: AddressMap, step_base: int) -> StreamJob
     return StreamJob(int(steps.stream_id), working_set, primary, traced, tuple(jobs))
 
 
+def stream_jobs(source: Any, streams: int | None = None, tally: Any = None) -> list[StreamJob]:
+    """The `StreamJob`s of `source`'s first `streams` streams (all if None), their steps
+    numbered across the queue, each stream's steps also added to `tally` (a `LaneTally`) if
+    given; a source with no stream is bad input."""
+    jobs: list[StreamJob] = []
+    base = 0
+    for steps in source.streams:
+        if streams is not None and len(jobs) >= streams:
+            break
+        if tally is not None:
+            tally.add(steps)
+        job = stream_job(steps, source.address_map, base)
+        base += len(job.steps)
+        jobs.append(job)
+    if not jobs:
+        raise BadInputError(source.scene, "streams", "the workload holds no streams")
+    return jobs
+
+
 def stream_ray_counts(steps: Any) -> tuple[int, int]:
     """(camera rays, traced rays) of a stream's `StreamSteps`: from its ``meta`` (rays per
     generation), else the first step's rays."""
