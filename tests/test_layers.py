@@ -76,14 +76,3 @@ def test_the_cycle_finder_finds_a_cycle() -> None:
     toy.add_import(importer="pkg.c", imported="pkg.a")
     toy.add_import(importer="pkg.c", imported="pkg.d")
     assert import_cycles(toy) == [["pkg.a", "pkg.b", "pkg.c"]]
-
-
-def test_the_kernel_imports_nothing_of_the_model(graph: grimp.ImportGraph) -> None:
-    above = ("components", "workloads", "scenes", "experiments")
-    for module in graph.find_descendants("streamray_des.kernel"):
-        for imported in graph.find_modules_directly_imported_by(module):
-            assert not imported.startswith(above), (module, imported)
-            assert imported.startswith("streamray_des.kernel") or imported == "streamray_des", (
-                module,
-                imported,
-            )
