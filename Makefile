@@ -4,6 +4,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Property tests run derandomised (tests/conftest.py's `ci` profile), as in CI, so that `make test`
+# gives the same result on every run; HYPOTHESIS_PROFILE=default searches afresh.
+export HYPOTHESIS_PROFILE ?= ci
 
 .PHONY: setup demo test test-fast lint bench clean
 

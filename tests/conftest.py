@@ -1,6 +1,7 @@
 """Hypothesis profiles: ``ci`` (derandomised, so a failure in CI reproduces with the same
 examples on any machine, and no example database) is chosen by ``HYPOTHESIS_PROFILE=ci``,
-which `.ci/run` sets; without it Hypothesis draws fresh examples each run."""
+which `make test` (and so `.ci/run`) sets; `HYPOTHESIS_PROFILE=default` draws fresh examples
+each run."""
 
 from __future__ import annotations
 
