@@ -2,12 +2,13 @@
 
 The detailed blocks move one message per element: AGU -> bank port -> mux route -> lane, and
 lane -> mux route -> AGU -> bank port for a result. Every hop books its resource with the
-blocks' own rules (`components.afu.reserve_agu`: busy-until; `components.ray_buffer.book_bank_port`,
-the bank-port rule itself, called here on the ray buffer's own port calendar; `MuxCalendar.take`:
-the first free slot at or after the cycle the transfer is ready).
+blocks' own rules (`components.afu.reserve_agu`: busy-until;
+`components.ray_buffer.book_bank_port`, the bank-port rule itself, called here on the ray
+buffer's own port calendar; `components.interconnect.book_route`: each hop the first free slot
+of its mux at or after the cycle the transfer is ready), inlined.
 Here the whole chain of an element is booked at once, when its first hop is booked (the AFU
 accepting a gather, a lane issuing its result or address), on numpy arrays the fast path's
-logics share (`AguSchedule.free_at`, `BankSchedule.ports`, `ArrayMuxCalendar`), by the numba
+logics share (`AguSchedule.free_at`, `BankSchedule.ports`, `MuxCalendar`), by the numba
 functions below. Every link's latency comes from the builder (the config's `links`): the
 memory side's and the lanes' as the `wires` array (`wires_of`), the ack and DRAM links' as
 the pricer's attributes.
@@ -46,7 +47,12 @@ from numba import njit
 
 from components.afu import FILL_STEP, TAKE_RESULTS, AfuRequest, StepGathers, reserve_agu
 from components.dram import DramRequest
-from components.interconnect import RouteBooking
+from components.interconnect import (
+    RING_SLOTS,
+    book_route,
+    book_transfer,
+    operand_cause,
+)
 from components.ray_buffer import (
     NO_COPY_REACH,
     PORT_CALENDAR_CYCLES,
@@ -59,39 +65,24 @@ from components.ray_buffer import (
     home_lane_of_bank,
     via_lane,
 )
+from components.rule_counts import (
+    A_BANK_REQUESTS,
+    A_COMPUTED,
+    A_RECEIVED,
+    COUNT_NAMES,
+    I_ADDRESSES,
+    I_OPERANDS,
+    I_RESULTS,
+    OVERFLOW,
+    R_BANK_ACCESSES,
+    R_CONFLICT,
+    R_COPIES,
+    R_HITS,
+)
 from streamray_des.kernel.clock import NEVER
 from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.model_errors import ModelError
 
-#: Slots per mux kept in the ring (a booking this far ahead of the oldest live one overflows).
-RING_SLOTS = 1 << 16
-
-# indices into the shared count array
-A_COMPUTED, A_RECEIVED, A_BANK_REQUESTS = 0, 1, 2
-R_HITS, R_BANK_ACCESSES, R_COPIES, R_CONFLICT = 3, 4, 5, 6
-I_MUX, I_CONFLICT, I_OPERANDS, I_RESULTS, I_ADDRESSES, I_MULTI_HOP = 7, 8, 9, 10, 11, 12
-OVERFLOW = 13
-LAST_SLOT = 14  # the latest mux slot booked so far (to clear a ring for reuse)
-COUNT_SLOTS = 15
-#: (block, counter, index) of every count the functions keep.
-COUNT_NAMES: tuple[tuple[str, str, int], ...] = (
-    ("afu", "address_computations", A_COMPUTED),
-    ("afu", "addresses_received", A_RECEIVED),
-    ("afu", "bank_requests", A_BANK_REQUESTS),
-    ("ray_buffer", "hits", R_HITS),
-    ("ray_buffer", "bank_accesses", R_BANK_ACCESSES),
-    ("ray_buffer", "bank_copies", R_COPIES),
-    ("ray_buffer", "conflict_wait_cycles", R_CONFLICT),
-    ("interconnect", "mux_transfers", I_MUX),
-    ("interconnect", "conflict_wait_cycles", I_CONFLICT),
-    ("interconnect", "operands", I_OPERANDS),
-    ("interconnect", "results", I_RESULTS),
-    ("interconnect", "addresses", I_ADDRESSES),
-    ("interconnect", "multi_hop_transfers", I_MULTI_HOP),
-)
-#: Operand causes by code (`components.interconnect.operand_cause`'s values).
-CAUSE_NONE, CAUSE_DRAM, CAUSE_BANK, CAUSE_MUX = 0, 1, 2, 3
-CAUSE_NAMES = ("", "dram_wait", "bank_conflict", "interconnect_conflict")
 # indices into the `wires` array: the latencies (cycles) of the links a priced chain crosses
 W_AFU_TO_BUFFER, W_BANK_TO_INTERCONNECT, W_INTERCONNECT_TO_AFU = 0, 1, 2
 W_INTERCONNECT_TO_LANE, W_LANE_TO_INTERCONNECT = 3, 4
@@ -119,66 +110,6 @@ def wires_of(links: Any) -> Any:
 # more than a mux or bank booking (price_gathers took 18.6 us a step of the conf slice with
 # calls, 11.5 us inlined).
 @njit(cache=True, inline="always")
-def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
-    """`MuxCalendar.take` on a ring: book the first free slot of `lane` at or after `ready`.
-
-    ``booked[c % W, lane, 0]`` holds ``c + 1`` when slot ``c`` is booked (0: never booked, so
-    a fresh ring is all zeros), and ``booked[c % W, lane, 1]`` then a cycle ``d > c`` with
-    every slot of ``[c, d)`` booked: "next free" pointers, compressed on every take, as
-    `MuxCalendar`'s, so a long run of booked slots costs little to skip. A booking ``W`` or
-    more cycles after `ready` may have reused the ring's entry of a slot the walk needs (counted
-    in ``OVERFLOW``, as is an entry holding a later cycle where the walk stops).
-    """
-    mask = booked.shape[0] - 1
-    if counts[LAST_SLOT] > ready + mask:
-        counts[OVERFLOW] += 1
-    cycle = ready
-    while booked[cycle & mask, lane, 0] == cycle + 1:
-        cycle = booked[cycle & mask, lane, 1]
-    if booked[cycle & mask, lane, 0] > cycle + 1:
-        counts[OVERFLOW] += 1
-    free = cycle + 1
-    booked[cycle & mask, lane, 0] = free
-    booked[cycle & mask, lane, 1] = free
-    visited = ready
-    while visited < cycle:  # every slot from `ready` to `cycle` is booked now
-        following = booked[visited & mask, lane, 1]
-        booked[visited & mask, lane, 1] = free
-        visited = following
-    if cycle > counts[LAST_SLOT]:
-        counts[LAST_SLOT] = cycle
-    return cycle
-
-
-@njit(cache=True, inline="always")
-def book_route(
-    booked: Any, counts: Any, routes: Any, lengths: Any, src: int, lane: int, ready: int, delay: int
-) -> tuple[int, int]:
-    """`InterconnectLogic._book` of route ``routes[src, lane]`` from `ready`: (arrival, waits)."""
-    length = lengths[src, lane]
-    waited = 0
-    for hop in range(length):
-        slot = take_slot(booked, counts, routes[src, lane, hop], ready)
-        waited += slot - ready
-        ready = slot + delay
-    counts[I_MUX] += length
-    counts[I_CONFLICT] += waited
-    if length > 1:
-        counts[I_MULTI_HOP] += 1
-    return ready, waited
-
-
-@njit(cache=True)
-def book_broadcast(booked: Any, counts: Any, ready: int) -> None:
-    """A scene broadcast entering the interconnect at `ready`: one slot of every lane's mux."""
-    waited = 0
-    for lane in range(booked.shape[1]):
-        waited += take_slot(booked, counts, lane, ready) - ready
-    counts[I_MUX] += booked.shape[1]
-    counts[I_CONFLICT] += waited
-
-
-@njit(cache=True, inline="always")
 def book_bank(
     ports: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int, recovery: int
 ) -> tuple[int, int]:
@@ -190,16 +121,6 @@ def book_bank(
     counts[R_BANK_ACCESSES] += 1
     counts[R_CONFLICT] += start - ready
     return start + occupancy, start - ready
-
-
-@njit(cache=True, inline="always")
-def _cause(bank_wait: int, mux_wait: int) -> int:
-    """`operand_cause` without a DRAM wait (resident elements)."""
-    if bank_wait <= 0 and mux_wait <= 0:
-        return CAUSE_NONE
-    if bank_wait >= mux_wait:
-        return CAUSE_BANK
-    return CAUSE_MUX
 
 
 @njit(cache=True, inline="always")
@@ -236,7 +157,7 @@ def _read_chain(
     at_mux = end + wires[W_BANK_TO_INTERCONNECT]
     arrival, mux_wait = book_route(booked, counts, routes, lengths, source, lane, at_mux, delay)
     counts[I_OPERANDS] += 1
-    return arrival + wires[W_INTERCONNECT_TO_LANE], _cause(wait, mux_wait)
+    return arrival + wires[W_INTERCONNECT_TO_LANE], operand_cause(wait, mux_wait, 0)
 
 
 @njit(cache=True, inline="always")
@@ -442,7 +363,7 @@ def price_gathers_in_order(
             counts[I_OPERANDS] += 1
             lane_operands[lane] += 1
             arrival += wires[W_INTERCONNECT_TO_LANE]
-            _note(records, i // lanes, arrival, lane, _cause(waits[i], mux_wait))
+            _note(records, i // lanes, arrival, lane, operand_cause(waits[i], mux_wait, 0))
             continue
         end, wait = book_bank(
             ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
@@ -501,10 +422,7 @@ def price_addresses(
         lane_addresses[lane] += 1
         counts[I_ADDRESSES] += 1
         at_mux = begin + order_offset[k] + wires[W_LANE_TO_INTERCONNECT]
-        slot_cycle = take_slot(booked, counts, lane, at_mux)
-        counts[I_MUX] += 1
-        counts[I_CONFLICT] += slot_cycle - at_mux
-        at_afu = slot_cycle + delay + wires[W_INTERCONNECT_TO_AFU]
+        at_afu = book_transfer(booked, counts, lane, at_mux, delay) + wires[W_INTERCONNECT_TO_AFU]
         ready = reserve_agu(agu_free, lane, at_afu, agu_cycles)
         counts[A_RECEIVED] += 1
         if access != 0 or lane >= slots.shape[0]:
@@ -689,56 +607,6 @@ def take_results_then_price_gathers(
 
 
 # =============================================================================== glue
-#: Cleared rings of finished runs, by lanes (`ArrayMuxCalendar.release`).
-_FREE_RINGS: dict[int, list[Any]] = {}
-
-
-class ArrayMuxCalendar(RouteBooking):
-    """`MuxCalendar` on a ring of slots per lane (shared with the numba pricing)."""
-
-    __slots__ = ("booked", "counts", "delay")
-
-    def __init__(self, lanes: int, delay_cycles: int, counts: Any) -> None:
-        free = _FREE_RINGS.get(lanes)
-        # a ring of an earlier run (cleared), else zeros (pages touched only where booked)
-        self.booked = free.pop() if free else np.zeros((RING_SLOTS, lanes, 2), dtype=np.int64)
-        self.counts = counts
-        self.delay = delay_cycles
-
-    def release(self) -> None:
-        """Clear the slots booked so far and keep the ring for the next run's calendar."""
-        last = int(self.counts[LAST_SLOT])
-        if last >= RING_SLOTS - 1:
-            self.booked[:] = 0
-        else:
-            self.booked[: last + 1] = 0
-        self.counts[LAST_SLOT] = 0
-        rings = _FREE_RINGS.setdefault(self.booked.shape[1], [])
-        if len(rings) < 4:
-            rings.append(self.booked)
-        self.booked = np.zeros((0, self.booked.shape[1], 2), dtype=np.int64)
-
-    def take(self, lane: int, ready: int) -> int:
-        """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle."""
-        return int(take_slot(self.booked, self.counts, lane, ready))
-
-    def forget_before(self, cycle: int) -> None:
-        """Nothing to drop: the ring reuses a slot's entry once its cycle is long past."""
-
-
-def _route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any, Any]:
-    """Padded (banks, lanes, hops) positions and (banks, lanes) lengths (0: unreachable)."""
-    longest = max((len(r) for row in routes for r in row if r is not None), default=1)
-    table = np.zeros((len(routes), lanes, longest), dtype=np.int64)
-    lengths = np.zeros((len(routes), lanes), dtype=np.int64)
-    for bank, row in enumerate(routes):
-        for lane, positions in enumerate(row):
-            if positions is not None:
-                table[bank, lane, : len(positions)] = positions
-                lengths[bank, lane] = len(positions)
-    return table, lengths
-
-
 class FillCompletions:
     """A `FastEngine` logic: the DRAM's answers to fill reads priced by `GroupPricer.fill`.
 
@@ -813,16 +681,14 @@ class GroupPricer:
             interconnect,
             compute,
         )
-        self.counts = np.zeros(COUNT_SLOTS, dtype=np.int64)
+        #: the count array of the rules (`components.rule_counts`): the interconnect's, which
+        #: its own bookings count into too (`merge_counts` adds it into the blocks' counts)
+        self.counts = interconnect.calendar.counts
         #: hops a transfer may take before the AFU copies it through the lane's own bank
         #: (`via_lane`); `copies`: whether any transfer is copied
         self.reach = copy_reach(config.interconnect, config.stream_assembly)
         self.copies = self.reach < lanes - 1
-        interconnect.calendar = ArrayMuxCalendar(
-            lanes, config.interconnect_delay_cycles, self.counts
-        )
         afu.pricer = self
-        interconnect.pricer = self
         self.agu_free = afu.agus.free_at
         self.ports = ray_buffer.schedule.ports
         self.recovery = ray_buffer.config.port_recovery_cycles
@@ -836,8 +702,8 @@ class GroupPricer:
         #: in time order, on a bank calendar, and not at all with lane-sent addresses
         #: (``filter_engine``): the message path
         self.eager = not self.copies or self.ray_engine
-        self.operand_routes = _route_table(interconnect._operand_routes, lanes)
-        self.result_routes = _route_table(interconnect._result_routes, lanes)
+        self.operand_routes = interconnect.operand_routes
+        self.result_routes = interconnect.result_routes
         self.lane_operands = np.zeros(lanes, dtype=np.int64)
         self.lane_results = np.zeros(lanes, dtype=np.int64)
         self.lane_addresses = np.zeros(lanes, dtype=np.int64)
@@ -999,11 +865,6 @@ class GroupPricer:
             ack = GroupAck(request.tag)
             self.fast_engine.push(done + self.acks_latency, completions.control, ack)
 
-    # -- scene broadcasts (interconnect)
-    def broadcast(self, now: int) -> None:
-        """A scene record from the scratchpad enters the interconnect at `now`."""
-        book_broadcast(self.booked, self.counts, now)
-
     # -- lanes (kernel control)
     def _order(self, offsets: tuple[int, ...], elements: int) -> tuple[Any, Any, Any]:
         key = (offsets, elements)
@@ -1131,7 +992,7 @@ class GroupPricer:
         if counts[OVERFLOW]:
             raise ModelError(
                 f"fast path: mux or bank bookings spanned more than {RING_SLOTS} or "
-                f"{PORT_CALENDAR_CYCLES} cycles (raise components.fast_pricing.RING_SLOTS or "
+                f"{PORT_CALENDAR_CYCLES} cycles (raise components.interconnect.RING_SLOTS or "
                 "components.ray_buffer.PORT_CALENDAR_CYCLES)"
             )
         blocks = {"afu": self.afu, "ray_buffer": self.ray_buffer, "interconnect": self.interconnect}
@@ -1142,19 +1003,14 @@ class GroupPricer:
 
 
 __all__ = [
-    "CAUSE_NAMES",
     "COUNT_NAMES",
-    "ArrayMuxCalendar",
     "FillCompletions",
     "GroupPricer",
     "book_bank",
-    "book_broadcast",
-    "book_route",
     "price_addresses",
     "price_gathers",
     "route_results",
     "take_results_then_price_gathers",
-    "take_slot",
     "wires_of",
     "write_results",
 ]

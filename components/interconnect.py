@@ -21,20 +21,28 @@ neighbour, or the scratchpad. Positions are lane indices; a bank sits at its hom
   first (`BankRequest.via_bank`), so the interconnect never sees a non-own bank.
 - **Order:** every transfer entering in a cycle books its whole route then, in
   (step, group, lane) order; each hop takes the first free slot of its mux at or after the
-  cycle it is ready (`MuxCalendar`).
+  cycle it is ready (`take_slot`).
 - **Broadcasts** (scene data from the scratchpad): one transfer into every lane's mux (each at
   its first free slot), delivered to all N lanes on their `scene{q}` ports.
 - **Placement** ``integer_units = "filter_engine"``: every `AddressToAfu` (one per element per
   gather/scatter access, sent by the filter lanes) takes one transfer into its lane's mux on
   its way to the AFU, so addresses share the slots with data.
 
+Each rule is written once, as a numba function (`take_slot`, `book_transfer`, `book_route`,
+`book_broadcast`, `operand_cause`): the fast path's compiled pricing inlines them, and
+`InterconnectLogic` (both fidelities' host of the block) calls them compiled, one call a route.
+
 Energy activity: ``mux_transfers`` (one per slot taken).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, Literal
+
+import numpy as np
+from numba import njit
 
 from components.messages import (
     AddressToAfu,
@@ -44,10 +52,19 @@ from components.messages import (
     TimedLaneOperand,
 )
 from components.ray_buffer import BankData, bank_of_slot, copy_reach, home_lane_of_bank, via_lane
+from components.rule_counts import (
+    COUNT_NAMES,
+    HOP_LOG,
+    I_CONFLICT,
+    I_MULTI_HOP,
+    I_MUX,
+    LAST_SLOT,
+    OVERFLOW,
+    count_array,
+)
 from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.compiled import python_of
-from streamray_des.kernel.fast_engine import count_probe
 from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.params import Config, ConfigError, param
 from streamray_des.kernel.trace import Cause
@@ -99,84 +116,161 @@ def hops(source: int, destination: int, variant: str) -> int:
     return len(route(source, destination, variant))
 
 
-class RouteBooking:
-    """Booking a route hop by hop on a calendar of mux slots (`take`), each hop `delay`
-    cycles after the slot before it: shared by both calendars."""
-
-    __slots__ = ()
-    delay: int
-
-    def take(self, lane: int, ready: int) -> int:
-        raise NotImplementedError
-
-    def transfer(self, positions: list[int], ready: int) -> tuple[int, list[tuple[int, int, int]]]:
-        """Book a route: (arrival cycle, [(mux, ready, slot) per slot taken])."""
-        booked: list[tuple[int, int, int]] = []
-        for mux in positions:
-            slot = self.take(mux, ready)
-            booked.append((mux, ready, slot))
-            ready = slot + self.delay
-        return ready, booked
+#: Slots per mux kept in the ring (a booking this far ahead of the oldest live one overflows).
+RING_SLOTS = 1 << 16
 
 
-class MuxCalendar(RouteBooking):
-    """Reserved slots (cycles) of every lane's mux: the shared timing rule of both paths.
+# The timing rules, as numba functions that compiled callers (`components.fast_pricing`)
+# inline and the Python hosts (`InterconnectLogic`) call compiled, one call a route. Helpers are
+# inlined (``inline="always"``): a call between compiled functions increments and decrements
+# every array argument's reference count, which costs more than a booking.
+@njit(cache=True, inline="always")
+def take_slot(booked: Any, counts: Any, lane: int, ready: int) -> int:
+    """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle.
 
-    Per lane, one dict maps every booked slot to the next slot that may be free ("next free"
-    pointers with path compression), so a long run of booked slots costs little to skip.
+    The calendar is a ring of ``W`` slots per mux: ``booked[c % W, lane, 0]`` holds ``c + 1``
+    when slot ``c`` is booked (0: never booked, so a fresh ring is all zeros), and
+    ``booked[c % W, lane, 1]`` then a cycle ``d > c`` with every slot of ``[c, d)`` booked:
+    "next free" pointers, compressed on every take, so a long run of booked slots costs little
+    to skip. A booking ``W`` or more cycles after `ready` may have reused the ring's entry of
+    a slot the walk needs (counted in ``OVERFLOW``, as is an entry holding a later cycle where
+    the walk stops).
     """
-
-    __slots__ = ("_limit", "_next", "delay")
-
-    def __init__(self, lanes: int, delay_cycles: int) -> None:
-        self._next: list[dict[int, int]] = [{} for _ in range(lanes)]
-        self._limit = [1024] * lanes
-        self.delay = delay_cycles
-
-    def take(self, lane: int, ready: int) -> int:
-        """Book the first free slot of `lane`'s mux at or after `ready`; returns its cycle."""
-        following = self._next[lane]
-        cycle = following.get(ready)
-        if cycle is None:
-            following[ready] = ready + 1
-            return ready
-        path = [ready]
-        after = following.get(cycle)
-        while after is not None:
-            path.append(cycle)
-            cycle = after
-            after = following.get(cycle)
-        free = cycle + 1
-        for visited in path:
-            following[visited] = free
-        following[cycle] = free
-        return cycle
-
-    def forget_before(self, cycle: int) -> None:
-        """Drop bookings before `cycle` (no later request can be ready that early)."""
-        for lane, following in enumerate(self._next):
-            if len(following) > self._limit[lane]:
-                kept = self._next[lane] = {c: n for c, n in following.items() if c >= cycle}
-                self._limit[lane] = max(1024, 2 * len(kept))
+    mask = booked.shape[0] - 1
+    if counts[LAST_SLOT] > ready + mask:
+        counts[OVERFLOW] += 1
+    cycle = ready
+    while booked[cycle & mask, lane, 0] == cycle + 1:
+        cycle = booked[cycle & mask, lane, 1]
+    if booked[cycle & mask, lane, 0] > cycle + 1:
+        counts[OVERFLOW] += 1
+    free = cycle + 1
+    booked[cycle & mask, lane, 0] = free
+    booked[cycle & mask, lane, 1] = free
+    visited = ready
+    while visited < cycle:  # every slot from `ready` to `cycle` is booked now
+        following = booked[visited & mask, lane, 1]
+        booked[visited & mask, lane, 1] = free
+        visited = following
+    if cycle > counts[LAST_SLOT]:
+        counts[LAST_SLOT] = cycle
+    return cycle
 
 
-def operand_cause(bank_wait: int, mux_wait: int, dram_wait: int) -> str:
-    """The `Cause` value of an element's largest wait ("" if it never waited).
+@njit(cache=True, inline="always")
+def book_transfer(booked: Any, counts: Any, mux: int, ready: int, delay: int) -> int:
+    """One transfer ready at `ready` entering `mux`: its slot, then `delay` cycles to the next
+    stage. Returns the cycle it reaches that stage (its wait is ``arrival - delay - ready``)."""
+    slot = take_slot(booked, counts, mux, ready)
+    counts[I_MUX] += 1
+    counts[I_CONFLICT] += slot - ready
+    return slot + delay
+
+
+@njit(cache=True, inline="always")
+def book_route(
+    booked: Any, counts: Any, routes: Any, lengths: Any, src: int, lane: int, ready: int, delay: int
+) -> tuple[int, int]:
+    """Route ``routes[src, lane]`` (its ``lengths[src, lane]`` muxes in order) booked hop by
+    hop from `ready`, each hop ready when the one before it arrives: (arrival, waited cycles).
+    A count array with a hop log (`count_array`) gets each hop's (ready, slot)."""
+    length = lengths[src, lane]
+    start = ready
+    logged = counts.shape[0] >= HOP_LOG + 2 * length
+    for hop in range(length):
+        arrival = book_transfer(booked, counts, routes[src, lane, hop], ready, delay)
+        if logged:
+            counts[HOP_LOG + 2 * hop] = ready
+            counts[HOP_LOG + 2 * hop + 1] = arrival - delay
+        ready = arrival
+    if length > 1:
+        counts[I_MULTI_HOP] += 1
+    return ready, ready - start - length * delay
+
+
+@njit(cache=True)
+def book_broadcast(booked: Any, counts: Any, ready: int, delay: int, arrivals: Any) -> None:
+    """A scene broadcast entering at `ready`: one transfer into every lane's mux; lane ``q``'s
+    copy reaches it at ``arrivals[q]``."""
+    for lane in range(booked.shape[1]):
+        arrivals[lane] = book_transfer(booked, counts, lane, ready, delay)
+
+
+#: Operand causes by code (`operand_cause`'s values; `Cause` values, "" for none).
+CAUSE_NONE, CAUSE_DRAM, CAUSE_BANK, CAUSE_MUX = 0, 1, 2, 3
+CAUSE_NAMES = (
+    "",
+    Cause.DRAM_WAIT.value,
+    Cause.BANK_CONFLICT.value,
+    Cause.INTERCONNECT_CONFLICT.value,
+)
+
+@njit(cache=True, inline="always")
+def operand_cause(bank_wait: int, mux_wait: int, dram_wait: int) -> int:
+    """The cause code (`CAUSE_NAMES`) of an element's largest wait (`CAUSE_NONE` if none).
 
     Ties go to DRAM, then banks, then the interconnect (the order their waits happen in).
     """
     if dram_wait >= bank_wait and dram_wait >= mux_wait:
-        return Cause.DRAM_WAIT.value if dram_wait > 0 else ""
+        return CAUSE_DRAM if dram_wait > 0 else CAUSE_NONE
     if bank_wait >= mux_wait:
-        return Cause.BANK_CONFLICT.value
-    return Cause.INTERCONNECT_CONFLICT.value
+        return CAUSE_BANK
+    return CAUSE_MUX
+
+
+#: Cleared rings of finished runs, by lanes (`MuxCalendar.release`).
+_FREE_RINGS: dict[int, list[Any]] = {}
+
+
+class MuxCalendar:
+    """Every lane's mux slots as a ring (`take_slot`'s calendar) and the count array the
+    interconnect's rules count into (`components.rule_counts`, with a hop log per lane)."""
+
+    __slots__ = ("booked", "counts", "delay")
+
+    def __init__(self, lanes: int, delay_cycles: int) -> None:
+        free = _FREE_RINGS.get(lanes)
+        # a ring of an earlier run (cleared), else zeros (pages touched only where booked)
+        self.booked = free.pop() if free else np.zeros((RING_SLOTS, lanes, 2), dtype=np.int64)
+        self.counts = count_array(hops=lanes)
+        self.delay = delay_cycles
+
+    def release(self) -> None:
+        """Clear the slots booked so far and keep the ring for the next run's calendar."""
+        last = int(self.counts[LAST_SLOT])
+        if last >= RING_SLOTS - 1:
+            self.booked[:] = 0
+        else:
+            self.booked[: last + 1] = 0
+        self.counts[LAST_SLOT] = 0
+        rings = _FREE_RINGS.setdefault(self.booked.shape[1], [])
+        if len(rings) < 4:
+            rings.append(self.booked)
+        self.booked = np.zeros((0, self.booked.shape[1], 2), dtype=np.int64)
+
+
+def route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any, Any]:
+    """`book_route`'s (sources, lanes, hops) positions, padded, and (sources, lanes) lengths
+    (0: unreachable) of ``routes[source][lane]`` (None: unreachable)."""
+    longest = max((len(r) for row in routes for r in row if r is not None), default=1)
+    table = np.zeros((len(routes), lanes, longest), dtype=np.int64)
+    lengths = np.zeros((len(routes), lanes), dtype=np.int64)
+    for source, row in enumerate(routes):
+        for lane, positions in enumerate(row):
+            if positions is not None:
+                table[source, lane, : len(positions)] = positions
+                lengths[source, lane] = len(positions)
+    return table, lengths
 
 
 class InterconnectLogic:
     """What the mux network does with each transfer (shared by the block and the fast path).
 
-    Hooks: ``emit(port, cycle, message)`` (``lane{q}``, ``to_afu``), ``now_cycle()`` and
-    ``on_slot(mux, ready, slot)`` for statistics.
+    Hooks: ``emit(port, cycle, message)`` (``lane{q}``, ``to_afu``), ``now_cycle()``,
+    ``deliver_scene(lane, cycle, message)`` and ``on_slot(mux, ready, slot)`` for statistics.
+    The timing rules are the module's numba functions (`book_route`, `book_transfer`,
+    `book_broadcast`), called on `calendar`; their counts are kept in ``calendar.counts``
+    (`counted` adds them to `counts`).
     """
 
     def _init_logic(self, config: InterconnectConfig) -> None:
@@ -191,28 +285,21 @@ class InterconnectLogic:
         # (None: the AFU copies that bank's data through the lane's own bank, `via_lane`)
         reach = copy_reach(variant, config.stream_assembly)
         homes = [home_lane_of_bank(bank, lanes) for bank in range(config.banks)]
-        self._operand_routes = [
+        operand_routes = [
             [
                 None if _via_lane(home, q, reach) >= 0 else route(home, q, variant)
                 for q in range(lanes)
             ]
             for home in homes
         ]
-        self._result_routes = [
+        result_routes = [
             [result_route(q, home, variant, reach) for q in range(lanes)] for home in homes
         ]
-        self.counts = dict.fromkeys(
-            (
-                "mux_transfers",
-                "conflict_wait_cycles",
-                "operands",
-                "broadcasts",
-                "results",
-                "addresses",
-                "multi_hop_transfers",
-            ),
-            0,
-        )
+        #: `route_table`s by (bank, lane): bank data to its lane, a result to the bank's side
+        self.operand_routes = route_table(operand_routes, lanes)
+        self.result_routes = route_table(result_routes, lanes)
+        self._arrivals = np.zeros(lanes, dtype=np.int64)  # a broadcast's, per lane
+        self.counts = dict.fromkeys(COUNT_DOCS, 0)
 
     def emit(self, port: str, cycle: int, msg: Any) -> None:
         raise NotImplementedError
@@ -220,8 +307,18 @@ class InterconnectLogic:
     def now_cycle(self) -> int:
         raise NotImplementedError
 
+    def deliver_scene(self, lane: int, cycle: int, msg: SceneBroadcast | None) -> None:
+        """Lane `lane`'s copy of a scene broadcast, reaching it at `cycle`."""
+        self.emit(self._scene_ports[lane], cycle, msg)
+
     def on_slot(self, mux: int, ready: int, slot: int) -> None:
         """One slot of `mux` booked for a transfer ready at `ready` (block: statistics)."""
+
+    def counted(self, name: str) -> int:
+        """Count `name` (a `COUNT_DOCS` key): the logic's own plus the rules' not yet added."""
+        index = _COUNT_INDEX.get(name)
+        own = self.counts[name]
+        return own if index is None else own + int(self.calendar.counts[index])
 
     def key_of(self, msg: Any) -> Any:
         if isinstance(msg, BankData):
@@ -234,64 +331,85 @@ class InterconnectLogic:
             return (msg.step, msg.group, msg.lane, 2, msg.ray_id)
         raise ModelError(f"interconnect: unexpected message {msg}")
 
-    def _book(self, positions: list[int], ready: int) -> int:
-        """Book a route's slots from `ready`: the arrival cycle (its waits in `last_wait`)."""
-        take = self.calendar.take
-        delay = self.calendar.delay
-        counts = self.counts
-        waited = 0
-        for mux in positions:
-            slot = take(mux, ready)
-            waited += slot - ready
-            if self._track_slots:
-                self.on_slot(mux, ready, slot)
-            ready = slot + delay
-        counts["mux_transfers"] += len(positions)
-        counts["conflict_wait_cycles"] += waited
-        self.last_wait = waited
-        if len(positions) > 1:
-            counts["multi_hop_transfers"] += 1
-        return ready
+    def _book(self, table: tuple[Any, Any], source: int, lane: int, ready: int) -> int:
+        """Book route ``table[source, lane]`` from `ready` (`book_route`): the arrival cycle
+        (its waits in `last_wait`)."""
+        routes, lengths = table
+        calendar = self.calendar
+        counts = calendar.counts
+        arrival, self.last_wait = book_route(
+            calendar.booked, counts, routes, lengths, source, lane, ready, calendar.delay
+        )
+        if counts[OVERFLOW]:
+            self._overflowed()
+        if self._track_slots:
+            for hop in range(int(lengths[source, lane])):
+                at = HOP_LOG + 2 * hop
+                self.on_slot(int(routes[source, lane, hop]), int(counts[at]), int(counts[at + 1]))
+        return int(arrival)
+
+    def _book_one(self, mux: int, ready: int) -> int:
+        """One transfer into `mux` from `ready` (`book_transfer`): the arrival cycle."""
+        calendar = self.calendar
+        arrival = int(book_transfer(calendar.booked, calendar.counts, mux, ready, calendar.delay))
+        if calendar.counts[OVERFLOW]:
+            self._overflowed()
+        if self._track_slots:
+            self.on_slot(mux, ready, arrival - calendar.delay)
+        return arrival
+
+    def _overflowed(self) -> None:
+        raise ModelError(
+            f"interconnect: mux bookings spanned more than {RING_SLOTS} cycles "
+            "(raise components.interconnect.RING_SLOTS)"
+        )
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.now_cycle()
-        self.calendar.forget_before(now)
         counts = self.counts
-        book = self._book
-        emit = self.emit
+        lengths = self.operand_routes[1]
+        banks = self.config.banks
         for _key, msg in batch:
             kind = type(msg)
             if kind is BankData:
-                positions = self._operand_routes[msg.bank][msg.lane]
-                if positions is None:  # the AFU should have copied it into the lane's bank
+                if lengths[msg.bank, msg.lane] == 0:  # the AFU should have copied it
                     raise ModelError(
                         f"interconnect ({self.config.interconnect}, stream assembly "
                         f"{self.config.stream_assembly}): lane {msg.lane} cannot take bank "
                         f"{msg.bank}'s data directly; the AFU makes a bank-to-bank copy "
                         "into its own bank first"
                     )
-                arrival = book(positions, now)
+                arrival = self._book(self.operand_routes, msg.bank, msg.lane, now)
                 counts["operands"] += 1
-                cause = operand_cause(msg.bank_wait_cycles, self.last_wait, msg.dram_wait_cycles)
+                code = _operand_cause(msg.bank_wait_cycles, self.last_wait, msg.dram_wait_cycles)
                 operand = TimedLaneOperand(
-                    msg.step, msg.group, msg.lane, msg.ray_id, msg.data_bytes, cause
+                    msg.step, msg.group, msg.lane, msg.ray_id, msg.data_bytes, CAUSE_NAMES[code]
                 )
-                emit(self._lane_ports[msg.lane], arrival, operand)
+                self.emit(self._lane_ports[msg.lane], arrival, operand)
             elif kind is SceneBroadcast:
                 counts["broadcasts"] += 1
-                for lane, port in enumerate(self._scene_ports):
-                    emit(port, book([lane], now), msg)
+                self._broadcast(now, msg)
             elif kind is AddressToAfu:
                 counts["addresses"] += 1
-                emit("to_afu", book([msg.lane], now), msg)
+                self.emit("to_afu", self._book_one(msg.lane, now), msg)
             elif kind is LaneResult:  # to the bank side (own bank under simple, copied on)
                 counts["results"] += 1
-                positions = self._result_routes[bank_of_slot(msg.ray_id, self.config.banks)][
-                    msg.lane
-                ]
-                emit("to_afu", book(positions, now), msg)
+                bank = bank_of_slot(msg.ray_id, banks)
+                self.emit("to_afu", self._book(self.result_routes, bank, msg.lane, now), msg)
             else:
                 raise ModelError(f"interconnect: unexpected message {msg}")
+
+    def _broadcast(self, now: int, msg: SceneBroadcast | None) -> None:
+        """A scene broadcast entering at `now` (`book_broadcast`), delivered to every lane."""
+        calendar = self.calendar
+        arrivals = self._arrivals
+        book_broadcast(calendar.booked, calendar.counts, now, calendar.delay, arrivals)
+        if calendar.counts[OVERFLOW]:
+            self._overflowed()
+        for lane, arrival in enumerate(arrivals.tolist()):
+            if self._track_slots:
+                self.on_slot(lane, now, arrival - calendar.delay)
+            self.deliver_scene(lane, arrival, msg)
 
 
 def result_route(lane: int, bank_lane: int, variant: str, reach: int) -> list[int]:
@@ -306,6 +424,9 @@ def result_route(lane: int, bank_lane: int, variant: str, reach: int) -> list[in
 
 
 _via_lane = python_of(via_lane)
+_operand_cause = python_of(operand_cause)
+#: A count's slot in the rules' count array (`components.rule_counts`), by name.
+_COUNT_INDEX = {name: index for block, name, index in COUNT_NAMES if block == "interconnect"}
 
 
 class Mux(Block):
@@ -359,7 +480,7 @@ class Interconnect(InterconnectLogic, ArbitratedBlock):
         self.scene_out = [self.out[f"scene{q}"] for q in range(lanes)]
         self.out["to_afu"] = self.to_afu = self.out_port("to_afu")
         for key, (unit, text) in COUNT_DOCS.items():
-            self.stats.probe(key, unit, text, count_probe(self.counts, key))
+            self.stats.probe(key, unit, text, functools.partial(self.counted, key))
         self.muxes = [Mux(self, f"mux{q}") for q in range(lanes)]
         self.arbitrated_ports = [self.bank_in, self.scratchpad, *self.from_lane]
         self.start_arbitration()
@@ -385,37 +506,21 @@ class Interconnect(InterconnectLogic, ArbitratedBlock):
 class FastInterconnect(InterconnectLogic):
     """The interconnect's logic for the fast path (hooks from a `FastEngine`).
 
-    With a `components.fast_pricing.GroupPricer` attached (`pricer`, the system's fast path), a
-    scene broadcast books its N slots in one call and is not delivered (the lanes' setup
-    phase does not wait for it, as `Interconnect` leaves its `scene{q}` ports unconnected).
+    A scene broadcast books its N slots and is not delivered (the lanes' setup phase does not
+    wait for it, as `Interconnect` leaves its `scene{q}` ports unconnected); the scratchpad may
+    hand it over without a message (`take_broadcast`).
     """
-
-    pricer: Any = None
 
     def __init__(self, config: InterconnectConfig) -> None:
         self._init_logic(config)
 
-    def handle(self, batch: list[tuple[Any, Any]]) -> None:
-        if self.pricer is None:
-            super().handle(batch)
-            return
-        now = self.now_cycle()
-        run: list[tuple[Any, Any]] = []
-        for pair in batch:
-            if type(pair[1]) is SceneBroadcast:
-                if run:
-                    super().handle(run)
-                    run = []
-                self.take_broadcast(now)
-            else:
-                run.append(pair)
-        if run:
-            super().handle(run)
+    def deliver_scene(self, lane: int, cycle: int, msg: SceneBroadcast | None) -> None:
+        """Not delivered: no lane waits for it."""
 
     def take_broadcast(self, now: int) -> None:
         """A `SceneBroadcast` entering at `now`: its N slots booked (not delivered)."""
         self.counts["broadcasts"] += 1
-        self.pricer.broadcast(now)
+        self._broadcast(now, None)
 
 
 __all__ = [
@@ -425,8 +530,13 @@ __all__ = [
     "InterconnectLogic",
     "Mux",
     "MuxCalendar",
+    "book_broadcast",
+    "book_route",
+    "book_transfer",
     "hops",
     "operand_cause",
     "result_route",
     "route",
+    "route_table",
+    "take_slot",
 ]

@@ -9,7 +9,7 @@ in Python (the reference the compiled loop is tested against, tests/system/test_
 
 A plan is two arrays (`plan_arrays`): one row per group issue, in phase order, and one row per
 phase. The step's operand records are rows [operands arrived, latest arrival (cycle), lowest
-lane arriving then, cause code] (`components.fast_pricing.CAUSE_NAMES`; code 0: no wait
+lane arriving then, cause code] (`components.interconnect.CAUSE_NAMES`; code 0: no wait
 named, the accelerator's ``operand_wait_cause``). Cycles are core cycles throughout.
 """
 

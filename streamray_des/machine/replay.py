@@ -39,13 +39,13 @@ from simpy.events import Event
 
 from components.afu import FILL_STEP, ActiveBuffer, AfuRequest, StepGathers
 from components.dram import DramRequest, DramResponse
-from components.fast_pricing import CAUSE_NAMES
 from components.filter_accelerator import (
     ADDRESS_KINDS,
     LANE_OP_KINDS,
     group_span,
     spill_accesses_per_record,
 )
+from components.interconnect import CAUSE_NAMES
 from components.kernel_control import (
     SPILL_GROUP,
     ComputeParams,

@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from components.afu import AfuConfig, FastAfu
-from components.fast_pricing import CAUSE_NAMES, GroupPricer
-from components.interconnect import FastInterconnect, InterconnectConfig
+from components.fast_pricing import GroupPricer
+from components.interconnect import CAUSE_NAMES, FastInterconnect, InterconnectConfig
 from components.ray_buffer import FastRayBuffer, RayBufferConfig
 from streamray_des.kernel.fast_engine import FastEngine
 from streamray_des.machine.replay import LANE_RESULT_BYTES

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from components import fast_pricing as fp
-from components.interconnect import InterconnectConfig, InterconnectLogic, MuxCalendar
+from components import interconnect as ic
+from components import rule_counts as rc
+from components.interconnect import InterconnectConfig, InterconnectLogic
 from components.ray_buffer import NO_COPY_REACH
 from streamray_des.machine.topology import LinkConfig
 
@@ -19,7 +21,7 @@ def _state(lanes: int, banks: int) -> tuple:
     agu_free = np.zeros(lanes, dtype=np.int64)
     ports = np.zeros((2, banks, 64), dtype=np.int64)  # each bank port's calendar
     booked = np.zeros((64, lanes, 2), dtype=np.int64)  # (held, next free) per slot
-    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    counts = np.zeros(rc.COUNT_SLOTS, dtype=np.int64)
     return agu_free, ports, booked, counts
 
 
@@ -33,46 +35,56 @@ def _routes(lanes: int, banks: int, variant: str = "neighbours") -> tuple:
     logic._init_logic(
         InterconnectConfig(simd_width=lanes, banks=banks, interconnect=variant)  # type: ignore[arg-type]
     )
-    return fp._route_table(logic._operand_routes, lanes), fp._route_table(
-        logic._result_routes, lanes
-    )
+    return logic.operand_routes, logic.result_routes
 
 
-def test_take_slot_books_the_first_free_slot_like_the_mux_calendar() -> None:
+class FirstFreeSlot:
+    """Brute-force reference of the mux rule: a set of booked slots per lane, scanned."""
+
+    def __init__(self, lanes: int) -> None:
+        self.booked: list[set[int]] = [set() for _ in range(lanes)]
+
+    def take(self, lane: int, ready: int) -> int:
+        cycle = ready
+        while cycle in self.booked[lane]:
+            cycle += 1
+        self.booked[lane].add(cycle)
+        return cycle
+
+
+def test_take_slot_books_the_first_free_slot() -> None:
     _agu, _bank, booked, counts = _state(2, 2)
-    calendar = MuxCalendar(2, 1)
     for ready, expected in [(5, 5), (5, 6), (4, 4), (5, 7), (3, 3), (3, 8)]:
-        assert fp.take_slot(booked, counts, 0, ready) == expected
-        assert calendar.take(0, ready) == expected
-    assert counts[fp.OVERFLOW] == 0
+        assert ic.take_slot(booked, counts, 0, ready) == expected
+    assert counts[rc.OVERFLOW] == 0
 
 
-def test_take_slot_skips_runs_of_booked_slots_exactly_as_the_mux_calendar() -> None:
+def test_take_slot_skips_runs_of_booked_slots_exactly_as_a_scan() -> None:
     """Random takes on 3 muxes, clustered so that long runs of booked slots form: the ring's
-    next-free pointers give the dict calendar's cycle at every take."""
+    next-free pointers give the brute-force scan's cycle at every take."""
     rng = np.random.default_rng(7)
     _agu, _bank, _ring, counts = _state(3, 3)
     booked = np.zeros((1024, 3, 2), dtype=np.int64)
-    calendar = MuxCalendar(3, 1)
+    reference = FirstFreeSlot(3)
     for _ in range(600):
         lane, ready = int(rng.integers(3)), int(rng.integers(0, 40))
-        assert fp.take_slot(booked, counts, lane, ready) == calendar.take(lane, ready)
-    assert counts[fp.OVERFLOW] == 0
+        assert ic.take_slot(booked, counts, lane, ready) == reference.take(lane, ready)
+    assert counts[rc.OVERFLOW] == 0
 
 
 def test_take_slot_counts_a_booking_a_ring_ahead_of_a_take() -> None:
     """Slot 70 is booked; a take at 3 (ring of 64) may need entries slot 70 has reused."""
     _agu, _bank, booked, counts = _state(1, 1)
-    fp.take_slot(booked, counts, 0, 70)
-    fp.take_slot(booked, counts, 0, 3)
-    assert counts[fp.OVERFLOW] == 1
+    ic.take_slot(booked, counts, 0, 70)
+    ic.take_slot(booked, counts, 0, 3)
+    assert counts[rc.OVERFLOW] == 1
 
 
 def test_take_slot_counts_a_ring_overflow() -> None:
     _agu, _bank, booked, counts = _state(1, 1)
-    fp.take_slot(booked, counts, 0, 64 + 3)  # same ring entry as cycle 3
-    fp.take_slot(booked, counts, 0, 3)
-    assert counts[fp.OVERFLOW] > 0
+    ic.take_slot(booked, counts, 0, 64 + 3)  # same ring entry as cycle 3
+    ic.take_slot(booked, counts, 0, 3)
+    assert counts[rc.OVERFLOW] > 0
 
 
 def test_book_route_two_hops_waits_for_a_taken_slot() -> None:
@@ -80,10 +92,10 @@ def test_book_route_two_hops_waits_for_a_taken_slot() -> None:
     routes = np.array([[[1, 2]]], dtype=np.int64)
     lengths = np.array([[2]], dtype=np.int64)
     booked[11, 2] = 11 + 1  # mux 2's slot 11 is taken (entries hold cycle + 1, next free 12)
-    arrival, waited = fp.book_route(booked, counts, routes, lengths, 0, 0, 10, 1)
+    arrival, waited = ic.book_route(booked, counts, routes, lengths, 0, 0, 10, 1)
     # mux 1 at 10 (ready 11), mux 2 at 12 (11 taken): arrives 13, one cycle waited
     assert (arrival, waited) == (13, 1)
-    assert counts[fp.I_MUX] == 2 and counts[fp.I_CONFLICT] == 1 and counts[fp.I_MULTI_HOP] == 1
+    assert counts[rc.I_MUX] == 2 and counts[rc.I_CONFLICT] == 1 and counts[rc.I_MULTI_HOP] == 1
 
 
 def test_price_gathers_two_elements_in_one_bank() -> None:
@@ -104,13 +116,13 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
         0, 0, 2, 0, 1000, 2, 2, NO_COPY, 1, WIRES, 1, records, miss,
     )  # fmt: skip
     assert missing == 0
-    assert records.tolist() == [[2, 9, 1, fp.CAUSE_BANK]]
+    assert records.tolist() == [[2, 9, 1, ic.CAUSE_BANK]]
     assert miss.tolist() == [-1, -1]
     assert agu_free.tolist() == [2, 0]
     assert busy_until(ports, 0) == [6, 0]
     assert booked[5, 0, 0] == 5 + 1 and booked[7, 1, 0] == 7 + 1
-    assert counts[fp.R_CONFLICT] == 1 and counts[fp.R_HITS] == 2
-    assert counts[fp.A_COMPUTED] == 2 and counts[fp.I_OPERANDS] == 2
+    assert counts[rc.R_CONFLICT] == 1 and counts[rc.R_HITS] == 2
+    assert counts[rc.A_COMPUTED] == 2 and counts[rc.I_OPERANDS] == 2
 
 
 def test_price_gathers_crosses_each_link_with_its_own_latency() -> None:
@@ -129,7 +141,7 @@ def test_price_gathers_crosses_each_link_with_its_own_latency() -> None:
         np.array([0, 2], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, NO_COPY, 1, wires, 1, records,
         np.zeros(2, dtype=np.int64),
     )  # fmt: skip
-    assert records.tolist() == [[2, 15, 1, fp.CAUSE_BANK]]
+    assert records.tolist() == [[2, 15, 1, ic.CAUSE_BANK]]
     assert booked[8, 0, 0] == 8 + 1 and booked[10, 1, 0] == 10 + 1
 
 
@@ -160,21 +172,21 @@ def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     assert missing == 1
     # slot 5 >= 4 resident slots: its address is ready at 1 (AGU 1), nothing else booked
     assert miss.tolist() == [-1, 1]
-    assert records.tolist() == [[1, 7, 0, fp.CAUSE_NONE]]
-    assert counts[fp.R_HITS] == 1 and counts[fp.A_BANK_REQUESTS] == 2
+    assert records.tolist() == [[1, 7, 0, ic.CAUSE_NONE]]
+    assert counts[rc.R_HITS] == 1 and counts[rc.A_BANK_REQUESTS] == 2
 
 
 def test_a_bank_port_fills_a_gap_and_in_ready_order_is_busy_until() -> None:
     ring = np.zeros((2, 1, 16), dtype=np.int64)
-    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    counts = np.zeros(rc.COUNT_SLOTS, dtype=np.int64)
     assert fp.book_bank(ring, counts, 0, 0, 10, 2, 0) == (12, 0)  # [10, 12)
     assert fp.book_bank(ring, counts, 0, 0, 4, 2, 0) == (6, 0)  # [4, 6): the gap before 10
     assert fp.book_bank(ring, counts, 0, 0, 9, 2, 0) == (14, 3)  # 10 is taken: [12, 14)
     assert fp.book_bank(ring, counts, 0, 0, 7, 3, 0) == (10, 0)  # [7, 10) fits before 10
-    assert counts[fp.R_BANK_ACCESSES] == 4 and counts[fp.R_CONFLICT] == 3
-    assert counts[fp.OVERFLOW] == 0
+    assert counts[rc.R_BANK_ACCESSES] == 4 and counts[rc.R_CONFLICT] == 3
+    assert counts[rc.OVERFLOW] == 0
     fp.book_bank(ring, counts, 1, 0, 4, 1, 0)  # buffer 1 has its own calendar
-    assert counts[fp.R_CONFLICT] == 3
+    assert counts[rc.R_CONFLICT] == 3
     in_order = np.zeros((2, 1, 64), dtype=np.int64)
     free = 0  # busy-until, by hand: start = max(ready, free), free = start + 2
     for ready in (0, 1, 1, 6, 7, 20, 20):
@@ -185,10 +197,10 @@ def test_a_bank_port_fills_a_gap_and_in_ready_order_is_busy_until() -> None:
 
 def test_a_bank_port_calendar_counts_an_overflow() -> None:
     ring = np.zeros((2, 1, 16), dtype=np.int64)
-    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    counts = np.zeros(rc.COUNT_SLOTS, dtype=np.int64)
     fp.book_bank(ring, counts, 0, 0, 16 + 3, 1, 0)  # same ring entry as cycle 3
     fp.book_bank(ring, counts, 0, 0, 3, 1, 0)
-    assert counts[fp.OVERFLOW] == 1
+    assert counts[rc.OVERFLOW] == 1
 
 
 def test_the_heap_pops_in_key_order() -> None:
@@ -229,12 +241,12 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
         miss, heap, waits,
     )  # fmt: skip
     assert missing == 0
-    assert records.tolist() == [[2, 11, 0, fp.CAUSE_NONE], [1, 7, 0, fp.CAUSE_NONE]]
+    assert records.tolist() == [[2, 11, 0, ic.CAUSE_NONE], [1, 7, 0, ic.CAUSE_NONE]]
     bank0 = [c for c in range(64) if ring[0, 0, c] == c + 1]
     bank1 = [c for c in range(64) if ring[0, 1, c] == c + 1]
     assert bank0 == [2, 3, 4, 5, 6, 7] and bank1 == [2, 3, 4, 5]
-    assert counts[fp.R_COPIES] == 1 and counts[fp.R_HITS] == 3
-    assert counts[fp.R_BANK_ACCESSES] == 5 and counts[fp.R_CONFLICT] == 1
+    assert counts[rc.R_COPIES] == 1 and counts[rc.R_HITS] == 3
+    assert counts[rc.R_BANK_ACCESSES] == 5 and counts[rc.R_CONFLICT] == 1
     assert lane_operands.tolist() == [2, 1]
 
 
@@ -257,7 +269,7 @@ def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
     assert fp.write_results(agu_free, ports, counts, pending, count, 13, *args) == (0, 0)
     assert agu_free.tolist() == [14, 14]
     assert busy_until(ports, 0) == [17, 17]
-    assert counts[fp.I_RESULTS] == 2 and counts[fp.R_BANK_ACCESSES] == 2
+    assert counts[rc.I_RESULTS] == 2 and counts[rc.R_BANK_ACCESSES] == 2
 
 
 def test_the_afu_takes_results_by_arrival_then_sending_order_and_keeps_the_rest() -> None:
@@ -341,7 +353,7 @@ def test_a_recovering_bank_port_waits_after_each_access() -> None:
     """`port_recovery_cycles` = 1: an access holds its port 2 cycles and the port rests 1 more.
     Ready at 0, 0 and 5: [0, 2) rest 2, [3, 5) rest 5, [6, 8); the data is ready at 2, 5, 8."""
     ring = np.zeros((2, 1, 64), dtype=np.int64)
-    counts = np.zeros(fp.COUNT_SLOTS, dtype=np.int64)
+    counts = np.zeros(rc.COUNT_SLOTS, dtype=np.int64)
     assert fp.book_bank(ring, counts, 0, 0, 0, 2, 1) == (2, 0)
     assert fp.book_bank(ring, counts, 0, 0, 0, 2, 1) == (5, 3)
     assert fp.book_bank(ring, counts, 0, 0, 5, 2, 1) == (8, 1)

@@ -9,10 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from components.afu import AfuConfig, AfuRequest
-from components.fast_pricing import book_route
 from components.interconnect import (
+    CAUSE_NAMES,
     Interconnect,
     InterconnectConfig,
+    book_route,
     hops,
     operand_cause,
     result_route,
@@ -133,7 +134,7 @@ def test_neighbour_and_non_neighbour_transfers(
     sim.run(max_cycles=100)
     assert arrival(sinks, lane) == [expected]
     assert isinstance(sinks[lane].log[0][1], LaneOperand)
-    assert ic.counts["mux_transfers"] == len(route(bank, lane, variant))
+    assert ic.counted("mux_transfers") == len(route(bank, lane, variant))
 
 
 def test_simple_rejects_a_non_own_bank() -> None:
@@ -188,7 +189,7 @@ def test_broadcast_reaches_every_lane() -> None:
     )
     sim.run(max_cycles=100)
     assert [arrival(sinks, q) for q in range(LANES)] == [[3]] * LANES
-    assert ic.counts["mux_transfers"] == LANES and ic.counts["broadcasts"] == 1
+    assert ic.counted("mux_transfers") == LANES and ic.counts["broadcasts"] == 1
 
 
 def test_broadcast_to_lanes_without_a_scene_input_still_takes_the_slots() -> None:
@@ -197,7 +198,7 @@ def test_broadcast_to_lanes_without_a_scene_input_still_takes_the_slots() -> Non
     ic = Interconnect(sim, "ic", config())
     sim.connect(source.out, ic.scratchpad, latency_cycles=1)
     sim.run(max_cycles=100)
-    assert ic.counts["mux_transfers"] == LANES and ic.counts["broadcasts"] == 1
+    assert ic.counted("mux_transfers") == LANES and ic.counts["broadcasts"] == 1
 
 
 def test_lane_results_and_addresses_go_to_the_afu() -> None:
@@ -213,7 +214,7 @@ def test_lane_results_and_addresses_go_to_the_afu() -> None:
         sim.connect(ic.to_afu, afu.inp, latency_cycles=1)
         sim.run(max_cycles=100)
         assert [c for c, _m in afu.log] == [expected]
-        assert ic.counts["mux_transfers"] == 3
+        assert ic.counted("mux_transfers") == 3
     sim = Simulation()
     ic = Interconnect(sim, "ic", config(integer_units="filter_engine"))
     lane1 = Source(sim, "lane1", [(0, AddressToAfu(0, "test", 0, 1, 0))])
@@ -303,7 +304,10 @@ def test_operands_say_why_they_were_late() -> None:
     assert [log[0][1].cause for log in detailed] == ["", "bank_conflict", "", ""]
     detailed, _fast, _sim = chain("neighbours", [5, 6, 7, 0])
     assert [log[0][1].cause for log in detailed] == ["", "", "", "interconnect_conflict"]
-    assert operand_cause(0, 0, 0) == "" and operand_cause(2, 2, 2) == "dram_wait"
+    assert CAUSE_NAMES[operand_cause(0, 0, 0)] == ""
+    assert CAUSE_NAMES[operand_cause(2, 2, 2)] == "dram_wait"
+    assert CAUSE_NAMES[operand_cause(1, 1, 0)] == "bank_conflict"
+    assert CAUSE_NAMES[operand_cause(1, 2, 0)] == "interconnect_conflict"
 
 
 def test_simple_interconnect_loses_to_neighbours_on_a_shuffled_group() -> None:

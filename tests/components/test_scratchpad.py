@@ -90,7 +90,7 @@ def test_scene_record_is_staged_then_broadcast_to_every_lane() -> None:
     sim.run(max_cycles=100)
     assert [sink.log for sink in sinks] == [[(20, SceneBroadcast(3, 0x1040, 32))]] * lanes
     assert pad.counts["stages"] == 1 and pad.counts["scratchpad_accesses"] == 2
-    assert ic.counts["mux_transfers"] == lanes
+    assert ic.counted("mux_transfers") == lanes
 
 
 def test_wide_access_takes_several_port_cycles() -> None:
