@@ -38,6 +38,7 @@ Energy activity: ``mux_transfers`` (one per slot taken).
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -205,6 +206,7 @@ CAUSE_NAMES = (
     Cause.INTERCONNECT_CONFLICT.value,
 )
 
+
 @njit(cache=True, inline="always")
 def operand_cause(bank_wait: int, mux_wait: int, dram_wait: int) -> int:
     """The cause code (`CAUSE_NAMES`) of an element's largest wait (`CAUSE_NONE` if none).
@@ -249,7 +251,7 @@ class MuxCalendar:
         self.booked = np.zeros((0, self.booked.shape[1], 2), dtype=np.int64)
 
 
-def route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any, Any]:
+def route_table(routes: Sequence[Sequence[list[int] | None]], lanes: int) -> tuple[Any, Any]:
     """`book_route`'s (sources, lanes, hops) positions, padded, and (sources, lanes) lengths
     (0: unreachable) of ``routes[source][lane]`` (None: unreachable)."""
     longest = max((len(r) for row in routes for r in row if r is not None), default=1)
@@ -292,7 +294,7 @@ class InterconnectLogic:
             ]
             for home in homes
         ]
-        result_routes = [
+        result_routes: list[list[list[int] | None]] = [
             [result_route(q, home, variant, reach) for q in range(lanes)] for home in homes
         ]
         #: `route_table`s by (bank, lane): bank data to its lane, a result to the bank's side
