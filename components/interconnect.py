@@ -269,7 +269,7 @@ class InterconnectLogic:
     """What the mux network does with each transfer (shared by the block and the fast path).
 
     Hooks: ``emit(port, cycle, message)`` (``lane{q}``, ``to_afu``), ``now_cycle()``,
-    ``deliver_scene(lane, cycle, message)`` and ``on_slot(mux, ready, slot)`` for statistics.
+    ``deliver_scene(arrivals, message)`` and ``on_slot(mux, ready, slot)`` for statistics.
     The timing rules are the module's numba functions (`book_route`, `book_transfer`,
     `book_broadcast`), called on `calendar`; their counts are kept in ``calendar.counts``
     (`counted` adds them to `counts`).
@@ -309,9 +309,10 @@ class InterconnectLogic:
     def now_cycle(self) -> int:
         raise NotImplementedError
 
-    def deliver_scene(self, lane: int, cycle: int, msg: SceneBroadcast | None) -> None:
-        """Lane `lane`'s copy of a scene broadcast, reaching it at `cycle`."""
-        self.emit(self._scene_ports[lane], cycle, msg)
+    def deliver_scene(self, arrivals: Any, msg: SceneBroadcast | None) -> None:
+        """A scene broadcast's copies: lane ``q``'s reaches it at ``arrivals[q]``."""
+        for lane, arrival in enumerate(arrivals.tolist()):
+            self.emit(self._scene_ports[lane], arrival, msg)
 
     def on_slot(self, mux: int, ready: int, slot: int) -> None:
         """One slot of `mux` booked for a transfer ready at `ready` (block: statistics)."""
@@ -408,10 +409,10 @@ class InterconnectLogic:
         book_broadcast(calendar.booked, calendar.counts, now, calendar.delay, arrivals)
         if calendar.counts[OVERFLOW]:
             self._overflowed()
-        for lane, arrival in enumerate(arrivals.tolist()):
-            if self._track_slots:
+        if self._track_slots:
+            for lane, arrival in enumerate(arrivals.tolist()):
                 self.on_slot(lane, now, arrival - calendar.delay)
-            self.deliver_scene(lane, arrival, msg)
+        self.deliver_scene(arrivals, msg)
 
 
 def result_route(lane: int, bank_lane: int, variant: str, reach: int) -> list[int]:
@@ -516,7 +517,7 @@ class FastInterconnect(InterconnectLogic):
     def __init__(self, config: InterconnectConfig) -> None:
         self._init_logic(config)
 
-    def deliver_scene(self, lane: int, cycle: int, msg: SceneBroadcast | None) -> None:
+    def deliver_scene(self, arrivals: Any, msg: SceneBroadcast | None) -> None:
         """Not delivered: no lane waits for it."""
 
     def take_broadcast(self, now: int) -> None:
