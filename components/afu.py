@@ -47,10 +47,13 @@ from numba import njit
 from components.messages import AddressToAfu, LaneResult
 from components.ray_buffer import (
     BankRequest,
-    bank_of_slot,
+    bank_of_block,
+    block_bytes,
     copy_reach,
     home_lane_of_bank,
     lane_of_element,
+    layout_code,
+    record_blocks,
     via_lane,
 )
 from streamray_des.kernel.arbitration import ArbitratedBlock
@@ -71,6 +74,10 @@ FILL_STEP = -1
 FILL_ORDER = 1 << 60
 #: The stream-assembly rule (`components.ray_buffer.via_lane`) in its Python form.
 _via_lane = python_of(via_lane)
+#: The record-layout rule (`components.ray_buffer.bank_of_block`) and its block counts.
+_bank_of_block = python_of(bank_of_block)
+_record_blocks = python_of(record_blocks)
+_block_bytes = python_of(block_bytes)
 
 
 class StepGathers:
@@ -154,6 +161,12 @@ class AfuConfig(Config):
         "(multi-hop on neighbours); aligned: Section 3's AGUs 'fetch data to one bank' so "
         "that no operand travels beyond a neighbour (components/README.md)",
     )
+    record_layout: Literal["one_bank", "across_banks"] = param(
+        "one_bank", "layout", "RayBufferConfig.record_layout: which banks a record's blocks use"
+    )
+    bank_width_bytes: int = param(
+        32, "bytes per access", "RayBufferConfig.bank_width_bytes: one record block", min=4
+    )
     register_file_words: int = param(
         16,
         "32-bit words per AGU",
@@ -216,6 +229,7 @@ class AfuLogic:
         #: hops a transfer may take before it goes through the lane's own bank (`via_lane`)
         self._reach = copy_reach(config.interconnect, config.stream_assembly)
         self._homes = [home_lane_of_bank(bank, config.simd_width) for bank in range(config.banks)]
+        self._layout = layout_code(config.record_layout)
         self.active_buffer = 0
         self._tag = 0
         self._gathers: dict[tuple[int, int], _Gather] = {}
@@ -269,6 +283,8 @@ class AfuLogic:
         data_bytes: int,
         group_tag: int = -1,
         group_size: int = 1,
+        block: int = 0,
+        blocks: int = 1,
     ) -> None:
         start, end = self.agus.reserve(agu, ready)
         counts = self.counts
@@ -276,7 +292,7 @@ class AfuLogic:
         counts["bank_requests"] += 1
         self.on_address(agu, start, end, computed)
         # through the lane's own bank (bank index = lane, home lane = lane) when too far
-        via = -1 if kind == "fill" else _via_lane(self._home_of_slot(slot), lane, self._reach)
+        via = -1 if kind == "fill" else _via_lane(self._home_of(slot, block), lane, self._reach)
         self._tag += 1
         size = data_bytes + 8 if kind == "write" else 8
         request = BankRequest(
@@ -292,12 +308,23 @@ class AfuLogic:
             group_tag,
             group_size,
             size,
+            block,
+            blocks,
         )
         self.emit("to_buffer", end, request)
 
-    def _home_of_slot(self, slot: int) -> int:
-        """The home lane (= AGU) of ray slot `slot`'s bank."""
-        return self._homes[bank_of_slot(slot, self.config.banks)]
+    def _home_of(self, slot: int, block: int = 0) -> int:
+        """The home lane (= AGU) of the bank holding block `block` of ray slot `slot`'s
+        record (`bank_of_block`)."""
+        return self._homes[_bank_of_block(slot, block, self.config.banks, self._layout)]
+
+    def _blocks(self, data_bytes: int) -> int:
+        """Block accesses an element's read or write of `data_bytes` makes (`record_blocks`)."""
+        return int(_record_blocks(data_bytes, self.config.bank_width_bytes, self._layout))
+
+    def _block_bytes(self, data_bytes: int, block: int) -> int:
+        """Bytes block `block` of such an access moves (`block_bytes`)."""
+        return int(_block_bytes(data_bytes, self.config.bank_width_bytes, self._layout, block))
 
     def _request(self, request: AfuRequest, now: int) -> None:
         config = self.config
@@ -317,26 +344,33 @@ class AfuLogic:
             for key in stale:  # steps before the previous one can send no more addresses
                 del self._gathers[key]
             return
-        size = len(slots) * request.accesses
+        # a fill is one access of the whole record (the buffer writes its blocks); a read or
+        # write, one per record block its bytes span (`record_blocks`), each on its bank's AGU
+        blocks = 1 if request.fill else self._blocks(request.data_bytes)
+        size = len(slots) * request.accesses * blocks
         group_tag = request.tag if kind != "read" else -1
         for k, slot in enumerate(slots):
-            agu = self._home_of_slot(slot)
             lane = lane_of_element(k, config.simd_width)
             for _access in range(request.accesses):
-                self._issue(
-                    agu,
-                    now,
-                    True,
-                    request.step,
-                    request.group,
-                    lane,
-                    request.buffer,
-                    slot,
-                    kind,
-                    request.data_bytes,
-                    group_tag,
-                    size,
-                )
+                for block in range(blocks):
+                    self._issue(
+                        self._home_of(slot, block),
+                        now,
+                        True,
+                        request.step,
+                        request.group,
+                        lane,
+                        request.buffer,
+                        slot,
+                        kind,
+                        request.data_bytes if blocks == 1 else self._block_bytes(
+                            request.data_bytes, block
+                        ),
+                        group_tag,
+                        size,
+                        block,
+                        blocks,
+                    )
 
     def _address(self, address: AddressToAfu, now: int) -> None:
         if self.config.integer_units != "filter_engine":
@@ -355,35 +389,43 @@ class AfuLogic:
             self.on_address(address.lane, end - self.agus.cycles, end, False)
             return
         request = gather.request
-        self._issue(
-            address.lane,
-            now,
-            False,
-            address.step,
-            address.group,
-            address.lane,
-            request.buffer,
-            gather.slots[address.lane],
-            "read",
-            request.data_bytes,
-        )
+        blocks = self._blocks(request.data_bytes)
+        for block in range(blocks):  # the lane's AGU forwards one request per record block
+            self._issue(
+                address.lane,
+                now,
+                False,
+                address.step,
+                address.group,
+                address.lane,
+                request.buffer,
+                gather.slots[address.lane],
+                "read",
+                request.data_bytes if blocks == 1 else self._block_bytes(request.data_bytes, block),
+                block=block,
+                blocks=blocks,
+            )
 
     def _result(self, result: LaneResult, now: int) -> None:
-        home = self._home_of_slot(result.ray_id)
-        # a result copied through the lane's own bank is addressed by the lane's own AGU
-        agu = result.lane if _via_lane(home, result.lane, self._reach) >= 0 else home
-        self._issue(
-            agu,
-            now,
-            self.config.integer_units == "ray_engine",
-            result.step,
-            result.group,
-            result.lane,
-            self.active_buffer,
-            result.ray_id,
-            "write",
-            result.size_bytes,
-        )
+        blocks = self._blocks(result.size_bytes)
+        for block in range(blocks):  # one write per record block (`record_blocks`)
+            home = self._home_of(result.ray_id, block)
+            # a result copied through the lane's own bank is addressed by the lane's own AGU
+            agu = result.lane if _via_lane(home, result.lane, self._reach) >= 0 else home
+            self._issue(
+                agu,
+                now,
+                self.config.integer_units == "ray_engine",
+                result.step,
+                result.group,
+                result.lane,
+                self.active_buffer,
+                result.ray_id,
+                "write",
+                result.size_bytes if blocks == 1 else self._block_bytes(result.size_bytes, block),
+                block=block,
+                blocks=blocks,
+            )
 
 
 class AguLane(Block):

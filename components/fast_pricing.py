@@ -48,15 +48,20 @@ from components.afu import FILL_STEP, TAKE_RESULTS, AfuRequest, StepGathers, res
 from components.dram import DramRequest
 from components.interconnect import RouteBooking
 from components.ray_buffer import (
+    ACROSS_BANKS,
     NO_COPY_REACH,
+    ONE_BANK,
     PORT_CALENDAR_CYCLES,
     UNMOVED_FILL_CYCLES,
     BankRequest,
     GroupAck,
     arbitration_order,
+    bank_of_block,
+    block_bytes,
     book_bank_port,
     copy_reach,
     home_lane_of_bank,
+    record_blocks,
     via_lane,
 )
 from streamray_des.kernel.clock import NEVER
@@ -221,8 +226,11 @@ def _read_chain(
     delay: int,
     wires: Any,
 ) -> tuple[int, int]:
-    """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause)."""
-    bank = slot % banks
+    """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause).
+    One access of the whole element, in the bank of its record's block 0 (`bank_of_block`:
+    the eager chains serve the ``one_bank`` layout; ``across_banks`` is
+    `price_block_gathers`')."""
+    bank = bank_of_block(slot, 0, banks, ONE_BANK)
     counts[R_HITS] += 1
     end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy, recovery)
     source = bank
@@ -275,7 +283,7 @@ def _gather_address(
 ) -> int:
     """A gathered element's address on its bank's AGU, accepted at `now`: the cycle it is
     ready, or -1 for a capacity miss (``miss_ready[element]`` then holds that cycle; else -1)."""
-    ready = reserve_agu(agu_free, (slot % banks) % lanes, now, agu_cycles)
+    ready = reserve_agu(agu_free, bank_of_block(slot, 0, banks, ONE_BANK) % lanes, now, agu_cycles)
     counts[A_COMPUTED] += 1
     counts[A_BANK_REQUESTS] += 1
     if slot >= resident:
@@ -374,6 +382,10 @@ def _heap_pop(heap: Any, size: int) -> int:
 
 #: The stream-assembly rule in its Python form (the compiled functions call `via_lane`).
 _via_lane = python_of(via_lane)
+#: The record-layout rule and its block counts in their Python forms (`bank_of_block`).
+_bank_of_block = python_of(bank_of_block)
+_record_blocks = python_of(record_blocks)
+_block_bytes = python_of(block_bytes)
 
 #: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (element << 2) | stage
 #: (a step of fewer than 2**22 elements).
@@ -456,6 +468,109 @@ def price_gathers_in_order(
         else:
             at_mux = end + wires[W_BANK_TO_INTERCONNECT]
             size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (i << 2) | 3)
+    return missing
+
+
+@njit(cache=True)
+def price_block_gathers(
+    agu_free: Any,
+    ports: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    routes: Any,
+    lengths: Any,
+    slots: Any,
+    now: int,
+    buffer: int,
+    occupancy: int,
+    recovery: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    reach: int,
+    delay: int,
+    wires: Any,
+    agu_cycles: int,
+    records: Any,
+    miss_ready: Any,
+    heap: Any,
+    waits: Any,
+    blocks: int,
+    layout: int,
+    latest: Any,
+) -> int:
+    """A step's gathers accepted by the AFU at `now` (ray-engine placement) when each element
+    reads `blocks` blocks of its record, block ``j`` of slot ``s`` in bank
+    ``bank_of_block(s, j)`` (``across_banks``): ``elements * blocks`` accesses, as the AFU
+    issues them (element, then block order), each on its bank's AGU, its bank port (through
+    the lane's own bank when `via_lane` says so: read, copy in, copy out) and its route to the
+    lane; the operand arrives with its latest block (named by that block's wait).
+
+    Every access is booked when it is ready, in (cycle, access) order (the ray buffer's and
+    the interconnect's batch order), as `price_gathers_in_order` does. `occupancy`: cycles of
+    one block's access. `heap`, `waits` and `miss_ready` hold an entry per access (access
+    ``a = element * blocks + j``; `miss_ready[a]`: the cycle a missing block's address is
+    ready, else -1), `latest` a row per element [latest arrival, its cause, blocks to come].
+    Returns the number of missing accesses."""
+    _clear_records(records, slots.shape[0], lanes)
+    missing = 0
+    size = 0
+    for i in range(slots.shape[0]):
+        slot = slots[i]
+        latest[i, 0] = -1
+        latest[i, 1] = CAUSE_NONE
+        latest[i, 2] = blocks
+        for j in range(blocks):
+            access = i * blocks + j
+            bank = bank_of_block(slot, j, banks, layout)
+            ready = reserve_agu(agu_free, bank % lanes, now, agu_cycles)
+            counts[A_COMPUTED] += 1
+            counts[A_BANK_REQUESTS] += 1
+            if slot >= resident:
+                miss_ready[access] = ready
+                missing += 1
+                continue
+            miss_ready[access] = -1
+            counts[R_HITS] += 1
+            waits[access] = 0
+            at_buffer = ready + wires[W_AFU_TO_BUFFER]
+            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (access << 2))
+    while size:
+        key = _heap_pop(heap, size)
+        size -= 1
+        cycle = key >> CYCLE_SHIFT
+        access, stage = (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
+        i = access // blocks
+        lane = i % lanes
+        bank = bank_of_block(slots[i], access % blocks, banks, layout)
+        copied = via_lane(bank % lanes, lane, reach) >= 0
+        if stage == 3:
+            arrival, mux_wait = book_route(
+                booked, counts, routes, lengths, lane if copied else bank, lane, cycle, delay
+            )
+            arrival += wires[W_INTERCONNECT_TO_LANE]
+            if arrival > latest[i, 0]:
+                latest[i, 0] = arrival
+                latest[i, 1] = _cause(waits[access], mux_wait)
+            latest[i, 2] -= 1
+            if latest[i, 2] == 0:
+                counts[I_OPERANDS] += 1
+                lane_operands[lane] += 1
+                _note(records, i // lanes, latest[i, 0], lane, latest[i, 1])
+            continue
+        end, wait = book_bank(
+            ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
+        )
+        waits[access] += wait
+        if stage == 0 and copied:
+            counts[R_COPIES] += 1
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 1)
+        elif stage == 1:
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 2)
+        else:
+            at_mux = end + wires[W_BANK_TO_INTERCONNECT]
+            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (access << 2) | 3)
     return missing
 
 
@@ -552,7 +667,8 @@ def route_results(
         counts[I_RESULTS] += 1
         at_mux = sent + wires[W_LANE_TO_INTERCONNECT]
         arrival, _wait = book_route(
-            booked, counts, routes, lengths, slot % banks, lane, at_mux, delay
+            booked, counts, routes, lengths, bank_of_block(slot, 0, banks, ONE_BANK), lane, at_mux,
+            delay,
         )
         pending[count, 0] = arrival + wires[W_INTERCONNECT_TO_AFU]
         pending[count, 1] = slot
@@ -609,7 +725,7 @@ def write_results(
         row = order[k]
         arrived, slot, lane = pending[row, 0], pending[row, 1], pending[row, 2]
         pending[row, 0] = NEVER
-        bank = slot % banks
+        bank = bank_of_block(slot, 0, banks, ONE_BANK)  # a result is one block (`eager`)
         copied = via_lane(bank % lanes, lane, reach) >= 0
         agu = lane if copied else bank % lanes
         ready = reserve_agu(agu_free, agu, arrived, agu_cycles)
@@ -742,9 +858,11 @@ def _route_table(routes: list[list[list[int] | None]], lanes: int) -> tuple[Any,
 class FillCompletions:
     """A `FastEngine` logic: the DRAM's answers to fill reads priced by `GroupPricer.fill`.
 
-    Each writes its record into its bank of the idle buffer (the ray buffer's port rule,
-    `BankSchedule.reserve`) and, the last of its group, acknowledges the group to
-    stream control (`GroupAck`), as `RayBufferLogic._dram_done` and `_finish` do."""
+    Each writes its record into its bank(s) of the idle buffer (the record-layout rule,
+    `components.ray_buffer.bank_of_block`: one access of the record under ``one_bank``, one
+    per block on adjacent banks under ``across_banks``; the port rule, `BankSchedule.reserve`)
+    and, the last of its group, acknowledges the group to stream control (`GroupAck`), as
+    `RayBufferLogic._fill_blocks` and `_finish` do."""
 
     at: Any
     emit: Any
@@ -764,12 +882,19 @@ class FillCompletions:
         pricer = self.pricer
         schedule = pricer.ray_buffer.schedule
         counts = pricer.ray_buffer.counts
-        banks = pricer.banks
+        banks, layout, width = pricer.banks, pricer.layout, pricer.bank_width
+        record_bytes = pricer.record_bytes
+        blocks = int(_record_blocks(record_bytes, width, layout))
         for _key, response in batch:
             tag, _group, _lane, buffer, slot = response.tag
-            start, end = schedule.reserve(buffer, slot % banks, now, pricer.record_bytes)
-            counts["bank_accesses"] += 1
-            counts["conflict_wait_cycles"] += start - now
+            end = now
+            for block in range(blocks):
+                bank = int(_bank_of_block(slot, block, banks, layout))
+                data_bytes = int(_block_bytes(record_bytes, width, layout, block))
+                start, block_end = schedule.reserve(buffer, bank, now, data_bytes)
+                counts["bank_accesses"] += 1
+                counts["conflict_wait_cycles"] += start - now
+                end = max(end, block_end)
             left = self.left[tag] - 1
             if left:
                 self.left[tag] = left
@@ -831,11 +956,19 @@ class GroupPricer:
         self.agu_cycles = afu.config.agu_cycles_per_address
         self.resident = ray_buffer.config.resident_slots
         self.ray_engine = afu.config.integer_units == "ray_engine"
+        #: the record layout (`components.ray_buffer.bank_of_block`) and the bank width
+        self.layout = ray_buffer.config.layout
+        self.bank_width = ray_buffer.config.bank_width_bytes
+        result_blocks = int(_record_blocks(result_bytes, self.bank_width, self.layout))
         #: whole chains booked at once; with bank copies (``simple``, or ``aligned`` stream
         #: assembly: copies share the lane's own bank with its direct reads) a step's gathers
         #: in time order, on a bank calendar, and not at all with lane-sent addresses
-        #: (``filter_engine``): the message path
-        self.eager = not self.copies or self.ray_engine
+        #: (``filter_engine``): the message path. Records across banks: gathers of several
+        #: blocks in time order (`price_block_gathers`), with the ray engine and results of
+        #: one block (results are routed and written as block 0); otherwise the message path
+        self.eager = (not self.copies or self.ray_engine) and (
+            self.layout == ONE_BANK or (self.ray_engine and result_blocks == 1)
+        )
         self.operand_routes = _route_table(interconnect._operand_routes, lanes)
         self.result_routes = _route_table(interconnect._result_routes, lanes)
         self.lane_operands = np.zeros(lanes, dtype=np.int64)
@@ -857,6 +990,7 @@ class GroupPricer:
         self._records = np.empty((4096, 4), dtype=np.int64)
         self._heap = np.empty(4096, dtype=np.int64)  # per-step scratch of gathers with copies
         self._waits = np.empty(4096, dtype=np.int64)
+        self._latest = np.empty((4096, 3), dtype=np.int64)  # per element (records across banks)
 
     # -- gathers (AFU)
     def gathers(self, request: StepGathers, now: int) -> None:
@@ -883,6 +1017,10 @@ class GroupPricer:
             self._records = np.empty((2 * groups, 4), dtype=np.int64)
         records, miss_ready = self._records, self._miss_ready
         routes, lengths = self.operand_routes
+        blocks = int(_record_blocks(data_bytes, self.bank_width, self.layout))
+        if self.layout == ACROSS_BANKS:
+            self._block_gathers(step, slots, buffer, data_bytes, blocks, now)
+            return
         occupancy = self.ray_buffer.schedule.occupancy(data_bytes)
         if self.copies:
             if len(self._heap) < len(slots):
@@ -916,6 +1054,45 @@ class GroupPricer:
                     "read", data_bytes, int(miss_ready[i]),
                 )  # fmt: skip
         self.compute.eager_operands(step, records[:groups])
+
+    def _block_gathers(
+        self, step: int, slots: Any, buffer: int, data_bytes: int, blocks: int, now: int
+    ) -> None:
+        """`take_gathers` of a step whose records lie across banks (`price_block_gathers`):
+        the results that reached the AFU by `now` first, then every block of every gather in
+        time order; missing blocks go on as the message path's requests."""
+        self.take_results(now)
+        accesses = len(slots) * blocks
+        if len(self._heap) < accesses:
+            self._heap = np.empty(2 * accesses, dtype=np.int64)
+            self._waits = np.empty(2 * accesses, dtype=np.int64)
+        if len(self._miss_ready) < accesses:
+            self._miss_ready = np.empty(2 * accesses, dtype=np.int64)
+        if len(self._latest) < len(slots):
+            self._latest = np.empty((2 * len(slots), 3), dtype=np.int64)
+        if len(self._records) < -(-len(slots) // self.lanes):
+            self._records = np.empty((2 * len(slots), 4), dtype=np.int64)
+        records, miss_ready = self._records, self._miss_ready
+        routes, lengths = self.operand_routes
+        width = self.bank_width
+        occupancy = self.ray_buffer.schedule.occupancy(min(width, data_bytes))
+        missing = price_block_gathers(
+            self.agu_free, self.ports, self.booked, self.counts,
+            self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
+            self.resident, self.banks, self.lanes, self.reach, self.delay, self.wires,
+            self.agu_cycles, records, miss_ready, self._heap, self._waits, blocks, self.layout,
+            self._latest,
+        )  # fmt: skip
+        if missing:
+            lanes = self.lanes
+            for access in np.flatnonzero(miss_ready[:accesses] >= 0).tolist():
+                i, block = divmod(access, blocks)
+                self._send_miss(
+                    step, i // lanes, i % lanes, buffer, int(slots[i]), "read",
+                    int(_block_bytes(data_bytes, width, self.layout, block)),
+                    int(miss_ready[access]), block, blocks,
+                )  # fmt: skip
+        self.compute.eager_operands(step, records[: -(-len(slots) // self.lanes)])
 
     def _tell_compute(self, step: int, slots: Any, data_bytes: int) -> None:
         """Kernel control learns `step`'s slots in stream order and bytes per operand."""
@@ -952,15 +1129,20 @@ class GroupPricer:
         kind: str,
         data_bytes: int,
         ready: int,
+        block: int = 0,
+        blocks: int = 1,
     ) -> None:
-        """A capacity miss goes on as the message path's `BankRequest`, at its AGU's cycle."""
+        """A capacity miss (block `block` of `blocks` of the element's access) goes on as the
+        message path's `BankRequest`, at its AGU's cycle."""
         afu = self.afu
-        via = _via_lane(home_lane_of_bank(slot % self.banks, self.lanes), lane, self.reach)
+        bank = int(_bank_of_block(slot, block, self.banks, self.layout))
+        via = _via_lane(home_lane_of_bank(bank, self.lanes), lane, self.reach)
         afu._tag += 1
         size = data_bytes + 8 if kind == "write" else 8
         request = BankRequest(
-            afu._tag, step, group, lane, buffer, slot, kind, data_bytes, via, -1, 1, size
-        )
+            afu._tag, step, group, lane, buffer, slot, kind, data_bytes, via, -1, 1, size,
+            block, blocks,
+        )  # fmt: skip
         afu.emit("to_buffer", ready, request)
 
     # -- fills (AFU)
@@ -978,7 +1160,8 @@ class GroupPricer:
         self.record_bytes = request.data_bytes
         done = -1  # when the group's last out-of-buffer record is done (all of them: acked)
         for k, slot in enumerate(slots):
-            _start, ready = agus.reserve((slot % banks) % lanes, now)
+            # the record's address on the AGU of its block 0's bank (`bank_of_block`)
+            _start, ready = agus.reserve(int(_bank_of_block(slot, 0, banks, ONE_BANK)) % lanes, now)
             at_buffer = ready + int(self.wires[W_AFU_TO_BUFFER])
             if slot < self.resident:
                 counts["hits"] += 1
@@ -1151,6 +1334,7 @@ __all__ = [
     "book_broadcast",
     "book_route",
     "price_addresses",
+    "price_block_gathers",
     "price_gathers",
     "route_results",
     "take_results_then_price_gathers",

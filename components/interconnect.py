@@ -24,6 +24,12 @@ neighbour, or the scratchpad. Positions are lane indices; a bank sits at its hom
   cycle it is ready (`MuxCalendar`).
 - **Broadcasts** (scene data from the scratchpad): one transfer into every lane's mux (each at
   its first free slot), delivered to all N lanes on their `scene{q}` ports.
+- **Record blocks** (``record_layout = "across_banks"``, `components.ray_buffer.bank_of_block`):
+  an element's read of k bank widths arrives as k `BankData`, one from each of k adjacent
+  banks; each books its own route (from its bank, or from the lane's own bank after a copy)
+  when it enters, and the lane gets one operand at the latest block's arrival, named by that
+  block's wait. A result of k blocks books a route to each block's bank and reaches the AFU
+  at the latest. Under ``one_bank`` every element is one block.
 - **Placement** ``integer_units = "filter_engine"``: every `AddressToAfu` (one per element per
   gather/scatter access, sent by the filter lanes) takes one transfer into its lane's mux on
   its way to the AFU, so addresses share the slots with data.
@@ -43,7 +49,15 @@ from components.messages import (
     SceneBroadcast,
     TimedLaneOperand,
 )
-from components.ray_buffer import BankData, bank_of_slot, copy_reach, home_lane_of_bank, via_lane
+from components.ray_buffer import (
+    BankData,
+    bank_of_block,
+    copy_reach,
+    home_lane_of_bank,
+    layout_code,
+    record_blocks,
+    via_lane,
+)
 from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.compiled import python_of
@@ -70,6 +84,12 @@ class InterconnectConfig(Config):
     )
     stream_assembly: Literal["in_place", "aligned"] = param(
         "in_place", "policy", "AfuConfig.stream_assembly: which transfers the AFU copies"
+    )
+    record_layout: Literal["one_bank", "across_banks"] = param(
+        "one_bank", "layout", "RayBufferConfig.record_layout: which banks a record's blocks use"
+    )
+    bank_width_bytes: int = param(
+        32, "bytes per access", "RayBufferConfig.bank_width_bytes: one record block", min=4
     )
 
     def validate(self) -> None:
@@ -201,6 +221,10 @@ class InterconnectLogic:
         self._result_routes = [
             [result_route(q, home, variant, reach) for q in range(lanes)] for home in homes
         ]
+        self._layout = layout_code(config.record_layout)
+        #: reads of several blocks on their way: (step, group, lane) -> [blocks still to
+        #: come, latest arrival at the lane, that block's cause, bytes so far]
+        self._partial: dict[tuple[int, int, int], list[Any]] = {}
         self.counts = dict.fromkeys(
             (
                 "mux_transfers",
@@ -271,10 +295,24 @@ class InterconnectLogic:
                         "into its own bank first"
                     )
                 arrival = book(positions, now)
-                counts["operands"] += 1
                 cause = operand_cause(msg.bank_wait_cycles, self.last_wait, msg.dram_wait_cycles)
+                data_bytes = msg.data_bytes
+                if msg.blocks > 1:  # one block of several: the operand waits for the last
+                    key = (msg.step, msg.group, msg.lane)
+                    partial = self._partial.get(key)
+                    if partial is None:
+                        partial = self._partial[key] = [msg.blocks, arrival, cause, 0]
+                    elif arrival > partial[1]:
+                        partial[1], partial[2] = arrival, cause
+                    partial[0] -= 1
+                    partial[3] += data_bytes
+                    if partial[0]:
+                        continue
+                    del self._partial[key]
+                    arrival, cause, data_bytes = partial[1], partial[2], partial[3]
+                counts["operands"] += 1
                 operand = TimedLaneOperand(
-                    msg.step, msg.group, msg.lane, msg.ray_id, msg.data_bytes, cause
+                    msg.step, msg.group, msg.lane, msg.ray_id, data_bytes, cause
                 )
                 emit(self._lane_ports[msg.lane], arrival, operand)
             elif kind is SceneBroadcast:
@@ -286,12 +324,20 @@ class InterconnectLogic:
                 emit("to_afu", book([msg.lane], now), msg)
             elif kind is LaneResult:  # to the bank side (own bank under simple, copied on)
                 counts["results"] += 1
-                positions = self._result_routes[bank_of_slot(msg.ray_id, self.config.banks)][
-                    msg.lane
-                ]
-                emit("to_afu", book(positions, now), msg)
+                emit("to_afu", self._book_result(msg, now), msg)
             else:
                 raise ModelError(f"interconnect: unexpected message {msg}")
+
+    def _book_result(self, msg: LaneResult, now: int) -> int:
+        """Book a result's route(s) towards its block(s)' banks from `now`: the cycle the
+        last reaches the AFU's side (`bank_of_block`; one block under ``one_bank``)."""
+        config = self.config
+        blocks = int(_record_blocks(msg.size_bytes, config.bank_width_bytes, self._layout))
+        arrival = now
+        for block in range(blocks):
+            bank = int(_bank_of_block(msg.ray_id, block, config.banks, self._layout))
+            arrival = max(arrival, self._book(self._result_routes[bank][msg.lane], now))
+        return arrival
 
 
 def result_route(lane: int, bank_lane: int, variant: str, reach: int) -> list[int]:
@@ -306,6 +352,8 @@ def result_route(lane: int, bank_lane: int, variant: str, reach: int) -> list[in
 
 
 _via_lane = python_of(via_lane)
+_bank_of_block = python_of(bank_of_block)
+_record_blocks = python_of(record_blocks)
 
 
 class Mux(Block):

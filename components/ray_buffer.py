@@ -41,6 +41,7 @@ from numba import njit
 from components.dram import DramRequest, DramResponse
 from streamray_des.kernel.arbitration import ArbitratedBlock, ReservationTimeline
 from streamray_des.kernel.block import Block, Simulation
+from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.fast_engine import count_probe
 from streamray_des.kernel.link import Message, message
 from streamray_des.kernel.model_errors import ModelError
@@ -53,9 +54,61 @@ RAY_REGION_BYTES = 1 << 26
 
 
 # =============================================================================== geometry
-def bank_of_slot(slot: int, banks: int) -> int:
-    """Bank holding ray slot `slot` (slot mod B)."""
+#: `RayBufferConfig.record_layout` values, by code (the code is what compiled rules take).
+RECORD_LAYOUTS = ("one_bank", "across_banks")
+ONE_BANK, ACROSS_BANKS = 0, 1
+
+
+def layout_code(record_layout: str) -> int:
+    """The code of a `RayBufferConfig.record_layout` value (`ONE_BANK`, `ACROSS_BANKS`)."""
+    return RECORD_LAYOUTS.index(record_layout)
+
+
+@njit(cache=True, inline="always")
+def bank_of_block(slot: int, block: int, banks: int, layout: int) -> int:
+    """The record-layout rule, the one definition both fidelities call: the bank holding
+    block `block` (bytes ``block * bank_width_bytes`` onwards) of the ray record in slot
+    `slot` of a buffer of `banks` banks.
+
+    ``ONE_BANK``: the whole record lives in bank ``slot mod B`` (every block there).
+    ``ACROSS_BANKS``: block ``j`` lives in bank ``(slot + j) mod B``, so a read of more than
+    one bank width of a record reads adjacent banks, one access on each. Block 0 is in bank
+    ``slot mod B`` under both layouts.
+    """
+    if layout == ACROSS_BANKS:
+        return (slot + block) % banks
     return slot % banks
+
+
+@njit(cache=True, inline="always")
+def record_blocks(data_bytes: int, bank_width_bytes: int, layout: int) -> int:
+    """Bank accesses one element's access of `data_bytes` of its record makes: ``ONE_BANK``,
+    one (holding the port ``ceil(bytes / width)`` times the access cycles); ``ACROSS_BANKS``,
+    one per bank width (``ceil(bytes / width)``, blocks 0, 1, ... on adjacent banks)."""
+    if layout == ACROSS_BANKS:
+        return max(1, -(-data_bytes // bank_width_bytes))
+    return 1
+
+
+@njit(cache=True, inline="always")
+def block_bytes(data_bytes: int, bank_width_bytes: int, layout: int, block: int) -> int:
+    """Bytes block `block` of an element's access of `data_bytes` moves through its bank's
+    port (``ONE_BANK``: all of them in its one access; ``ACROSS_BANKS``: one bank width, the
+    last block the remainder)."""
+    if layout == ACROSS_BANKS:
+        return min(bank_width_bytes, data_bytes - block * bank_width_bytes)
+    return data_bytes
+
+
+_bank_of_block = python_of(bank_of_block)
+_record_blocks = python_of(record_blocks)
+_block_bytes = python_of(block_bytes)
+
+
+def bank_of_slot(slot: int, banks: int) -> int:
+    """Bank holding block 0 of ray slot `slot` (slot mod B, under either layout:
+    `bank_of_block`)."""
+    return int(_bank_of_block(slot, 0, banks, ONE_BANK))
 
 
 def row_of_slot(slot: int, banks: int) -> int:
@@ -124,6 +177,10 @@ class BankRequest(Message):
     explicit bank-to-bank copy: a read is read at its bank, written to `via_bank`, read there;
     a write is written to `via_bank`, read there, written to its bank. `group_tag` and
     `group_size` let the buffer acknowledge a whole write/fill group with one `GroupAck`.
+    `block` is the record block the access moves (its bank: `bank_of_block`) and `blocks`
+    how many block accesses the element's read or write makes in all (`record_blocks`: 1
+    under ``one_bank``; the interconnect hands a read's operand to the lane when all of them
+    have arrived).
     """
 
     tag: int
@@ -138,6 +195,8 @@ class BankRequest(Message):
     group_tag: int = -1
     group_size: int = 1
     size_bytes: int = 8  # one address on the wire (writes carry data_bytes; set by sender)
+    block: int = 0
+    blocks: int = 1
 
     def __str__(self) -> str:
         return f"{self.kind}(b{self.buffer}:{self.slot},s{self.step}g{self.group}l{self.lane})"
@@ -157,6 +216,7 @@ class BankData(Message):
     size_bytes: int = 32
     bank_wait_cycles: int = 0  # cycles the element waited for busy banks (copies included)
     dram_wait_cycles: int = 0  # cycles it waited for DRAM (a capacity miss)
+    blocks: int = 1  # block accesses of the element's read (`BankRequest.blocks`)
 
 
 @message
@@ -225,6 +285,13 @@ class RayBufferConfig(Config):
         "ray records' DRAM home, above any scene's node/triangle regions (kala: ~140 MB)",
         min=0,
     )
+    record_layout: Literal["one_bank", "across_banks"] = param(
+        "one_bank",
+        "layout",
+        "paper silent on the record's place; one_bank: a record in bank slot mod B; "
+        "across_banks: block j in bank (slot + j) mod B, Section 3's account of the simple "
+        "interconnect (components/README.md, 'Record layout')",
+    )
 
     def validate(self) -> None:
         if self.banks < self.simd_width:
@@ -241,6 +308,11 @@ class RayBufferConfig(Config):
     def resident_slots(self) -> int:
         """Ray records one buffer holds: buffer_kb * 1024 // record_bytes."""
         return self.buffer_kb * 1024 // self.record_bytes
+
+    @property
+    def layout(self) -> int:
+        """`record_layout`'s code (`ONE_BANK`, `ACROSS_BANKS`), as compiled rules take it."""
+        return layout_code(self.record_layout)
 
     def occupancy_cycles(self, data_bytes: int) -> int:
         """Cycles one access of `data_bytes` holds its bank port."""
@@ -455,12 +527,12 @@ class RayBufferLogic:
         if not resident:
             self._dram(flight, is_write=request.kind == "write", now=now)
             return
-        self._access(
-            flight,
-            bank_of_slot(request.slot, self.config.banks),
-            now,
-            write=request.kind == "write",
-        )
+        self._access(flight, self._bank(request), now, write=request.kind == "write")
+
+    def _bank(self, request: BankRequest) -> int:
+        """The bank holding the block `request` moves (`bank_of_block`)."""
+        config = self.config
+        return int(_bank_of_block(request.slot, request.block, config.banks, config.layout))
 
     def _final(self, flight: _Flight) -> bool:
         """Whether the access about to be booked is the element's last one."""
@@ -505,8 +577,7 @@ class RayBufferLogic:
                 self.counts["bank_copies"] += 1
                 flight.stage = "last"
                 if self.schedule.resident(request.slot):
-                    target = bank_of_slot(request.slot, self.config.banks)
-                    self._access(flight, target, now, write=True)
+                    self._access(flight, self._bank(request), now, write=True)
                 else:
                     self._dram(flight, is_write=True, now=now)
 
@@ -524,6 +595,7 @@ class RayBufferLogic:
             request.data_bytes,
             flight.bank_wait,
             flight.dram_wait,
+            request.blocks,
         )
         self.emit(f"bank_out{bank}", cycle, data)
 
@@ -552,11 +624,29 @@ class RayBufferLogic:
     def _dram_done(self, flight: _Flight, now: int) -> None:
         request = flight.request
         flight.dram_wait += now - flight.dram_issued
-        bank = bank_of_slot(request.slot, self.config.banks)
         if request.kind == "write":
             self._finish(request, now + 1)
-        else:  # a fill writes the record into its bank; a read miss returns through the port
-            self._access(flight, bank, now, write=request.kind == "fill")
+        elif request.kind == "fill":
+            self._fill_blocks(request, now)
+        else:  # a read miss returns through its block's bank port
+            self._access(flight, self._bank(request), now, write=False)
+
+    def _fill_blocks(self, request: BankRequest, now: int) -> None:
+        """A fill's record, back from DRAM at `now`, written into its bank(s): one access of
+        the whole record (``one_bank``) or one per block on adjacent banks (``across_banks``,
+        all ready at `now`); the fill is done when the last ends."""
+        config = self.config
+        layout, width = config.layout, config.bank_width_bytes
+        done = now
+        for block in range(int(_record_blocks(request.data_bytes, width, layout))):
+            bank = int(_bank_of_block(request.slot, block, config.banks, layout))
+            data_bytes = int(_block_bytes(request.data_bytes, width, layout, block))
+            start, end = self.schedule.reserve(request.buffer, bank, now, data_bytes)
+            self.counts["bank_accesses"] += 1
+            self.counts["conflict_wait_cycles"] += start - now
+            self.on_access(request.buffer, bank, now, start, end, True)
+            done = max(done, end)
+        self._finish(request, done)
 
 
 class BankPort(Block):
@@ -679,7 +769,10 @@ def bank_conflict_cycles(
 
 
 __all__ = [
+    "ACROSS_BANKS",
+    "ONE_BANK",
     "PORT_CALENDAR_CYCLES",
+    "RECORD_LAYOUTS",
     "UNMOVED_FILL_CYCLES",
     "BankData",
     "BankPort",
@@ -693,7 +786,11 @@ __all__ = [
     "accesses_for",
     "arbitration_order",
     "bank_conflict_cycles",
+    "bank_of_block",
     "bank_of_slot",
+    "block_bytes",
+    "layout_code",
+    "record_blocks",
     "book_bank_port",
     "expected_hit_rate",
     "home_lane_of_bank",

@@ -164,6 +164,10 @@ MIRRORS: dict[tuple[str, str], str] = {
     ("interconnect", "banks"): "ray_buffer.banks",
     ("afu", "interconnect"): "interconnect.interconnect",
     ("interconnect", "stream_assembly"): "afu.stream_assembly",
+    ("afu", "record_layout"): "ray_buffer.record_layout",
+    ("interconnect", "record_layout"): "ray_buffer.record_layout",
+    ("afu", "bank_width_bytes"): "ray_buffer.bank_width_bytes",
+    ("interconnect", "bank_width_bytes"): "ray_buffer.bank_width_bytes",
 }
 
 
