@@ -1,0 +1,66 @@
+"""Ray records across banks (`ray_buffer.record_layout = "across_banks"`) in the whole
+machine: fast against detailed as `test_fidelity` compares them, and the layout's cost
+where the paper puts it (the simple interconnect's bank copies)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.system.test_fidelity import assert_agree, assert_stalls_agree, both
+
+ACROSS = "ray_buffer.record_layout=across_banks"
+
+#: (scene, N, interconnect, placement, stream assembly)
+CASES = [
+    ("cornell", 8, "neighbours", "ray_engine", "in_place"),
+    ("cornell", 8, "simple", "ray_engine", "in_place"),
+    ("cornell", 12, "neighbours", "filter_engine", "in_place"),
+    ("cornell", 12, "simple", "filter_engine", "in_place"),
+    ("conf", 12, "neighbours", "ray_engine", "aligned"),
+    ("conf", 16, "full", "ray_engine", "in_place"),
+    ("rtrt", 12, "simple", "ray_engine", "in_place"),
+]
+QUICK = {CASES[0], CASES[1]}
+
+
+@pytest.mark.parametrize(
+    ("scene", "simd", "interconnect", "placement", "assembly"),
+    [case if case in QUICK else pytest.param(*case, marks=pytest.mark.slow) for case in CASES],
+)
+def test_fast_and_detailed_agree_with_records_across_banks(
+    scene: str, simd: int, interconnect: str, placement: str, assembly: str
+) -> None:
+    options = (
+        f"simd_width={simd}",
+        f"interconnect={interconnect}",
+        f"integer_units={placement}",
+        f"afu.stream_assembly={assembly}",
+    )
+    fast, detailed = both(scene, *options, ACROSS)
+    assert_agree(fast, detailed)
+    assert_stalls_agree(fast, detailed)
+    if placement == "filter_engine":  # records across banks with lane addresses: message path
+        assert fast.cycles == detailed.cycles
+        assert fast.stall_cycles == detailed.stall_cycles
+    one_bank, _ = both(scene, *options)
+    assert fast.op_counts == one_bank.op_counts  # the same kernels' work, moved differently
+
+
+def test_the_default_layout_is_one_bank_and_moves_nothing() -> None:
+    default, _ = both("cornell", "simd_width=8")
+    explicit, _ = both("cornell", "simd_width=8", "ray_buffer.record_layout=one_bank")
+    assert (default.cycles, default.stall_cycles) == (explicit.cycles, explicit.stall_cycles)
+
+
+def test_records_across_banks_cost_the_simple_interconnect_copies() -> None:
+    """Under simple, every block outside the lane's own bank is copied: with records across
+    banks an element that reads two blocks needs a copy even when its first block is in its
+    own bank, so the buffer makes more copies than with whole records in one bank."""
+    counts = {}
+    for layout in ("one_bank", "across_banks"):
+        fast, _ = both("cornell", "simd_width=8", "interconnect=simple",
+                       f"ray_buffer.record_layout={layout}")  # fmt: skip
+        counters = fast.frames["counters"]
+        copies = counters["name"].astype(str).str.endswith("ray_buffer.bank_copies")
+        counts[layout] = int(counters.loc[copies, "value"].sum())
+    assert counts["across_banks"] > counts["one_bank"]
