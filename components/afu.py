@@ -363,9 +363,9 @@ class AfuLogic:
                         request.buffer,
                         slot,
                         kind,
-                        request.data_bytes if blocks == 1 else self._block_bytes(
-                            request.data_bytes, block
-                        ),
+                        request.data_bytes
+                        if blocks == 1
+                        else self._block_bytes(request.data_bytes, block),
                         group_tag,
                         size,
                         block,

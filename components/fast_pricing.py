@@ -666,10 +666,8 @@ def route_results(
         lane_results[lane] += 1
         counts[I_RESULTS] += 1
         at_mux = sent + wires[W_LANE_TO_INTERCONNECT]
-        arrival, _wait = book_route(
-            booked, counts, routes, lengths, bank_of_block(slot, 0, banks, ONE_BANK), lane, at_mux,
-            delay,
-        )
+        bank = bank_of_block(slot, 0, banks, ONE_BANK)  # a result is one block (`eager`)
+        arrival, _wait = book_route(booked, counts, routes, lengths, bank, lane, at_mux, delay)
         pending[count, 0] = arrival + wires[W_INTERCONNECT_TO_AFU]
         pending[count, 1] = slot
         pending[count, 2] = lane

@@ -193,9 +193,10 @@ def test_the_papers_account_of_the_simple_penalty() -> None:
     blocks = {name: _record_blocks(read_bytes(name), width, ACROSS_BANKS) for name in KERNELS}
     assert blocks["box_test"] == 1 and KERNELS["box_test"].stage == "traversal"
     assert blocks["triangle_test"] == 2 and KERNELS["triangle_test"].stage == "intersection"
-    spanning = {name for name, spec in KERNELS.items() if spec.stage == "shading" and blocks[name] > 1}
+    shading = {name for name, spec in KERNELS.items() if spec.stage == "shading"}
+    spanning = {name for name in shading if blocks[name] > 1}
     assert spanning == {"light_hit", "lambert_direct", "lambert_indirect", "dielectric", "coupled"}
-    assert {n for n, s in KERNELS.items() if s.stage == "shading"} - spanning == {"shadow", "miss"}
+    assert shading - spanning == {"shadow", "miss"}
     aligned = list(range(LANES))
     for name in KERNELS:
         data_bytes = read_bytes(name)
