@@ -27,6 +27,13 @@ Placement (``integer_units``):
   streams still use the AGU's pointer increment in both placements (as
   `components.kernel_schedule` assumes).
 
+Record blocks (`components.ray_buffer.bank_of_block`, ``record_layout``): under
+``across_banks`` a read or write of k bank widths is k bank requests, block j to bank
+``(slot + j) mod B``, each addressed by that bank's AGU (ray engine) or forwarded by the lane's
+(filter engine: the element's address starts all k); a fill stays one request of the whole
+record (the buffer writes its blocks). Under ``one_bank`` (default) every access is one
+request.
+
 Stream assembly (`components.ray_buffer.via_lane`, `copy_reach`): the AFU sends an element
 through its lane's own bank (`BankRequest.via_bank`, an explicit bank-to-bank copy) when the
 interconnect cannot carry it in the hops it allows: under ``simple`` every element whose bank is

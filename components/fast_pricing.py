@@ -33,6 +33,15 @@ and a bank's calendar lets a gap left by a booking made for a later cycle still 
 ready order, the calendar is busy-until). Lane-sent addresses with
 bank copies (``filter_engine`` with ``simple`` or ``aligned``) stay on the message path.
 
+Records across banks (``record_layout = "across_banks"``: block ``j`` of slot ``s`` in bank
+``(s + j) mod B``, the rule `components.ray_buffer.bank_of_block`): with the ray engine and
+one-block results, a step's gathers are booked block by block in time order
+(`price_block_gathers`: each block on its bank's AGU, port, copy and route; the operand
+arrives with its last block); fills write each block (`FillCompletions`); results stay one
+block, so `route_results` and `write_results` address block 0's bank, as under
+``one_bank``. With lane-sent addresses (``filter_engine``) or results of several blocks, the
+message path.
+
 Counts (AFU, ray buffer, interconnect energy activities) are those the message path would
 have counted for the same elements; `COUNT_NAMES` gives each block's names.
 """

@@ -4,6 +4,13 @@ Geometry (shared by the AFU and the interconnect, defined here once):
 - **Slot -> bank:** ray slot ``i`` of a buffer lives in bank ``i mod B`` at row ``i // B``
   (`bank_of_slot`). A stream's ray ids are its buffer slots (stream-local, 0..n-1), so a
   sequential stream spreads over all banks.
+- **Record block -> bank** (`RayBufferConfig.record_layout`, the rule `bank_of_block`):
+  ``one_bank`` (default), the whole record in bank ``i mod B``, so an access of ``k`` bank
+  widths is one access holding the port ``k`` times as long; ``across_banks``, block ``j``
+  (bytes ``j * bank_width_bytes`` onwards) in bank ``(i + j) mod B``, so it is ``k``
+  accesses of one block each on adjacent banks (`record_blocks`, `block_bytes`), each
+  requested, copied (`via_lane`) and routed on its own. A fill writes the whole record, one
+  access per block.
 - **Bank -> home lane:** bank ``b`` sits beside lane ``b mod N`` (`home_lane_of_bank`); with
   B = N (the paper's choice) bank ``b`` is lane ``b``'s own bank. B >= N is required (each AGU
   lane feeds at least one bank, Section 3).
@@ -26,7 +33,8 @@ for the interconnect.
 
 The port rule is `book_bank_port`, written once: the block books through `BankSchedule`, and
 the fast path's compiled pricing (`components.fast_pricing`) calls the same function on the
-same calendar array.
+same calendar array. The record-layout rule `bank_of_block` is written once too: the AFU, the
+buffer, the interconnect and the compiled pricing call it.
 """
 
 from __future__ import annotations

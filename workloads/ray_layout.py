@@ -25,7 +25,9 @@ depth, flags   2 x u8      2      84      interaction depth; shadow / count-emis
 Ray buffers: two on-chip buffers of `RayLayout.buffer_bytes` (512 KiB, the paper's best), used
 as input and output and swapped every generation, so generation g's rays are read from buffer
 ``g % 2``; ray id r (its slot in the generation's buffer) is at byte ``96 r`` of it, in bank
-``r % banks`` (records interleave across banks so N consecutive ids hit N banks). In DRAM the
+``r % banks`` (records interleave across banks so N consecutive ids hit N banks; the hardware
+model's default ``one_bank`` layout, `components.ray_buffer.bank_of_block`, whose
+``across_banks`` option spreads a record's 32-byte blocks over adjacent banks from there). In DRAM the
 two buffers are backed by region ``rays`` (two halves of ``stream_capacity`` records each).
 Materials are region ``materials`` (`MATERIAL_RECORD_BYTES` each); nodes and triangles come from
 `workloads.memory_layout`.
