@@ -296,9 +296,9 @@ class RayBufferConfig(Config):
     record_layout: Literal["one_bank", "across_banks"] = param(
         "one_bank",
         "layout",
-        "paper silent on the record's place; one_bank: a record in bank slot mod B; "
-        "across_banks: block j in bank (slot + j) mod B, Section 3's account of the simple "
-        "interconnect (components/README.md, 'Record layout')",
+        "Section 3's AFU: N addresses for N rays, each AGU fetching to one bank (one_bank: "
+        "a record in bank slot mod B); across_banks: block j in bank (slot + j) mod B, its "
+        "account of the simple interconnect (components/README.md, 'Record layout')",
     )
 
     def validate(self) -> None:
