@@ -19,6 +19,7 @@ from components.kernel_catalogue import KERNELS
 from components.ray_buffer import (
     ACROSS_BANKS,
     ONE_BANK,
+    BankRequest,
     RayBufferConfig,
     bank_of_block,
     bank_of_slot,
@@ -30,6 +31,7 @@ from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.testing import Sink, Source
 from streamray_des.machine.memory_side import build_memory_side
 from tests.components.pricer_rig import pricer_side
+from tests.components.test_ray_buffer import build
 from workloads.ray_layout import KERNEL_RAY_ACCESS, field_bytes
 
 LANES = 4
@@ -95,6 +97,7 @@ def detailed_chain(
     for q in range(LANES):
         sim.connect(ic.lane_out[q], sinks[q].inp, latency_cycles=1, capacity=64)
     sim.run(max_cycles=10_000)
+    assert not ic._partial  # every element's blocks all arrived
     return [list(sink.log) for sink in sinks], sim.stats.to_dict()
 
 
@@ -175,6 +178,25 @@ def test_a_two_block_read_under_each_layout(
         for name in ("interconnect.mux_transfers", "interconnect.operands"):
             assert stats[name] == counts[name], (layout, name)
         assert stats["interconnect.operands"] == 1
+
+
+@pytest.mark.parametrize(
+    ("layout", "ack", "accesses"), [("one_bank", 20, 2), ("across_banks", 18, 6)]
+)
+def test_a_fill_writes_the_record_block_by_block(layout: str, ack: int, accesses: int) -> None:
+    # A fill of slots 0 and 1 (one group, 96-byte records): the requests arrive at 1, the DRAM
+    # reads at 2, the records are back at 13 (`test_ray_buffer`'s rig). one_bank: banks 0 and
+    # 1 each write 96 B, 3 x 2 cycles, [13,19); the ack leaves at 19 and arrives at 20.
+    # across_banks: slot 0's blocks go to banks 0, 1, 2 [13,15); slot 1's to banks 1, 2 (free
+    # at 15: [15,17)) and 3 [13,15); the ack leaves at 17 and arrives at 18.
+    config = RayBufferConfig(simd_width=4, banks=4, record_layout=layout)  # type: ignore[arg-type]
+    fill: dict[str, Any] = {"kind": "fill", "data_bytes": 96, "group_tag": 7, "group_size": 2}
+    requests = [(0, BankRequest(k, 0, 0, k, 0, k, **fill)) for k in range(2)]
+    sim, buffer, _data, acks, dram = build(requests, config)
+    sim.run(max_cycles=100)
+    assert [cycle for cycle, _ack in acks.log] == [ack]
+    assert len(dram.log) == 2  # one DRAM read per record under either layout
+    assert buffer.counts["bank_accesses"] == accesses
 
 
 def read_bytes(kernel: str) -> int:

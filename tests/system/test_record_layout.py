@@ -6,9 +6,30 @@ from __future__ import annotations
 
 import pytest
 
-from tests.system.test_fidelity import assert_agree, assert_stalls_agree, both
+from tests.system.test_fidelity import assert_agree, assert_stalls_agree, both, runs
 
 ACROSS = "ray_buffer.record_layout=across_banks"
+#: The memory side's activity counts, which both fidelities count alike.
+MEMORY_COUNTS = (
+    "afu.address_computations",
+    "afu.addresses_received",
+    "afu.bank_requests",
+    "ray_buffer.hits",
+    "ray_buffer.misses",
+    "ray_buffer.bank_accesses",
+    "ray_buffer.bank_copies",
+    "ray_buffer.dram_reads",
+    "interconnect.mux_transfers",
+    "interconnect.operands",
+    "interconnect.results",
+)
+
+
+def memory_counts(run) -> dict[str, float]:
+    """The run's `MEMORY_COUNTS` (one core: top-level names)."""
+    counters = dict(zip(run.counters["name"].astype(str), run.counters["value"], strict=True))
+    return {name: counters[name] for name in MEMORY_COUNTS}
+
 
 #: (scene, N, interconnect, placement, stream assembly)
 CASES = [
@@ -39,6 +60,8 @@ def test_fast_and_detailed_agree_with_records_across_banks(
     fast, detailed = both(scene, *options, ACROSS)
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
+    fast_run, detailed_run = runs(scene, *options, ACROSS)
+    assert memory_counts(fast_run) == memory_counts(detailed_run)
     if placement == "filter_engine":  # records across banks with lane addresses: message path
         assert fast.cycles == detailed.cycles
         assert fast.stall_cycles == detailed.stall_cycles
