@@ -27,8 +27,9 @@ as input and output and swapped every generation, so generation g's rays are rea
 ``g % 2``; ray id r (its slot in the generation's buffer) is at byte ``96 r`` of it, in bank
 ``r % banks`` (records interleave across banks so N consecutive ids hit N banks; the hardware
 model's default ``one_bank`` layout, `components.ray_buffer.bank_of_block`, whose
-``across_banks`` option spreads a record's 32-byte blocks over adjacent banks from there). In DRAM the
-two buffers are backed by region ``rays`` (two halves of ``stream_capacity`` records each).
+``across_banks`` option spreads a record's 32-byte blocks over adjacent banks from there).
+In DRAM the two buffers are backed by region ``rays`` (two halves of ``stream_capacity``
+records each).
 Materials are region ``materials`` (`MATERIAL_RECORD_BYTES` each); nodes and triangles come from
 `workloads.memory_layout`.
 
