@@ -481,109 +481,6 @@ def price_gathers_in_order(
 
 
 @njit(cache=True)
-def price_block_gathers(
-    agu_free: Any,
-    ports: Any,
-    booked: Any,
-    counts: Any,
-    lane_operands: Any,
-    routes: Any,
-    lengths: Any,
-    slots: Any,
-    now: int,
-    buffer: int,
-    occupancy: int,
-    recovery: int,
-    resident: int,
-    banks: int,
-    lanes: int,
-    reach: int,
-    delay: int,
-    wires: Any,
-    agu_cycles: int,
-    records: Any,
-    miss_ready: Any,
-    heap: Any,
-    waits: Any,
-    blocks: int,
-    layout: int,
-    latest: Any,
-) -> int:
-    """A step's gathers accepted by the AFU at `now` (ray-engine placement) when each element
-    reads `blocks` blocks of its record, block ``j`` of slot ``s`` in bank
-    ``bank_of_block(s, j)`` (``across_banks``): ``elements * blocks`` accesses, as the AFU
-    issues them (element, then block order), each on its bank's AGU, its bank port (through
-    the lane's own bank when `via_lane` says so: read, copy in, copy out) and its route to the
-    lane; the operand arrives with its latest block (named by that block's wait).
-
-    Every access is booked when it is ready, in (cycle, access) order (the ray buffer's and
-    the interconnect's batch order), as `price_gathers_in_order` does. `occupancy`: cycles of
-    one block's access. `heap`, `waits` and `miss_ready` hold an entry per access (access
-    ``a = element * blocks + j``; `miss_ready[a]`: the cycle a missing block's address is
-    ready, else -1), `latest` a row per element [latest arrival, its cause, blocks to come].
-    Returns the number of missing accesses."""
-    _clear_records(records, slots.shape[0], lanes)
-    missing = 0
-    size = 0
-    for i in range(slots.shape[0]):
-        slot = slots[i]
-        latest[i, 0] = -1
-        latest[i, 1] = CAUSE_NONE
-        latest[i, 2] = blocks
-        for j in range(blocks):
-            access = i * blocks + j
-            bank = bank_of_block(slot, j, banks, layout)
-            ready = reserve_agu(agu_free, bank % lanes, now, agu_cycles)
-            counts[A_COMPUTED] += 1
-            counts[A_BANK_REQUESTS] += 1
-            if slot >= resident:
-                miss_ready[access] = ready
-                missing += 1
-                continue
-            miss_ready[access] = -1
-            counts[R_HITS] += 1
-            waits[access] = 0
-            at_buffer = ready + wires[W_AFU_TO_BUFFER]
-            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (access << 2))
-    while size:
-        key = _heap_pop(heap, size)
-        size -= 1
-        cycle = key >> CYCLE_SHIFT
-        access, stage = (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
-        i = access // blocks
-        lane = i % lanes
-        bank = bank_of_block(slots[i], access % blocks, banks, layout)
-        copied = via_lane(bank % lanes, lane, reach) >= 0
-        if stage == 3:
-            arrival, mux_wait = book_route(
-                booked, counts, routes, lengths, lane if copied else bank, lane, cycle, delay
-            )
-            arrival += wires[W_INTERCONNECT_TO_LANE]
-            if arrival > latest[i, 0]:
-                latest[i, 0] = arrival
-                latest[i, 1] = _cause(waits[access], mux_wait)
-            latest[i, 2] -= 1
-            if latest[i, 2] == 0:
-                counts[I_OPERANDS] += 1
-                lane_operands[lane] += 1
-                _note(records, i // lanes, latest[i, 0], lane, latest[i, 1])
-            continue
-        end, wait = book_bank(
-            ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
-        )
-        waits[access] += wait
-        if stage == 0 and copied:
-            counts[R_COPIES] += 1
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 1)
-        elif stage == 1:
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 2)
-        else:
-            at_mux = end + wires[W_BANK_TO_INTERCONNECT]
-            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (access << 2) | 3)
-    return missing
-
-
-@njit(cache=True)
 def price_addresses(
     agu_free: Any,
     ports: Any,
@@ -809,6 +706,109 @@ def take_results_then_price_gathers(
         records, miss_ready,
     )  # fmt: skip
     return count, missed, missing
+
+
+@njit(cache=True)
+def price_block_gathers(
+    agu_free: Any,
+    ports: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    routes: Any,
+    lengths: Any,
+    slots: Any,
+    now: int,
+    buffer: int,
+    occupancy: int,
+    recovery: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    reach: int,
+    delay: int,
+    wires: Any,
+    agu_cycles: int,
+    records: Any,
+    miss_ready: Any,
+    heap: Any,
+    waits: Any,
+    blocks: int,
+    layout: int,
+    latest: Any,
+) -> int:
+    """A step's gathers accepted by the AFU at `now` (ray-engine placement) when each element
+    reads `blocks` blocks of its record, block ``j`` of slot ``s`` in bank
+    ``bank_of_block(s, j)`` (``across_banks``): ``elements * blocks`` accesses, as the AFU
+    issues them (element, then block order), each on its bank's AGU, its bank port (through
+    the lane's own bank when `via_lane` says so: read, copy in, copy out) and its route to the
+    lane; the operand arrives with its latest block (named by that block's wait).
+
+    Every access is booked when it is ready, in (cycle, access) order (the ray buffer's and
+    the interconnect's batch order), as `price_gathers_in_order` does. `occupancy`: cycles of
+    one block's access. `heap`, `waits` and `miss_ready` hold an entry per access (access
+    ``a = element * blocks + j``; `miss_ready[a]`: the cycle a missing block's address is
+    ready, else -1), `latest` a row per element [latest arrival, its cause, blocks to come].
+    Returns the number of missing accesses."""
+    _clear_records(records, slots.shape[0], lanes)
+    missing = 0
+    size = 0
+    for i in range(slots.shape[0]):
+        slot = slots[i]
+        latest[i, 0] = -1
+        latest[i, 1] = CAUSE_NONE
+        latest[i, 2] = blocks
+        for j in range(blocks):
+            access = i * blocks + j
+            bank = bank_of_block(slot, j, banks, layout)
+            ready = reserve_agu(agu_free, bank % lanes, now, agu_cycles)
+            counts[A_COMPUTED] += 1
+            counts[A_BANK_REQUESTS] += 1
+            if slot >= resident:
+                miss_ready[access] = ready
+                missing += 1
+                continue
+            miss_ready[access] = -1
+            counts[R_HITS] += 1
+            waits[access] = 0
+            at_buffer = ready + wires[W_AFU_TO_BUFFER]
+            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (access << 2))
+    while size:
+        key = _heap_pop(heap, size)
+        size -= 1
+        cycle = key >> CYCLE_SHIFT
+        access, stage = (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
+        i = access // blocks
+        lane = i % lanes
+        bank = bank_of_block(slots[i], access % blocks, banks, layout)
+        copied = via_lane(bank % lanes, lane, reach) >= 0
+        if stage == 3:
+            arrival, mux_wait = book_route(
+                booked, counts, routes, lengths, lane if copied else bank, lane, cycle, delay
+            )
+            arrival += wires[W_INTERCONNECT_TO_LANE]
+            if arrival > latest[i, 0]:
+                latest[i, 0] = arrival
+                latest[i, 1] = _cause(waits[access], mux_wait)
+            latest[i, 2] -= 1
+            if latest[i, 2] == 0:
+                counts[I_OPERANDS] += 1
+                lane_operands[lane] += 1
+                _note(records, i // lanes, latest[i, 0], lane, latest[i, 1])
+            continue
+        end, wait = book_bank(
+            ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
+        )
+        waits[access] += wait
+        if stage == 0 and copied:
+            counts[R_COPIES] += 1
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 1)
+        elif stage == 1:
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 2)
+        else:
+            at_mux = end + wires[W_BANK_TO_INTERCONNECT]
+            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (access << 2) | 3)
+    return missing
 
 
 # =============================================================================== glue
