@@ -36,6 +36,7 @@ from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
+import numpy as np
 from numba import njit
 from simpy.events import Event
 
@@ -71,6 +72,7 @@ from streamray_des.kernel.errors import BadInputError
 from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.params import Config, param
 from streamray_des.kernel.trace import Cause
+from workloads.ray_layout import KERNEL_RAY_ACCESS
 
 #: When each phase runs (as in components.kernel_catalogue.PHASE_APPLIES_TO).
 PHASE_APPLIES_TO: dict[str, str] = {
@@ -112,6 +114,15 @@ class KernelControlConfig(Config):
         "mode",
         "issue 6: the partition is a phase after compute, on the critical path; 'fused' "
         "schedules it with the test phase (no barrier between them), as a modulo scheduler could",
+    )
+    step_overlap: Literal["none", "independent"] = param(
+        "none",
+        "mode",
+        "the paper describes synchronisation only 'across these intra-kernel phase boundaries' "
+        "and puts the partition 'in the critical path' ('each step requires that an input "
+        "stream be partitioned'): 'none' drains every step before the next; 'independent' "
+        "answers a step at its last issue slot, not waiting for its last phase's drain, when "
+        "the step after it takes none of its output (`feeds_next_step`), a what-if",
     )
 
 
@@ -720,7 +731,82 @@ def phase_barrier(
     return phase_end + spill_cycles + sync_cycles, phase_end - issued_until + sync_cycles
 
 
-_phase_barrier = python_of(phase_barrier)
+@njit(cache=True, inline="always")
+def step_end(
+    phase_end: int, issued_until: int, spill_cycles: int, sync_cycles: int, overlap: bool
+) -> tuple[int, int]:
+    """The barrier after a phase of a request, with step overlap: the one rule for when the
+    next step may issue (and `KernelDone` leave).
+
+    `overlap` is true only for a request's last phase when `step_overlaps` holds (the
+    ``independent`` option, and the step after this one takes none of its output): the next
+    step may then issue at `issued_until`, the end of this phase's last issue slot, with no
+    wait, while this phase's groups drain under it (each later barrier waits only for its own
+    step's groups). A last phase with a spill pass keeps its barrier: the spill reads what
+    the partition moved. Otherwise it is `phase_barrier`. Returns (the next issue cycle, the
+    cycles kernel control waits in ``kernel_dependency``), both in core cycles.
+    """
+    if overlap and spill_cycles == 0:
+        return issued_until, 0
+    return phase_barrier(phase_end, issued_until, spill_cycles, sync_cycles)
+
+
+def step_overlaps(control: KernelControlConfig, feeds_next: bool) -> bool:
+    """Whether a request's last phase may overlap the next step (`step_end`'s `overlap`):
+    ``step_overlap = "independent"`` and the next step takes none of this one's output."""
+    return control.step_overlap == "independent" and not feeds_next
+
+
+def feeds_next_step(
+    kernels: Sequence[str], generation: Any, ray_offsets: Any, ray_ids: Any
+) -> Any:
+    """(steps,) bool: whether each step of a stream feeds the step after it, i.e. the next
+    step takes this step's output (the last step of a stream: true, no overlap across the
+    stream boundary). `kernels`: each step's kernel name; `generation`, `ray_offsets` (steps
+    + 1) and `ray_ids`: the recorded stream's columns.
+
+    A step's output is what its last phases write, from the kernels' phase structure: every
+    kernel partitions all its input (``partition`` applies to each input element) into an
+    active and an inactive sub-stream, storing their id lists and moving the records; a
+    triangle test also scatters the hit fields (`workloads.ray_layout.KERNEL_RAY_ACCESS`'s
+    writes) and a shading kernel's ``shade`` phase writes the spawned ray into the other
+    generation's buffer. So step B takes step A's output when
+    - every ray of B went through A (B's stream is one of A's two sub-streams, or part of it),
+    - or they share a ray and A writes a field B's kernel reads,
+    - or they share a ray of another generation (A's spawned ray).
+    """
+    ids = np.asarray(ray_ids, dtype=np.int64)
+    offsets = np.asarray(ray_offsets, dtype=np.int64)
+    count = len(offsets) - 1
+    feeds = np.ones(max(count, 0), dtype=bool)
+    if count < 2:
+        return feeds
+    sizes = np.diff(offsets)
+    step_of = np.repeat(np.arange(count, dtype=np.int64), sizes)
+    # each element: is its ray also in the step before (the previous occurrence of its id)
+    order = np.lexsort((step_of, ids))
+    in_previous = np.zeros(len(ids), dtype=bool)
+    same = ids[order][1:] == ids[order][:-1]
+    follows = step_of[order][1:] == step_of[order][:-1] + 1
+    in_previous[order[1:]] = same & follows
+    total = np.concatenate(([0], np.cumsum(in_previous, dtype=np.int64)))
+    shared = (total[offsets[1:]] - total[offsets[:-1]])[1:]  # rays of step i + 1 in step i
+    takes_all = shared == sizes[1:]
+    names = list(kernels)
+    writes = np.array(
+        [
+            bool(set(KERNEL_RAY_ACCESS[a][1]) & set(KERNEL_RAY_ACCESS[b][0]))
+            for a, b in zip(names[:-1], names[1:], strict=True)
+        ],
+        dtype=bool,
+    )
+    gens = np.asarray(generation)
+    spawned = gens[1:] != gens[:-1]
+    feeds[:-1] = takes_all | ((shared > 0) & (writes | spawned))
+    return feeds
+
+
+_step_end = python_of(step_end)
 _group_span = python_of(group_span)
 
 
@@ -788,6 +874,8 @@ class KernelControl(Block):
         self.stall_by_operands = self.stats.counter(
             "operand_stall_cycles", "cycles", "cycles groups waited for their operands"
         )
+        #: step -> completions still to come of a step that overlapped the next (`step_end`)
+        self._owed: dict[int, int] = {}
         self.process(self._run(), "run")
 
     def _issue(self, issue: GroupIssue) -> Generator[Event, Any, int]:
@@ -812,28 +900,43 @@ class KernelControl(Block):
             yield self.env.timeout(issue.initiation_interval)
         return completes
 
-    def _completions(self, outstanding: int) -> Generator[Event, Any, None]:
+    def _completions(self, outstanding: int, step: int) -> Generator[Event, Any, None]:
+        """Wait for `outstanding` of `step`'s groups to complete. Completions of an earlier
+        step that overlapped this one (`step_end`) are taken as they come and not waited for."""
         self.timeline.enter(Cause.KERNEL_DEPENDENCY)
-        for _ in range(outstanding):
-            yield self.completed.recv()
+        owed = self._owed
+        while outstanding:
+            done: GroupCompleted = yield self.completed.recv()
+            left = owed.get(done.step) if done.step != step else None
+            if left is None:
+                outstanding -= 1
+            elif left > 1:
+                owed[done.step] = left - 1
+            else:
+                del owed[done.step]
 
     def _barrier(
-        self, phase: PhasePlan, phase_end: int, last: GroupIssue | None
+        self, phase: PhasePlan, phase_end: int, last: GroupIssue | None, overlap: bool = False
     ) -> Generator[Event, Any, None]:
         """The barrier after `phase` (its groups issued, the last completing at `phase_end`):
-        its cycles are `phase_barrier`'s; the groups' completions, the spill pass and the
-        lanes' sync are the events that realise them."""
+        its cycles are `step_end`'s (`phase_barrier`'s unless `overlap`); the groups'
+        completions, the spill pass and the lanes' sync are the events that realise them. A
+        barrier the next step may overlap waits for nothing: its completions are owed."""
         spill = phase.spill
         spill_span = (
             0 if spill is None else _group_span(spill.latency_cycles, spill.initiation_interval)
         )
-        next_issue, _wait = _phase_barrier(
-            phase_end, self.now, spill_span, self.config.barrier_sync_cycles
+        next_issue, _wait = _step_end(
+            phase_end, self.now, spill_span, self.config.barrier_sync_cycles, overlap
         )
-        yield from self._completions(len(phase.groups))
+        step = phase.groups[0].step if phase.groups else -1
+        if overlap and next_issue == self.now:  # the next step issues while these drain
+            self._owed[step] = len(phase.groups)
+            return
+        yield from self._completions(len(phase.groups), step)
         if spill is not None:
             yield from self._issue(replace(spill, last=True) if spill is last else spill)
-            yield from self._completions(1)
+            yield from self._completions(1, spill.step)
         if next_issue < self.now:
             raise ModelError(
                 f"kernel control: step {phase.groups[0].step if phase.groups else '?'}'s "
@@ -853,14 +956,16 @@ class KernelControl(Block):
             if self.config.request_decode_cycles:
                 yield self.env.timeout(self.config.request_decode_cycles)
             last = _last_issue(plans)
-            for phase in plans:
+            overlap = step_overlaps(self.config, getattr(request, "feeds_next", True))
+            for index, phase in enumerate(plans):
                 phase_end = self.now
                 for issue in phase.groups:
                     ends = yield from self._issue(
                         replace(issue, last=True) if issue is last else issue
                     )
                     phase_end = max(phase_end, ends)
-                yield from self._barrier(phase, phase_end, last)
+                final = overlap and index == len(plans) - 1
+                yield from self._barrier(phase, phase_end, last, final)
             self.pending.answer(request.step)
             self.requests.value += 1
             yield self.done.send(KernelDone(request.step, request.n_active))

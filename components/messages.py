@@ -71,10 +71,14 @@ class MaskedKernelRequest(KernelRequest):
     ``e mod N``, group ``e // N``); its length is ``n_elements`` and it holds ``n_active``
     trues. Kernel control prices the partition from it (pointer updates per run of equal
     verdicts) and the register-file spill from its per-lane split. A plain `KernelRequest`
-    is priced as if its first ``n_active`` elements were the active ones.
+    is priced as if its first ``n_active`` elements were the active ones. ``feeds_next``:
+    the step after this one takes this step's output
+    (`components.kernel_control.feeds_next_step`); when false, kernel control may answer
+    before the last phase drains (``kernel_control.step_overlap``).
     """
 
     active_mask: tuple[bool, ...] = ()
+    feeds_next: bool = True
 
 
 @message

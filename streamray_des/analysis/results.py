@@ -31,7 +31,7 @@ Definitions (see also `streamray_des/machine/SYSTEM.md`):
   phase drains and barriers (``kernel_dependency``) and the stream-control round trip.
   A step's operand stalls are the cycles kernel control held it beyond its no-stall
   schedule (`step_plan_cycles`: its plan run with every operand on time, by
-  `phase_barrier` and `group_span`): a group that waits delays the rest of the step by as
+  `step_end` and `group_span`): a group that waits delays the rest of the step by as
   much, and only a group that waits lengthens a step. One exception: when an earlier
   group of the operand phase would outlast its last group (possible with
   ``partition_schedule = "fused"``), up to `StepPlanCycles.hidden_cycles` of the wait hide
@@ -67,8 +67,9 @@ from components.filter_accelerator import group_span
 from components.kernel_control import (
     ComputeParams,
     PhasePlan,
-    phase_barrier,
     plan_request,
+    step_end,
+    step_overlaps,
     useful_lane_cycles,
 )
 from components.messages import MaskedKernelRequest
@@ -223,7 +224,7 @@ STAGE_SUMS: tuple[str, ...] = (
     "operand_stall_cycles",
     "paper_offered_lane_cycles",
 )
-_phase_barrier = python_of(phase_barrier)
+_step_end = python_of(step_end)
 _group_span = python_of(group_span)
 
 
@@ -241,30 +242,44 @@ class StepPlanCycles:
 
 
 def step_plan_cycles(
-    params: ComputeParams, kernel: str, n_in: int, n_active: int, mask: tuple[bool, ...]
+    params: ComputeParams,
+    kernel: str,
+    n_in: int,
+    n_active: int,
+    mask: tuple[bool, ...],
+    overlap: bool = False,
 ) -> StepPlanCycles:
     """`StepPlanCycles` of a step of `kernel` with `n_in` rays and verdicts `mask` (its
-    `n_active` kept), from `plan_request` (memoised per machine, kernel and mask)."""
-    return _step_plan_cycles(params, kernel, n_in, n_active, mask)
+    `n_active` kept), from `plan_request` (memoised per machine, kernel and mask); `overlap`:
+    its last phase overlaps the next step (`kernel_control.step_overlaps`)."""
+    return _step_plan_cycles(params, kernel, n_in, n_active, mask, overlap)
 
 
 @functools.lru_cache(maxsize=16384)  # as many as kernel control's plan cache
 def _step_plan_cycles(
-    params: ComputeParams, kernel: str, n_in: int, n_active: int, mask: tuple[bool, ...]
+    params: ComputeParams,
+    kernel: str,
+    n_in: int,
+    n_active: int,
+    mask: tuple[bool, ...],
+    overlap: bool,
 ) -> StepPlanCycles:
     request = MaskedKernelRequest(0, kernel, n_in, n_active, mask)
-    return plan_cycles(plan_request(request, microcode_for(params)[kernel], params), n_in, params)
+    plan = plan_request(request, microcode_for(params)[kernel], params)
+    return plan_cycles(plan, n_in, params, overlap)
 
 
-def plan_cycles(phases: Sequence[PhasePlan], n_in: int, params: ComputeParams) -> StepPlanCycles:
+def plan_cycles(
+    phases: Sequence[PhasePlan], n_in: int, params: ComputeParams, overlap: bool = False
+) -> StepPlanCycles:
     """`StepPlanCycles` of kernel control's plan `phases` for a step of `n_in` rays: its
     phases run with every operand on time, each group ``initiation_interval`` after the
     previous one started and done `group_span` after it started, each phase closed by
-    `phase_barrier` (kernel control's rules)."""
+    `step_end` (kernel control's rules; `overlap`: the last phase overlaps the next step)."""
     sync = params.control.barrier_sync_cycles
     schedule = params.control.request_decode_cycles if phases else 0
     issue = partition = hidden = groups = 0
-    for phase in phases:
+    for index, phase in enumerate(phases):
         t, end = 0, 0
         for g in phase.groups:
             end = max(end, t + _group_span(g.latency_cycles, g.initiation_interval))
@@ -280,7 +295,8 @@ def plan_cycles(phases: Sequence[PhasePlan], n_in: int, params: ComputeParams) -
             spill = _group_span(phase.spill.latency_cycles, phase.spill.initiation_interval)
             issue += phase.spill.initiation_interval
             partition += phase.spill.initiation_interval
-        following, _wait = _phase_barrier(end, t, spill, sync)
+        final = overlap and index == len(phases) - 1
+        following, _wait = _step_end(end, t, spill, sync, final)
         schedule += following
         if phase.groups and any(g.needs_operands for g in phase.groups):
             last = phase.groups[-1]
@@ -311,7 +327,12 @@ def stage_cycles(
 
         def plans(step: StepJob) -> StepPlanCycles:
             return step_plan_cycles(
-                params, step.kernel, len(step.ray_ids), step.n_active, step.mask
+                params,
+                step.kernel,
+                len(step.ray_ids),
+                step.n_active,
+                step.mask,
+                step_overlaps(params.control, step.feeds_next),
             )
 
     rows: list[tuple[StepJob, int, StepPlanCycles]] = []

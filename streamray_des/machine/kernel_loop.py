@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from components.fast_pricing import route_results
-from components.kernel_control import phase_barrier
+from components.kernel_control import step_end
 
 # `entries[k]`: one group issue of the plan, phases in order.
 E_GROUP, E_ELEMENTS, E_NEEDS, E_II, E_SPAN, E_MASK = range(6)
@@ -47,13 +47,14 @@ P_START, P_STOP, P_SPILL = range(3)
     K_BANKS,  # ray-buffer banks
     K_DELAY,  # the interconnect's hop delay (cycles)
     K_RESIDENT,  # ray slots held in the buffer (a result to a slot beyond is a miss)
-) = range(13)
+    K_OVERLAP,  # 1: the request's last phase may overlap the next step (`step_end`)
+) = range(14)
 # cause codes: the operand causes 0..3 (records' codes), the phases' barriers, and the
 # operand stall counter (a count, not a cause)
 CAUSE_DEPENDENCY = 4
 CAUSE_STALL = 5
 N_CAUSES = 6
-K_CAUSES = 13
+K_CAUSES = 14
 K_FIRSTS = K_CAUSES + N_CAUSES
 N_STATE = K_FIRSTS + N_CAUSES
 
@@ -196,7 +197,8 @@ def run_groups(
                     n_misses += 1
             t = now + entries[k, E_II]
             k += 1
-        t, wait = phase_barrier(phase_end, t, phases[phase, P_SPILL], sync)
+        final = state[K_OVERLAP] != 0 and phase == phases.shape[0] - 1
+        t, wait = step_end(phase_end, t, phases[phase, P_SPILL], sync, final)
         if wait:
             n_firsts = _add_cause(state, n_firsts, CAUSE_DEPENDENCY, wait)
         phase_end = -1
@@ -213,6 +215,7 @@ __all__ = [
     "K_DELAY",
     "K_FIRSTS",
     "K_LANES",
+    "K_OVERLAP",
     "K_RESIDENT",
     "K_SYNC",
     "K_WAIT_ELEMENTS",

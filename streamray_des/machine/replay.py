@@ -50,8 +50,10 @@ from components.kernel_control import (
     SPILL_GROUP,
     ComputeParams,
     MicroCodeStore,
-    phase_barrier,
+    feeds_next_step,
     plan_request,
+    step_end,
+    step_overlaps,
 )
 from components.messages import (
     AddressToAfu,
@@ -80,6 +82,7 @@ from streamray_des.machine.kernel_loop import (
     K_DELAY,
     K_FIRSTS,
     K_LANES,
+    K_OVERLAP,
     K_RESIDENT,
     K_SYNC,
     K_WAIT_ELEMENTS,
@@ -106,7 +109,7 @@ STEPS_HELD = 16
 LANE_RESULT_BYTES = 16
 
 _group_span = python_of(group_span)
-_phase_barrier = python_of(phase_barrier)
+_step_end = python_of(step_end)
 
 
 # =============================================================================== jobs
@@ -116,7 +119,8 @@ class StepJob:
 
     step: core-unique, increasing step id; ray_ids: buffer slots in stream order; mask: the
     partition's verdict per id; operand_bytes: the ray-record bytes the kernel reads;
-    scene_address/scene_bytes: the record to stage (0 bytes: none).
+    scene_address/scene_bytes: the record to stage (0 bytes: none); feeds_next: the next
+    step of the stream takes this step's output (`kernel_control.feeds_next_step`).
     """
 
     step: int
@@ -130,6 +134,7 @@ class StepJob:
     scene_bytes: int = 0
     #: ray_ids as an int64 array (fast path; made from ray_ids when not given)
     slots: Any = field(default=None, compare=False, repr=False)
+    feeds_next: bool = True
 
     @property
     def n_active(self) -> int:
@@ -197,6 +202,7 @@ def stream_job(steps: Any, address_map: AddressMap, step_base: int) -> StreamJob
     stages = np.asarray(steps.stage).tolist()
     scene_addresses = np.maximum(addresses, 0).tolist()
     scene_sizes = sizes.tolist()
+    feeds = feeds_next_step(names, steps.generation, offsets, ids).tolist()
     jobs = [
         StepJob(
             step_base + index,
@@ -209,6 +215,7 @@ def stream_job(steps: Any, address_map: AddressMap, step_base: int) -> StreamJob
             scene_addresses[index],
             scene_sizes[index],
             ids[off[index] : off[index + 1]],
+            feeds[index],
         )
         for index in range(count)
     ]
@@ -316,7 +323,9 @@ def gather_requests(step: StepJob, buffer: int, lanes: int, tags: Any) -> list[A
 
 def kernel_request(step: StepJob) -> MaskedKernelRequest:
     """The kernel request of `step`, with its verdicts (partition and spill pricing)."""
-    return MaskedKernelRequest(step.step, step.kernel, len(step.ray_ids), step.n_active, step.mask)
+    return MaskedKernelRequest(
+        step.step, step.kernel, len(step.ray_ids), step.n_active, step.mask, step.feeds_next
+    )
 
 
 @dataclass
@@ -694,7 +703,8 @@ def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCac
 
 class FastCompute:
     """Kernel control and the filter engine at one event per SIMD group (a `FastEngine`
-    logic). Timing rules are `kernel_control.phase_barrier` and `group_span`, with the
+    logic). Timing rules are `kernel_control.step_end` (`phase_barrier`, or the step
+    overlap) and `group_span`, with the
     operands' arrival taken from the memory side as it runs; results and (filter_engine
     placement) addresses are sent to the interconnect at the cycles the lanes send them."""
 
@@ -723,6 +733,7 @@ class FastCompute:
         self._runs: dict[int, list[Any]] = {}
         self.plans: Any = None
         self.phase_end = -1
+        self.overlap = False  # the request's last phase may overlap the next step
         self.sync_cycles = params.control.barrier_sync_cycles
         self.operand_wait_cause = params.accelerator.operand_wait_cause
         self.step = -1  # the request's step (a memoised plan's issues carry another's)
@@ -876,6 +887,8 @@ class FastCompute:
         self.plans = self._plan(request)
         self.phase = self.group = 0
         self.phase_end = -1
+        self.overlap = step_overlaps(self.params.control, getattr(request, "feeds_next", True))
+        self.loop_state[K_OVERLAP] = self.overlap
         decode = self.params.control.request_decode_cycles
         if decode:
             self.by_cause[BUSY] = self.by_cause.get(BUSY, 0) + decode
@@ -1009,7 +1022,8 @@ class FastCompute:
                     self.pricer.results(step, group, self._group_ray_ids(issue), end)
                 t = now + ii
                 g += 1
-            self.t, wait = _phase_barrier(phase_end, t, spill, self.sync_cycles)
+            final = self.overlap and self.phase == len(phases) - 1
+            self.t, wait = _step_end(phase_end, t, spill, self.sync_cycles, final)
             if wait:
                 by_cause = self.by_cause
                 by_cause[KERNEL_DEPENDENCY] = by_cause.get(KERNEL_DEPENDENCY, 0) + wait
