@@ -940,7 +940,7 @@ class KernelControl(Block):
         if next_issue < self.now:
             raise ModelError(
                 f"kernel control: step {phase.groups[0].step if phase.groups else '?'}'s "
-                f"barrier ended at {self.now}, after phase_barrier's {next_issue}"
+                f"barrier ended at {self.now}, after step_end's {next_issue}"
             )
         if next_issue > self.now:
             yield self.env.timeout(next_issue - self.now)

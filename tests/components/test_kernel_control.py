@@ -188,27 +188,32 @@ def test_fused_partition_worked_by_hand():
                      {"busy": 7, "partition": 3, "kernel_dependency": 10})  # fmt: skip
 
 
-def test_detailed_kernel_control_takes_its_barrier_cycles_from_phase_barrier(monkeypatch):
-    """The hand-worked case above with a barrier rule that waits 10 more cycles: each of its
-    two barriers ends 10 cycles later (KernelDone at 20 + 2 * 10); a rule that ends a barrier
-    before its phase's groups complete is refused."""
+def test_detailed_kernel_control_takes_its_barrier_cycles_from_step_end(monkeypatch):
+    """The hand-worked case above with a barrier rule (`step_end`, which is `phase_barrier`
+    without step overlap) that waits 10 more cycles: each of its two barriers ends 10 cycles
+    later (KernelDone at 20 + 2 * 10); a rule that ends a barrier before its phase's groups
+    complete is refused."""
     params = ComputeParams(simd_width=4, units=UNITS)
     microcode = store({"k": {"only": TEST_II2_L5}})
     requests = [(0, KernelRequest(7, "k", 12, 12))]
-    rule = kernel_control._phase_barrier
+    rule = kernel_control._step_end
 
-    def later(phase_end: int, issued_until: int, spill: int, sync: int) -> tuple[int, int]:
-        issue, wait = rule(phase_end, issued_until, spill, sync)
+    def later(
+        phase_end: int, issued_until: int, spill: int, sync: int, overlap: bool
+    ) -> tuple[int, int]:
+        issue, wait = rule(phase_end, issued_until, spill, sync, overlap)
         return issue + 10, wait + 10
 
-    monkeypatch.setattr(kernel_control, "_phase_barrier", later)
+    monkeypatch.setattr(kernel_control, "_step_end", later)
     _sim, sink, _control, _ = run_requests(params, microcode, requests)
     assert sink.log == [(40, KernelDone(7, 12))]
 
-    def too_early(phase_end: int, issued_until: int, spill: int, sync: int) -> tuple[int, int]:
+    def too_early(
+        phase_end: int, issued_until: int, spill: int, sync: int, overlap: bool
+    ) -> tuple[int, int]:
         return phase_end - 1, 0
 
-    monkeypatch.setattr(kernel_control, "_phase_barrier", too_early)
+    monkeypatch.setattr(kernel_control, "_step_end", too_early)
     with pytest.raises(ModelError, match="barrier"):
         run_requests(params, microcode, requests)
 
