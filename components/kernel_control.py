@@ -21,16 +21,21 @@ come from the mask (`components.filter_accelerator.partition_timing`).
 4. a barrier after each phase: wait for the last group to complete (drain) and
    ``barrier_sync_cycles`` for the lanes' done flags (KERNEL_DEPENDENCY);
 5. `KernelDone` when the last phase's barrier is passed; every request is answered once.
+   With ``step_overlap = "independent"`` and a request whose successor takes none of its
+   output (``feeds_next`` false, `feeds_next_step`), at the end of its last issue slot
+   instead: its last phase drains under the next step (`step_end`).
 
 `plan_request` builds the sequence of `GroupIssue`s a request needs. The `KernelControl` SimPy
 process runs the plan against the `FilterEngine` (detailed); the fast path
 (`streamray_des.machine.replay.FastCompute` and its compiled loop) runs the same plan, with the
-barrier's cycles from `phase_barrier` and each group's completion from
+barrier's cycles from `step_end` (`phase_barrier` but for the step overlap) and each group's
+completion from
 `filter_accelerator.group_span`. Tests check the two against hand-worked cycles and each other.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -724,9 +729,9 @@ def phase_barrier(
     and the lanes' done flags have synchronised (`sync_cycles`, ``barrier_sync_cycles``).
     Returns (the next phase's first issue cycle, the cycles kernel control waits in
     ``kernel_dependency`` after its last issue slot at `issued_until`; the spill pass is
-    partition work). Both fidelities take the next phase's issue cycle from here: `FastCompute`,
-    the compiled kernel loop, and detailed kernel control (`KernelControl._barrier`, whose
-    completion events must come by then).
+    partition work). Both fidelities take the next phase's issue cycle from here, through
+    `step_end`: `FastCompute`, the compiled kernel loop, and detailed kernel control
+    (`KernelControl._barrier`, whose completion events must come by then).
     """
     return phase_end + spill_cycles + sync_cycles, phase_end - issued_until + sync_cycles
 
@@ -757,9 +762,7 @@ def step_overlaps(control: KernelControlConfig, feeds_next: bool) -> bool:
     return control.step_overlap == "independent" and not feeds_next
 
 
-def feeds_next_step(
-    kernels: Sequence[str], generation: Any, ray_offsets: Any, ray_ids: Any
-) -> Any:
+def feeds_next_step(kernels: Sequence[str], generation: Any, ray_offsets: Any, ray_ids: Any) -> Any:
     """(steps,) bool: whether each step of a stream feeds the step after it, i.e. the next
     step takes this step's output (the last step of a stream: true, no overlap across the
     stream boundary). `kernels`: each step's kernel name; `generation`, `ray_offsets` (steps
@@ -796,7 +799,7 @@ def feeds_next_step(
     writes = np.array(
         [
             bool(set(KERNEL_RAY_ACCESS[a][1]) & set(KERNEL_RAY_ACCESS[b][0]))
-            for a, b in zip(names[:-1], names[1:], strict=True)
+            for a, b in itertools.pairwise(names)
         ],
         dtype=bool,
     )

@@ -19,7 +19,6 @@ from components.messages import KernelDone, MaskedKernelRequest
 from streamray_des.kernel.compiled import python_of
 from streamray_des.machine.config import load_config
 from tests.components.test_kernel_control import (
-    SHADE_MUL,
     TEST_II2_L5,
     UNITS,
     assert_fast_path,

@@ -22,9 +22,10 @@ OVERLAP = "kernel_control.step_overlap=independent"
     ("scene", "simd", "placement"),
     [
         ("cornell", 12, "ray_engine"),
-        ("conf", 16, "ray_engine"),
-        ("rtrt", 8, "ray_engine"),
-        ("cornell", 12, "filter_engine"),  # the fast path's Python loop
+        pytest.param("conf", 16, "ray_engine", marks=pytest.mark.slow),
+        pytest.param("rtrt", 8, "ray_engine", marks=pytest.mark.slow),
+        # the fast path's Python loop
+        pytest.param("cornell", 12, "filter_engine", marks=pytest.mark.slow),
     ],
 )
 def test_fast_and_detailed_agree_with_step_overlap(scene: str, simd: int, placement: str) -> None:
@@ -37,9 +38,7 @@ def test_fast_and_detailed_agree_with_step_overlap(scene: str, simd: int, placem
         # the same work; the drains the overlapped steps skip are kernel_dependency cycles
         assert overlapped.op_counts == base.op_counts
         assert overlapped.busy_cycles == base.busy_cycles
-        assert (
-            overlapped.stall_cycles["kernel_dependency"] < base.stall_cycles["kernel_dependency"]
-        )
+        assert overlapped.stall_cycles["kernel_dependency"] < base.stall_cycles["kernel_dependency"]
         assert overlapped.cycles < base.cycles
         for stage, value in overlapped.utilization.items():
             assert 0.0 <= value <= overlapped.utilization_paper[stage] <= 1.0, stage
