@@ -35,7 +35,6 @@ completion from
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -762,11 +761,13 @@ def step_overlaps(control: KernelControlConfig, feeds_next: bool) -> bool:
     return control.step_overlap == "independent" and not feeds_next
 
 
-def feeds_next_step(kernels: Sequence[str], generation: Any, ray_offsets: Any, ray_ids: Any) -> Any:
+def feeds_next_step(
+    kernel: Any, kernel_names: Sequence[str], generation: Any, ray_offsets: Any, ray_ids: Any
+) -> Any:
     """(steps,) bool: whether each step of a stream feeds the step after it, i.e. the next
     step takes this step's output (the last step of a stream: true, no overlap across the
-    stream boundary). `kernels`: each step's kernel name; `generation`, `ray_offsets` (steps
-    + 1) and `ray_ids`: the recorded stream's columns.
+    stream boundary). `kernel`: each step's kernel, an index into `kernel_names`;
+    `generation`, `ray_offsets` (steps + 1) and `ray_ids`: the recorded stream's columns.
 
     A step's output is what its last phases write, from the kernels' phase structure: every
     kernel partitions all its input (``partition`` applies to each input element) into an
@@ -786,23 +787,25 @@ def feeds_next_step(kernels: Sequence[str], generation: Any, ray_offsets: Any, r
         return feeds
     sizes = np.diff(offsets)
     step_of = np.repeat(np.arange(count, dtype=np.int64), sizes)
-    # each element: is its ray also in the step before (the previous occurrence of its id)
-    order = np.lexsort((step_of, ids))
+    # each element: is its ray also in the step before (the previous occurrence of its id, in
+    # an order by id, then step: elements are in step order; 16-bit ids sort by radix)
+    small = len(ids) > 0 and ids.min() >= 0 and ids.max() < 1 << 16
+    order = np.argsort(ids.astype(np.uint16) if small else ids, kind="stable")
     in_previous = np.zeros(len(ids), dtype=bool)
-    same = ids[order][1:] == ids[order][:-1]
+    by_id = ids[order]
+    same = by_id[1:] == by_id[:-1]
     follows = step_of[order][1:] == step_of[order][:-1] + 1
     in_previous[order[1:]] = same & follows
     total = np.concatenate(([0], np.cumsum(in_previous, dtype=np.int64)))
     shared = (total[offsets[1:]] - total[offsets[:-1]])[1:]  # rays of step i + 1 in step i
     takes_all = shared == sizes[1:]
-    names = list(kernels)
-    writes = np.array(
-        [
-            bool(set(KERNEL_RAY_ACCESS[a][1]) & set(KERNEL_RAY_ACCESS[b][0]))
-            for a, b in itertools.pairwise(names)
-        ],
+    reads_written = np.array(
+        [[bool(set(KERNEL_RAY_ACCESS[a][1]) & set(KERNEL_RAY_ACCESS[b][0])) for b in kernel_names]
+         for a in kernel_names],
         dtype=bool,
-    )
+    )  # fmt: skip
+    codes = np.asarray(kernel, dtype=np.int64)
+    writes = reads_written[codes[:-1], codes[1:]]
     gens = np.asarray(generation)
     spawned = gens[1:] != gens[:-1]
     feeds[:-1] = takes_all | ((shared > 0) & (writes | spawned))

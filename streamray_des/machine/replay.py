@@ -202,7 +202,7 @@ def stream_job(steps: Any, address_map: AddressMap, step_base: int) -> StreamJob
     stages = np.asarray(steps.stage).tolist()
     scene_addresses = np.maximum(addresses, 0).tolist()
     scene_sizes = sizes.tolist()
-    feeds = feeds_next_step(names, steps.generation, offsets, ids).tolist()
+    feeds = feeds_next_step(kernels, KERNELS, steps.generation, offsets, ids).tolist()
     jobs = [
         StepJob(
             step_base + index,

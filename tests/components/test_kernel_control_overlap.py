@@ -159,6 +159,12 @@ def test_the_next_steps_barrier_waits_only_for_its_own_groups_worked_by_hand():
     )  # fmt: skip
 
 
+def _feeds(kernels: list[str], generation, offsets, ids) -> list[bool]:
+    names = sorted(set(kernels))
+    codes = [names.index(k) for k in kernels]
+    return feeds_next_step(codes, names, generation, offsets, ids).tolist()
+
+
 def _ids(*steps: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     offsets = np.cumsum([0, *map(len, steps)])
     ids = np.concatenate([np.asarray(s, dtype=np.int64) for s in steps])
@@ -176,21 +182,26 @@ def test_what_a_step_takes_of_the_previous_steps_output():
     offsets, ids = _ids((0, 1, 2, 3, 4, 5), (1, 2), (3, 4, 5), (4, 9), (4, 8), (8, 7))
     kernels = ["box_test", "box_test", "box_test", "triangle_test", "box_test", "lambert_direct"]
     generation = np.array([0, 0, 0, 0, 0, 1])
-    feeds = feeds_next_step(kernels, generation, offsets, ids)
-    assert feeds.tolist() == [True, False, False, True, True, True]
+    assert _feeds(kernels, generation, offsets, ids) == [True, False, False, True, True, True]
     # shading in one generation: "miss" filters the rest "shadow" left inactive (a sub-stream
     # of its output); "light_hit" then filters rays that went through "shadow", not "miss"
     offsets, ids = _ids((0, 1, 2, 3), (2, 3), (0, 1))
-    feeds = feeds_next_step(["shadow", "miss", "light_hit"], np.zeros(3), offsets, ids)
-    assert feeds.tolist() == [True, False, True]
+    assert _feeds(["shadow", "miss", "light_hit"], np.zeros(3), offsets, ids) == [
+        True,
+        False,
+        True,
+    ]
     # empty steps and a one-step stream
     offsets, ids = _ids((), (1,), ())
-    assert feeds_next_step(["box_test"] * 3, np.zeros(3), offsets, ids).tolist() == [
+    assert _feeds(["box_test"] * 3, np.zeros(3), offsets, ids) == [
         False,
         True,  # an empty step's rays (none) all went through the step before
         True,
     ]
-    assert feeds_next_step(["box_test"], np.zeros(1), *_ids((1, 2))).tolist() == [True]
+    assert _feeds(["box_test"], np.zeros(1), *_ids((1, 2))) == [True]
+    # ids beyond 16 bits sort the same
+    offsets, ids = _ids((70000, 1), (70000,), (5,))
+    assert _feeds(["box_test"] * 3, np.zeros(3), offsets, ids) == [True, False, True]
 
 
 def test_the_option_is_a_set_key_with_its_default_and_range():
