@@ -704,9 +704,9 @@ def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCac
 class FastCompute:
     """Kernel control and the filter engine at one event per SIMD group (a `FastEngine`
     logic). Timing rules are `kernel_control.step_end` (`phase_barrier`, or the step
-    overlap) and `group_span`, with the
-    operands' arrival taken from the memory side as it runs; results and (filter_engine
-    placement) addresses are sent to the interconnect at the cycles the lanes send them."""
+    overlap) and `group_span`, with the operands' arrival taken from the memory side as it
+    runs; results and (filter_engine placement) addresses are sent to the interconnect at the
+    cycles the lanes send them."""
 
     def __init__(self, params: ComputeParams, microcode: MicroCodeStore) -> None:
         self.params = params
