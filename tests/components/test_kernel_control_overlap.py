@@ -11,11 +11,13 @@ from components.kernel_control import (
     ComputeParams,
     KernelControlConfig,
     feeds_next_step,
+    plan_request,
     step_end,
     step_overlaps,
 )
 from components.kernel_schedule import DagNode
 from components.messages import KernelDone, MaskedKernelRequest
+from streamray_des.analysis.results import plan_cycles
 from streamray_des.kernel.compiled import python_of
 from streamray_des.machine.config import load_config
 from tests.components.test_kernel_control import (
@@ -96,6 +98,15 @@ def test_overlap_saves_exactly_the_last_phases_drain_and_sync_worked_by_hand():
         _params(OVERLAP), microcode, _two_steps(False), overlapped,
         {"busy": 14, "partition": 12, "kernel_dependency": 11},
     )  # fmt: skip
+
+
+def test_the_no_stall_plan_of_an_overlapped_step_ends_at_its_last_issue_slot():
+    """Table 4's per-step operand stalls are the cycles a step was held beyond this plan: with
+    the overlap it ends where kernel control answers (17, not 20, as worked above)."""
+    microcode = store({"k": {"only": TEST_II2_L5}})
+    plan = plan_request(MaskedKernelRequest(7, "k", 12, 12, ALL), microcode["k"], _params())
+    assert plan_cycles(plan, 12, _params()).schedule_cycles == 20
+    assert plan_cycles(plan, 12, _params(), overlap=True).schedule_cycles == 17
 
 
 def test_a_step_that_takes_the_previous_steps_output_never_overlaps():
