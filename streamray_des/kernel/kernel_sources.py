@@ -11,12 +11,19 @@ what-if that edits one of those rules would then silently not take effect in fas
 (`PACKAGES`) with the digest the cached kernels were compiled from, and when they differ drops
 every cached kernel of those packages (the next call of each compiles it afresh, as on a clean
 checkout). The packages' ``__init__`` modules call it, so it runs before any kernel is loaded.
+
+Hashing every source costs a warm process about 10 ms, so `current_digest` hashes only when the
+sources' stat records (path, size, mtime, ctime, inode) differ from those it last hashed, kept
+beside the stamp (``<stamp>.stat``). A file modified within `RACY_S` seconds of the hash is not
+trusted to its stat (two same-size writes within one tick of the filesystem's clock look alike):
+no record is kept then, and the next process hashes again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import time
 from functools import cache
 from pathlib import Path
 
@@ -31,6 +38,8 @@ PACKAGES: tuple[str, ...] = (
 #: The digest of the sources the cached kernels were compiled from.
 STAMP = Path(__file__).resolve().parent / "__pycache__" / "kernel_sources.stamp"
 ROOT = Path(__file__).resolve().parents[2]
+#: Seconds within which a file's stat is too recent to stand for its bytes (see above).
+RACY_S = 2.0
 _refreshed = False
 
 
@@ -54,11 +63,50 @@ def sources_digest(root: Path = ROOT) -> str:
     return digest.hexdigest()
 
 
+def _stat_record(root: Path) -> tuple[str, int]:
+    """A digest of the stat records of every source of `PACKAGES` under `root`, and the newest
+    of their modification and change times (ns)."""
+    digest = hashlib.sha256()
+    newest = 0
+    for path in _sources(root):
+        info = path.stat()
+        newest = max(newest, info.st_mtime_ns, info.st_ctime_ns)
+        record = (info.st_size, info.st_mtime_ns, info.st_ctime_ns, info.st_ino)
+        digest.update(f"{path.relative_to(root).as_posix()}\0{record}\0".encode())
+    return digest.hexdigest(), newest
+
+
+def current_digest(root: Path = ROOT, stamp: Path = STAMP) -> str:
+    """`sources_digest(root)`, hashed only when the sources' stat records changed since the last
+    hash recorded beside `stamp` (a record it cannot read or write only costs a hash)."""
+    record_file = stamp.with_name(f"{stamp.name}.stat")
+    try:
+        key, newest = _stat_record(root)
+    except OSError:
+        return sources_digest(root)
+    try:
+        recorded_key, recorded_digest = record_file.read_text(encoding="ascii").split()
+        if recorded_key == key:
+            return recorded_digest
+    except (OSError, ValueError):
+        pass
+    digest = sources_digest(root)  # after the stats: an edit in between changes them again
+    if newest < time.time_ns() - RACY_S * 1e9:
+        try:
+            record_file.parent.mkdir(parents=True, exist_ok=True)
+            partial = record_file.with_name(f"{record_file.name}.{os.getpid()}")
+            partial.write_text(f"{key} {digest}", encoding="ascii")
+            os.replace(partial, record_file)
+        except OSError:
+            pass
+    return digest
+
+
 @cache
 def project_digest() -> str:
     """`sources_digest` of the project itself, read once per process (also the micro-code
-    store's key, `streamray_des.machine.microcode_cache`)."""
-    return sources_digest(ROOT)
+    store's key, `streamray_des.machine.microcode_cache`), through `current_digest`."""
+    return current_digest(ROOT, STAMP)
 
 
 def cached_kernel_files(root: Path = ROOT) -> list[Path]:
@@ -81,7 +129,7 @@ def refresh(root: Path = ROOT, stamp: Path = STAMP) -> bool:
         if _refreshed:
             return False
         _refreshed = True
-    digest = project_digest() if root == ROOT else sources_digest(root)
+    digest = project_digest() if root == ROOT and stamp == STAMP else current_digest(root, stamp)
     try:
         if stamp.read_text(encoding="ascii") == digest:
             return False
@@ -104,4 +152,11 @@ def refresh(root: Path = ROOT, stamp: Path = STAMP) -> bool:
     return dropped
 
 
-__all__ = ["PACKAGES", "cached_kernel_files", "project_digest", "refresh", "sources_digest"]
+__all__ = [
+    "PACKAGES",
+    "cached_kernel_files",
+    "current_digest",
+    "project_digest",
+    "refresh",
+    "sources_digest",
+]

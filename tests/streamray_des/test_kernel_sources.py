@@ -93,3 +93,27 @@ def test_an_edited_rule_reaches_a_kernel_of_another_module_that_inlines_it(
     rule.write_text(rule.read_text().replace("x + 1", "x + 10"))
     assert run("plain") == "2"  # numba alone: the caller's cached kernel holds the old rule
     assert run("refresh") == "11"
+
+
+def test_the_digest_is_hashed_again_only_when_a_source_stat_changes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    stamp = _tree(tmp_path)
+    record = stamp.with_name(f"{stamp.name}.stat")
+    digest = sources_digest(tmp_path)
+    assert kernel_sources.current_digest(tmp_path, stamp) == digest
+    assert not record.exists()  # sources written just now: their stat is not trusted yet
+    monkeypatch.setattr(kernel_sources, "RACY_S", -1e9)  # as if written long ago
+    assert kernel_sources.current_digest(tmp_path, stamp) == digest
+    assert record.exists()
+
+    def no_hash(root: Path) -> str:
+        raise AssertionError("hashed although no source's stat changed")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(kernel_sources, "sources_digest", no_hash)
+        assert kernel_sources.current_digest(tmp_path, stamp) == digest
+    (tmp_path / "streamray_des" / "machine" / "rules.py").write_text("RULE = 10\n")
+    assert kernel_sources.current_digest(tmp_path, stamp) == sources_digest(tmp_path) != digest
+    (tmp_path / "scenes" / "new.py").write_text("")
+    assert kernel_sources.current_digest(tmp_path, stamp) == sources_digest(tmp_path)
