@@ -78,12 +78,13 @@ def file_triangles(spec: str) -> np.ndarray:
     the lights a bare mesh gets for rendering), else the scene's."""
     import numpy as np
 
-    from scenes import load_scene
     from scenes.mesh_io import MESH_EXTENSIONS, load_mesh
 
     path = Path(spec)
     if path.suffix.lower() in MESH_EXTENSIONS:
         return np.asarray(load_mesh(path), np.float64)
+    from scenes import load_scene  # the scene files and built-ins: not needed for a mesh
+
     return np.asarray(load_scene(spec).triangles, np.float64)
 
 
