@@ -10,7 +10,10 @@ all of them alike:
   input, whose work itself takes milliseconds (raycast: one triangle, 16 rays; simulate:
   cornell, an 8x8 frame at 1 spp, one 8x8 stream, one core). What it measures is what the
   command pays first: the interpreter, imports, parsing, numba's cached kernels loaded, the
-  machine's set-up; warm means numba's cache and the scene cache are filled;
+  machine's set-up; warm means numba's cache and the scene cache are filled. Precisely: from
+  the process's launch to its exit, less nothing (the raycast line gives the build and trace
+  seconds the command printed, the only work it does: under a millisecond); the process is
+  started with ``python -c`` calling `streamray_des.cli.main`, as the console script does;
 - **whole process**: ``streamray raycast MESH --rays R.npy --out H.npz`` against a Python
   process that does the same with embreex (`embree_raycast`: read the mesh with trimesh and
   the rays with numpy, build, trace, write ``t`` and ``prim``), on 2M random rays (origins
@@ -19,10 +22,18 @@ all of them alike:
   trace seconds `streamray raycast` prints, and what the rest of the process took.
 
 The processes run as a user's shell runs them, with Python's bytecode cache on (a
-``PYTHONDONTWRITEBYTECODE`` in this environment is dropped for them).
+``PYTHONDONTWRITEBYTECODE`` in this environment is dropped for them). Beside each wall-clock
+median is the median CPU time (user + system) of the same processes: on a loaded machine the
+wall clock also counts the time a process waited for a core, the CPU time does not.
+
+``--peer DIR`` runs each command also from another checkout of the project (e.g. the previous
+head, ``git worktree add --detach DIR COMMIT``), interleaved with this one's, with this
+interpreter and the peer's sources first on ``sys.path``; warm its numba cache first (run each
+command once from there). ``--skip-whole`` leaves out the 2M-ray processes.
 
     .venv/bin/python -m benchmarks.startup                      # the 100k-triangle dragon
     .venv/bin/python -m benchmarks.startup --repeats 3 --rays 500000 --mesh some.ply
+    .venv/bin/python -m benchmarks.startup --peer ../peer --repeats 7
 """
 
 from __future__ import annotations
@@ -30,7 +41,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import shutil
+import resource
 import statistics
 import subprocess
 import sys
@@ -57,6 +68,9 @@ TINY_SIMULATE = ["simulate", "cornell", "--width", "8", "--height", "8", "--spp"
                  "--set", "stream_size=8x8", "--set", "cores=1"]  # fmt: skip
 #: One triangle and 16 rays for the tiny raycast run.
 TRIANGLE_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+#: How each streamray process starts: what the console script runs, from the checkout on
+#: ``sys.path`` (the process's working directory, ``sys.path[0]`` of ``python -c``).
+LAUNCH = "import sys; from streamray_des.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
 def embree_raycast(mesh: str, rays_file: str, out: str) -> None:
@@ -82,35 +96,51 @@ def embree_raycast(mesh: str, rays_file: str, out: str) -> None:
         np.savez(handle, t=t, prim=prim)
 
 
-def _environment() -> dict[str, str]:
+def _environment(root: Path = REPO) -> dict[str, str]:
     env = dict(os.environ)
     env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
     return env
 
 
-def _timed(argv: list[str]) -> tuple[float, str]:
-    """Wall-clock seconds of one whole process, and its stdout; fails loudly if it fails."""
+#: One run: the command line and the checkout it runs from.
+Run = tuple[list[str], Path]
+#: One measured process: wall-clock seconds, CPU seconds (user + system), stdout.
+Sample = tuple[float, float, str]
+
+
+def _timed(run: Run) -> Sample:
+    """Wall-clock and CPU seconds of one whole process, and its stdout; fails loudly if it
+    fails."""
+    argv, root = run
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, env=_environment(), cwd=REPO)
+    done = subprocess.run(argv, capture_output=True, text=True, env=_environment(root), cwd=root)
     seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(argv)} exited {done.returncode}: {done.stderr.strip()}")
-    return seconds, done.stdout
+    return seconds, cpu, done.stdout
 
 
-def _interleaved(runs: dict[str, list[str]], repeats: int) -> dict[str, list[tuple[float, str]]]:
+def _interleaved(runs: dict[str, Run], repeats: int) -> dict[str, list[Sample]]:
     """Each run once unmeasured (warm-up), then `repeats` rounds of one of each."""
-    for argv in runs.values():
-        _timed(argv)
-    out: dict[str, list[tuple[float, str]]] = {name: [] for name in runs}
+    for run in runs.values():
+        _timed(run)
+    out: dict[str, list[Sample]] = {name: [] for name in runs}
     for _ in range(repeats):
-        for name, argv in runs.items():
-            out[name].append(_timed(argv))
+        for name, run in runs.items():
+            out[name].append(_timed(run))
     return out
 
 
-def _median(samples: list[tuple[float, str]]) -> float:
-    return statistics.median(seconds for seconds, _ in samples)
+def _median(samples: list[Sample]) -> float:
+    return statistics.median(sample[0] for sample in samples)
+
+
+def _median_cpu(samples: list[Sample]) -> float:
+    return statistics.median(sample[1] for sample in samples)
 
 
 #: The seconds on `streamray raycast`'s "build:" and "trace:" lines.
@@ -120,10 +150,10 @@ PRINTED = {
 }
 
 
-def _printed_seconds(samples: list[tuple[float, str]], label: str) -> float:
+def _printed_seconds(samples: list[Sample], label: str) -> float:
     """The median of the seconds `streamray raycast` printed on its `label` line."""
     values = []
-    for _, stdout in samples:
+    for _, _, stdout in samples:
         match = PRINTED[label].search(stdout)
         if match is None:
             raise SystemExit(f"no '{label}:' line in streamray raycast's output:\n{stdout}")
@@ -158,6 +188,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="measured rounds (median)")
     parser.add_argument("--mesh", type=Path, default=DRAGON, help="mesh file for raycast")
     parser.add_argument("--rays", type=int, default=2_000_000, help="rays per whole-process run")
+    parser.add_argument("--peer", type=Path, help="another checkout, run interleaved")
+    parser.add_argument("--skip-whole", action="store_true", help="start-up figures only")
     parser.add_argument("--embree-peer", nargs=3, metavar=("MESH", "RAYS", "OUT"),
                         help=argparse.SUPPRESS)  # fmt: skip
     args = parser.parse_args()
@@ -165,9 +197,15 @@ def main() -> None:
         embree_raycast(*args.embree_peer)
         return
 
-    script = shutil.which("streamray", path=str(Path(sys.executable).parent))
-    if script is None:
-        raise SystemExit("the streamray console script is not installed beside this python")
+    roots = {"": REPO}
+    if args.peer is not None:
+        if not (args.peer / "streamray_des" / "cli" / "__init__.py").is_file():
+            raise SystemExit(f"--peer {args.peer}: not a checkout of this project")
+        roots = {" (this)": REPO, " (peer)": args.peer.resolve()}
+
+    def streamray(*argv: str) -> dict[str, Run]:
+        return {tag: ([sys.executable, "-c", LAUNCH, *argv], root) for tag, root in roots.items()}
+
     try:
         import embreex  # noqa: F401
 
@@ -185,46 +223,60 @@ def main() -> None:
         rng = np.random.default_rng(0)
         np.save(tiny_rays, np.hstack([rng.uniform(-1, 1, (16, 6)), np.zeros((16, 1)),
                                       np.full((16, 1), np.inf)]))  # fmt: skip
-        runs: dict[str, list[str]] = {
-            "streamray --help": [script, "--help"],
-            "streamray raycast --help": [script, "raycast", "--help"],
-            "raycast, tiny input": [script, "raycast", str(tiny_mesh), "--rays", str(tiny_rays),
-                                    "--out", str(directory / "tiny.npz")],
-            "simulate, tiny input": [script, *TINY_SIMULATE],
+        commands = {
+            "streamray --help": ("--help",),
+            "streamray raycast --help": ("raycast", "--help"),
+            "raycast, tiny input": ("raycast", str(tiny_mesh), "--rays", str(tiny_rays),
+                                    "--out", str(directory / "tiny.npz")),
+            "simulate, tiny input": tuple(TINY_SIMULATE),
         }  # fmt: skip
+        runs = {
+            f"{label}{tag}": run
+            for label, argv in commands.items()
+            for tag, run in streamray(*argv).items()
+        }
         start = _interleaved(runs, args.repeats)
-        print(f"start-up, median wall-clock of {args.repeats} interleaved rounds (whole processes)")
+        print(f"start-up, median of {args.repeats} interleaved rounds (whole processes): "
+              "wall clock, CPU (user + system)")  # fmt: skip
         targets = {"streamray --help": "help", "raycast, tiny input": "before_work",
                    "simulate, tiny input": "before_work"}  # fmt: skip
         for label, samples in start.items():
-            line = f"  {label:28s} {_median(samples):6.3f} s"
-            if label in targets:
-                line += f"   (target {TARGETS[targets[label]]} s)"
+            line = f"  {label:35s} {_median(samples):6.3f} s   CPU {_median_cpu(samples):6.3f} s"
+            base = label.removesuffix(" (this)").removesuffix(" (peer)")
+            if base in targets:
+                line += f"   (target {TARGETS[targets[base]]} s)"
+            if base == "raycast, tiny input":
+                work = _printed_seconds(samples, "build") + _printed_seconds(samples, "trace")
+                line += f"   work printed {work:.4f} s"
             print(line)
+        if args.skip_whole:
+            return
 
         files = _ray_files(args.mesh, args.rays, directory)
         print(f"whole process: {args.mesh.name}, {args.rays:,d} rays per file")
         for kind, rays in files.items():
-            whole: dict[str, list[str]] = {
-                "streamray": [script, "raycast", str(args.mesh), "--rays", str(rays),
-                              "--out", str(directory / "ours.npz")],
+            whole = {
+                f"streamray{tag}": run
+                for tag, run in streamray("raycast", str(args.mesh), "--rays", str(rays),
+                                          "--out", str(directory / "ours.npz")).items()
             }  # fmt: skip
             if have_embree:
                 peer = ["--embree-peer", str(args.mesh), str(rays), str(directory / "peer.npz")]
-                whole["embreex"] = [sys.executable, "-m", "benchmarks.startup", *peer]
+                whole["embreex"] = ([sys.executable, "-m", "benchmarks.startup", *peer], REPO)
             samples = _interleaved(whole, args.repeats)
-            ours = _median(samples["streamray"])
-            build = _printed_seconds(samples["streamray"], "build")
-            trace = _printed_seconds(samples["streamray"], "trace")
-            line = (
-                f"  {kind:9s} streamray {ours:6.2f} s (build {build:.2f} s, trace {trace:.2f} s, "
-                f"the rest {ours - build - trace:.2f} s)"
-            )
-            if have_embree:
-                theirs = _median(samples["embreex"])
-                line += f"   embreex {theirs:6.2f} s   ratio {theirs / ours:4.2f}x"
-                line += f" (target {TARGETS['whole_ratio']}x)"
-            print(line)
+            for name in (name for name in whole if name.startswith("streamray")):
+                ours = _median(samples[name])
+                build = _printed_seconds(samples[name], "build")
+                trace = _printed_seconds(samples[name], "trace")
+                line = (
+                    f"  {kind:9s} {name:17s} {ours:6.2f} s (build {build:.2f} s, trace "
+                    f"{trace:.2f} s, the rest {ours - build - trace:.2f} s)"
+                )
+                if have_embree:
+                    theirs = _median(samples["embreex"])
+                    line += f"   embreex {theirs:6.2f} s   ratio {theirs / ours:4.2f}x"
+                    line += f" (target {TARGETS['whole_ratio']}x)"
+                print(line)
     if not have_embree:
         print("embreex not installed (pip install embreex, the 'peers' extra): no ratio")
 

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from streamray_des import __version__
-from streamray_des.kernel.errors import BadInputError
 from streamray_des.cli.kernel_loading import install as load_cached_kernels_directly
+from streamray_des.kernel.errors import BadInputError
 
 #: The subcommands, in the order `streamray --help` lists them, with their one-line help. Each
 #: is the module ``streamray_des.cli.<name>``, defining ``add_arguments(parser)`` and
