@@ -15,7 +15,6 @@ installing it imports nothing; on a numba without the hooks it expects it leaves
 
 from __future__ import annotations
 
-import importlib.abc
 import importlib.machinery
 import sys
 from collections.abc import Sequence
@@ -51,9 +50,10 @@ def _patch(caching: ModuleType) -> bool:
     return True
 
 
-class _PatchOnImport(importlib.abc.MetaPathFinder):
-    """Finds nothing itself: wraps the loader of ``numba.core.caching`` to patch it once it has
-    run, then leaves `sys.meta_path`."""
+class _PatchOnImport:
+    """A `sys.meta_path` finder that finds nothing itself: it wraps the loader of
+    ``numba.core.caching`` to patch it once it has run, then leaves `sys.meta_path`.
+    (Not an ``importlib.abc.MetaPathFinder``: importing that module costs 25 ms.)"""
 
     def find_spec(
         self, fullname: str, path: Sequence[str] | None, target: ModuleType | None = None

@@ -21,7 +21,6 @@ no record is kept then, and the next process hashes again.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from functools import cache
@@ -54,6 +53,8 @@ def _sources(root: Path) -> list[Path]:
 
 def sources_digest(root: Path = ROOT) -> str:
     """SHA-256 over the path and bytes of every source file of `PACKAGES` under `root`."""
+    import hashlib  # here: a process whose sources' stat records are unchanged needs no hash
+
     digest = hashlib.sha256()
     for path in _sources(root):
         digest.update(path.relative_to(root).as_posix().encode())
@@ -64,16 +65,18 @@ def sources_digest(root: Path = ROOT) -> str:
 
 
 def _stat_record(root: Path) -> tuple[str, int]:
-    """A digest of the stat records of every source of `PACKAGES` under `root`, and the newest
+    """The stat records of every source of `PACKAGES` under `root`, one a line, and the newest
     of their modification and change times (ns)."""
-    digest = hashlib.sha256()
+    lines = []
     newest = 0
     for path in _sources(root):
         info = path.stat()
         newest = max(newest, info.st_mtime_ns, info.st_ctime_ns)
-        record = (info.st_size, info.st_mtime_ns, info.st_ctime_ns, info.st_ino)
-        digest.update(f"{path.relative_to(root).as_posix()}\0{record}\0".encode())
-    return digest.hexdigest(), newest
+        lines.append(
+            f"{path.relative_to(root).as_posix()}\0{info.st_size} {info.st_mtime_ns} "
+            f"{info.st_ctime_ns} {info.st_ino}"
+        )
+    return "\n".join(lines), newest
 
 
 def current_digest(root: Path = ROOT, stamp: Path = STAMP) -> str:
@@ -81,21 +84,21 @@ def current_digest(root: Path = ROOT, stamp: Path = STAMP) -> str:
     hash recorded beside `stamp` (a record it cannot read or write only costs a hash)."""
     record_file = stamp.with_name(f"{stamp.name}.stat")
     try:
-        key, newest = _stat_record(root)
+        record, newest = _stat_record(root)
     except OSError:
         return sources_digest(root)
     try:
-        recorded_key, recorded_digest = record_file.read_text(encoding="ascii").split()
-        if recorded_key == key:
+        recorded_digest, recorded = record_file.read_text(encoding="utf-8").split("\n", 1)
+        if recorded == record:
             return recorded_digest
-    except (OSError, ValueError):
+    except (OSError, ValueError, UnicodeDecodeError):
         pass
     digest = sources_digest(root)  # after the stats: an edit in between changes them again
     if newest < time.time_ns() - RACY_S * 1e9:
         try:
             record_file.parent.mkdir(parents=True, exist_ok=True)
             partial = record_file.with_name(f"{record_file.name}.{os.getpid()}")
-            partial.write_text(f"{key} {digest}", encoding="ascii")
+            partial.write_text(f"{digest}\n{record}", encoding="utf-8")
             os.replace(partial, record_file)
         except OSError:
             pass
