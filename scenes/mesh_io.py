@@ -7,7 +7,9 @@ trimesh parses the binary formats (PLY, STL, GLB/glTF). It is not used for the f
 polygon files because it reorders them: it stacks all quads' first halves before their second
 halves and moves triangles ahead of quads (PLY, OFF), and its OBJ reader mis-resolves negative
 (relative) face indices across groups (the Cornell box OBJ). So OBJ and OFF are parsed here, and
-PLY face lists are taken raw from trimesh's parser and triangulated here.
+PLY face lists are taken raw from trimesh's parser and triangulated here. The common binary PLY
+(a vertex element of scalars, then a face element whose every face has as many indices) is read
+with numpy here instead (`_binary_ply`): the same arrays, without importing trimesh (0.15 s).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def load_mesh(path: str | Path) -> np.ndarray:
     elif extension == ".off":
         vertices, faces = _parse_off(path, data)
     elif extension == ".ply":
-        vertices, faces = _load_ply(path)
+        vertices, faces = _load_ply(path, data)
     else:
         _check_container(path, extension, data)
         vertices, faces = _load_with_trimesh(path)
@@ -260,9 +262,98 @@ def _parse_off(path: Path, data: bytes) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
-def _load_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
+#: numpy's type for each PLY scalar type name.
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}  # fmt: skip
+#: The face element's list property, by either of its usual names.
+_PLY_INDEX_LISTS = ("vertex_indices", "vertex_index")
+
+
+def _binary_ply(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Vertices, flat face indices and face sizes of a binary PLY holding exactly a vertex
+    element of scalar properties (x, y, z among them) and then a face element of scalars and
+    one index list with the same count on every face; None for any other file (trimesh's
+    parser reads it, and says what is wrong with a malformed one)."""
+    end = data.find(b"end_header", 0, 1 << 16)
+    newline = data.find(b"\n", end)
+    if not data.startswith(b"ply") or end < 0 or newline < 0:
+        return None
+    try:
+        header = [line.split() for line in data[:end].decode("ascii").splitlines()[1:]]
+    except UnicodeDecodeError:
+        return None
+    order, elements = None, []
+    for words in header:
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format" and len(words) == 3:
+            order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(words[1])
+        elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
+            elements.append((words[1], int(words[2]), []))
+        elif words[0] == "property" and elements:
+            elements[-1][2].append(words[1:])
+        else:
+            return None
+    if order is None or [name for name, _, _ in elements] != ["vertex", "face"]:
+        return None
+    (_, vertex_count, vertex_props), (_, face_count, face_props) = elements
+    if any(len(p) != 2 or p[0] not in _PLY_TYPES for p in vertex_props):
+        return None
+    vertex_type = np.dtype([(name, order + _PLY_TYPES[kind]) for kind, name in vertex_props])
+    if not {"x", "y", "z"} <= set(vertex_type.names or ()):
+        return None
+    lists = [p for p in face_props if p[0] == "list"]
+    scalars = [p for p in face_props if p[0] != "list"]
+    if len(lists) != 1 or len(lists[0]) != 4 or lists[0][3] not in _PLY_INDEX_LISTS:
+        return None
+    _, count_kind, index_kind, _ = lists[0]
+    if any(len(p) != 2 or p[0] not in _PLY_TYPES for p in scalars) or not {
+        count_kind,
+        index_kind,
+    } <= set(_PLY_TYPES):
+        return None
+    start = newline + 1
+    faces_start = start + vertex_type.itemsize * vertex_count
+    fields: list[tuple[str, str] | tuple[str, str, tuple[int]]] = []
+    offset = faces_start
+    size_of_first = None
+    for index, prop in enumerate(face_props):
+        if prop[0] == "list":
+            count_type = np.dtype(order + _PLY_TYPES[count_kind])
+            if face_count == 0 or offset + count_type.itemsize > len(data):
+                return None
+            size_of_first = int(np.frombuffer(data, count_type, 1, offset)[0])
+            if size_of_first < 3:
+                return None
+            fields.append(("count", count_type.str))
+            fields.append(("indices", order + _PLY_TYPES[index_kind], (size_of_first,)))
+        else:
+            fields.append((f"scalar{index}", order + _PLY_TYPES[prop[0]]))
+            offset += np.dtype(order + _PLY_TYPES[prop[0]]).itemsize
+    face_type = np.dtype(fields)
+    if faces_start + face_type.itemsize * face_count != len(data) or size_of_first is None:
+        return None  # faces of several sizes, or trailing or missing bytes
+    faces = np.frombuffer(data, face_type, face_count, faces_start)
+    if not np.all(faces["count"] == size_of_first):
+        return None
+    table = np.frombuffer(data, vertex_type, vertex_count, start)
+    vertices = np.column_stack([table[axis] for axis in "xyz"])
+    indices = faces["indices"].astype(np.int64).reshape(-1)
+    return vertices, indices, np.full(face_count, size_of_first, dtype=np.int64)
+
+
+def _load_ply(path: Path, data: bytes) -> tuple[np.ndarray, np.ndarray]:
     """PLY through trimesh's parser, taking the raw face lists (trimesh's own triangulation
-    reorders quads) and fan-triangulating them here in file order."""
+    reorders quads) and fan-triangulating them here in file order; the common binary layout
+    read with numpy (`_binary_ply`)."""
+    simple = _binary_ply(data)
+    if simple is not None:
+        vertices, flat, sizes = simple
+        return vertices, _fan_triangulate(path, flat, sizes, "face")
     mesh = _trimesh_load(path)
     raw = getattr(mesh, "metadata", {}).get("_ply_raw")
     if raw is None or "vertex" not in raw:

@@ -246,3 +246,40 @@ def test_missing_file_directory_and_extension(tmp_path: Path) -> None:
         load_mesh(tmp_path / "folder.ply")
     with pytest.raises(SceneError, match=r"m\.xyz: unsupported mesh extension '\.xyz'"):
         load_mesh(write(tmp_path, "m.xyz", "1 2 3"))
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+@pytest.mark.parametrize("sizes", [(3, 3), (4, 4), (4, 3)])  # the last: trimesh's parser
+def test_binary_ply_read_with_numpy_matches_trimesh_parser(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, order: str, sizes: tuple[int, int]
+) -> None:
+    """`scenes.mesh_io._binary_ply` (faces all of one size: read with numpy; else trimesh's
+    parser) gives the triangles trimesh's parser gives, with extra properties skipped."""
+    from scenes import mesh_io
+
+    fmt = {"<": "binary_little_endian", ">": "binary_big_endian"}[order]
+    header = (
+        f"ply\nformat {fmt} 1.0\ncomment test\nelement vertex 6\nproperty float x\n"
+        "property float y\nproperty double z\nproperty int flags\nelement face 2\n"
+        "property uchar tag\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    vertex = np.dtype([("x", order + "f4"), ("y", order + "f4"), ("z", order + "f8"),
+                       ("flags", order + "i4")])  # fmt: skip
+    table = np.zeros(6, vertex)
+    for axis, column in zip("xyz", VERTICES.T, strict=True):
+        table[axis] = column
+    faces = [[0, 1, 2, 3][: sizes[0]], [1, 4, 5, 2][: sizes[1]]]
+    face_block = b"".join(
+        np.uint8(7).tobytes() + np.uint8(len(face)).tobytes()
+        + np.asarray(face, order + "i4").tobytes()
+        for face in faces
+    )  # fmt: skip
+    path = tmp_path / "m.ply"
+    path.write_bytes(header.encode() + table.tobytes() + face_block)
+    simple = mesh_io._binary_ply(path.read_bytes())
+    assert (simple is not None) == (sizes[0] == sizes[1])
+    if simple is None:
+        return  # faces of several sizes: trimesh's parser, which rejects this layout
+    ours = load_mesh(path)
+    monkeypatch.setattr(mesh_io, "_binary_ply", lambda data: None)
+    np.testing.assert_array_equal(ours, load_mesh(path))
