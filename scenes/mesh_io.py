@@ -286,7 +286,8 @@ def _binary_ply(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None
         header = [line.split() for line in data[:end].decode("ascii").splitlines()[1:]]
     except UnicodeDecodeError:
         return None
-    order, elements = None, []
+    order = None
+    elements: list[tuple[str, int, list[list[str]]]] = []
     for words in header:
         if not words or words[0] in ("comment", "obj_info"):
             continue
