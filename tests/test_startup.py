@@ -9,7 +9,6 @@ import json
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import pytest
 
@@ -69,37 +68,3 @@ def test_every_command_has_a_module_and_one_line_help() -> None:
         assert text and "\n" not in text
         # A module that still names its own help must agree with the table.
         assert getattr(module, "HELP", text) == text
-
-
-def test_a_cached_kernel_loads_without_the_compiler_set_up_and_a_new_one_still_compiles(
-    tmp_path: Path,
-) -> None:
-    """`cli.kernel_loading`: a kernel read from numba's cache runs without numba's registries
-    installed (their modules unimported); a kernel that is not cached compiles as before."""
-    (tmp_path / "tiny_kernels.py").write_text(
-        "import numpy as np\nfrom numba import njit\n\n"
-        "@njit(cache=True)\ndef total(values):\n    out = np.zeros(1)\n"
-        "    for value in values:\n        out[0] += value\n    return out\n\n"
-        "@njit\ndef twice(x):\n    return 2 * x\n"
-    )
-    program = textwrap.dedent(f"""
-        import json, sys
-        sys.path.insert(0, {str(tmp_path)!r})
-        from streamray_des.cli import kernel_loading
-        kernel_loading.install()
-        import numpy as np
-        from tiny_kernels import total, twice
-        first = float(total(np.arange(4.0))[0])
-        registries = "numba.np.linalg" in sys.modules
-        print(json.dumps([first, registries, kernel_loading.installed(), twice(21)]))
-    """)
-
-    def run() -> list[object]:
-        done = subprocess.run(
-            [sys.executable, "-c", program], capture_output=True, text=True, timeout=300,
-            check=True,
-        )  # fmt: skip
-        return list(json.loads(done.stdout.splitlines()[-1]))
-
-    assert run() == [6.0, True, True, 42]  # compiled (and cached): numba set itself up
-    assert run() == [6.0, False, True, 42]  # loaded: no registries until `twice` compiled

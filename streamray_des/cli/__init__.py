@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from typing import Any
 
 from streamray_des import __version__
-from streamray_des.cli.kernel_loading import install as load_cached_kernels_directly
 from streamray_des.kernel.errors import BadInputError
 
 #: The subcommands, in the order `streamray --help` lists them, with their one-line help. Each
@@ -116,7 +115,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    load_cached_kernels_directly()  # numba's cached kernels load without its compiler's set-up
     try:
         from streamray_des.cli.kernel_cache import compiling_notice
 
