@@ -70,6 +70,11 @@ def test_an_unwritable_place_still_gives_the_store(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == [blocker]
 
 
+def open_source(path: str) -> str:
+    """A source file of the project, by its path from the repository's root."""
+    return (Path(__file__).resolve().parents[2] / path).read_text()
+
+
 def test_the_digest_covers_every_module_the_micro_code_is_built_from() -> None:
     import grimp
 
@@ -80,6 +85,10 @@ def test_the_digest_covers_every_module_the_micro_code_is_built_from() -> None:
     for module in set(built_from):
         built_from |= graph.find_upstream_modules(module)
     covered = tuple(package.replace("/", ".") for package in microcode_cache.SOURCE_PACKAGES)
+    # `streamray_des` itself holds only `__version__`, which a workload file's provenance
+    # reads (`workloads.workload_format.code_version`); no micro-code depends on it
+    assert open_source("streamray_des/__init__.py").count("=") == 1
+    built_from.discard("streamray_des")
     assert sorted(name for name in built_from if not name.startswith(covered)) == []
 
 
