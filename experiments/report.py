@@ -42,7 +42,12 @@ EXPERIMENTS: dict[str, str] = {
     "8": "table8_frequency",
     "buffer": "buffer_size",
     "simd": "simd_sweep",
+    "open": "open_choices",
 }
+
+#: Experiments whose ``--quick`` run covers fewer points (their `experiment_points` take
+#: ``quick``): the section says which.
+QUICK_SUBSETS: frozenset[str] = frozenset({"open"})
 
 
 def parse_tables(text: str | None) -> list[str]:
@@ -64,9 +69,12 @@ def run_experiment(key: str) -> Callable[[Runner, Path], ExperimentResult]:
     return run
 
 
-def experiment_points(key: str, scenes: tuple[str, ...]) -> list[Point]:
-    """The points experiment `key` simulates (its module's `experiment_points`)."""
+def experiment_points(key: str, scenes: tuple[str, ...], quick: bool = False) -> list[Point]:
+    """The points experiment `key` simulates (its module's `experiment_points`; `quick`: of a
+    ``--quick`` run, fewer for `QUICK_SUBSETS`)."""
     module = importlib.import_module(f"experiments.{EXPERIMENTS[key]}")
+    if key in QUICK_SUBSETS:
+        return list(module.experiment_points(scenes, quick).values())
     return list(module.experiment_points(scenes).values())
 
 
@@ -118,7 +126,9 @@ def reproduce(
     start = time.perf_counter()
     try:
         if share:
-            asked = [p for key in keys for p in experiment_points(key, settings.scenes)]
+            asked = [
+                p for key in keys for p in experiment_points(key, settings.scenes, settings.quick)
+            ]
             if progress:
                 print(f"[plan] the first streams of {len(asked)} points", file=sys.stderr)
             distinct = runner.plan(asked)

@@ -16,6 +16,7 @@ from experiments.output import (
     paper_table,
 )
 from experiments.runner import Point, Runner, point, steady_cycles
+from streamray_des.analysis.frame_estimate import Interval
 
 VARIANTS: tuple[str, ...] = ("full", "neighbours", "simple")
 SIMD = 12
@@ -25,6 +26,12 @@ BASE = "neighbours"
 def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, str], Point]:
     """{(scene, interconnect): point}: the points the table simulates."""
     return {(s, v): point(s, SIMD, "64x64", f"interconnect={v}") for s in scenes for v in VARIANTS}
+
+
+def relative_performance(runner: Runner, base: Point, variant: Point) -> Interval:
+    """fps(variant) / fps(base) = cycles(base) / cycles(variant), paired on the same simulated
+    streams (the table's figure)."""
+    return runner.ratio(base, variant, steady_cycles)
 
 
 def run(runner: Runner, out: Path) -> ExperimentResult:
@@ -37,8 +44,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         row: dict[str, object] = {"interconnect": variant}
         values = []
         for scene in scenes:
-            # relative performance = fps(variant) / fps(neighbours) = cycles(base) / cycles(v)
-            rel = runner.ratio(points[(scene, BASE)], points[(scene, variant)], steady_cycles)
+            rel = relative_performance(runner, points[(scene, BASE)], points[(scene, variant)])
             row[f"{scene} perf"] = rel.value
             row[f"{scene} 95% CI"] = ci_text(rel.low, rel.high)
             row[f"{scene} streams"] = runner.paired_streams(

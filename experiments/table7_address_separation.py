@@ -18,6 +18,7 @@ from experiments.output import (
     paper_table,
 )
 from experiments.runner import Point, Runner, point, steady_cycles
+from streamray_des.analysis.frame_estimate import FrameEstimate, Interval
 
 SIMD_WIDTHS: tuple[int, ...] = (12, 16)
 
@@ -35,6 +36,18 @@ def core_energy_mj(estimate: Any) -> float:
     """The frame's energy of all cores, without the DRAM (mJ): power per core x cores x time,
     the energy behind the power saving."""
     return estimate.power_mw_per_core * estimate.cores * estimate.seconds
+
+
+def speedup(runner: Runner, ray: Point, filt: Point) -> Interval:
+    """cycles(filter_engine) / cycles(ray_engine), paired on the same simulated streams."""
+    return runner.ratio(filt, ray, steady_cycles)
+
+
+def power_saving_pct(ray: FrameEstimate, filt: FrameEstimate) -> float | None:
+    """1 − P(ray_engine) / P(filter_engine) per core (%; negative when separation draws more
+    power), None without a baseline power."""
+    p_ray, p_filt = ray.power_mw_per_core, filt.power_mw_per_core
+    return 100 * (1 - p_ray / p_filt) if p_filt else None
 
 
 def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, int, str], Point]:
@@ -56,9 +69,8 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     for scene in scenes:
         for n in SIMD_WIDTHS:
             ray, filt = points[(scene, n, "ray_engine")], points[(scene, n, "filter_engine")]
-            speed = runner.ratio(filt, ray, steady_cycles)
+            speed = speedup(runner, ray, filt)
             p_ray = estimates[ray].power_mw_per_core
-            p_filt = estimates[filt].power_mw_per_core
             ref = paper.get((n, scene))
             lane_ray = lane_power_mw(estimates[ray], n)
             lane_filt = lane_power_mw(estimates[filt], n)
@@ -70,7 +82,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
                 "speedup 95% CI": ci_text(speed.low, speed.high),
                 "speedup paper": None if ref is None else float(ref["speedup"]),
                 "streams paired": runner.paired_streams(filt, ray),
-                "power saving model %": 100 * (1 - p_ray / p_filt) if p_filt else None,
+                "power saving model %": power_saving_pct(estimates[ray], estimates[filt]),
                 "power saving paper %": None if ref is None
                 else float(ref["power_saving_pct_per_core"]),
                 "mW/core model": p_ray,

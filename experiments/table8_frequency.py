@@ -10,6 +10,7 @@ import pandas as pd
 from experiments.grid import fps_rows, grid_points, plot_fps, sort_grid
 from experiments.output import ExperimentResult, ci_text, experiment_main
 from experiments.runner import Point, Runner, steady_cycles
+from streamray_des.analysis.frame_estimate import Interval
 
 
 def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, str, int, str], Point]:
@@ -22,6 +23,15 @@ def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, str, int, str]
     }
 
 
+def frequency_speedup(runner: Runner, p500: Point, p750: Point) -> tuple[Interval, float]:
+    """((750 / 500) x steady cycles at 500 MHz / steady cycles at 750 MHz, paired on the same
+    simulated streams; cycles at 750 / cycles at 500)."""
+    clock = p750.arch().core.clock_mhz / p500.arch().core.clock_mhz
+    cycles = runner.ratio(p500, p750, steady_cycles)  # cycles at 500 / cycles at 750
+    scaled = Interval(clock * cycles.value, clock * cycles.low, clock * cycles.high)
+    return scaled, 1 / cycles.value
+
+
 def run(runner: Runner, out: Path) -> ExperimentResult:
     slow, slow_grid = fps_rows(runner, "table5_fps_500mhz")
     fast, fast_grid = fps_rows(runner, "table8_fps_750mhz", preset="paper_750mhz")
@@ -30,8 +40,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     rows = []
     for key, (p750, e750) in fast_grid.items():
         p500, _ = slow_grid[key]
-        clock = p750.arch().core.clock_mhz / p500.arch().core.clock_mhz
-        cycles = runner.ratio(p500, p750, steady_cycles)  # cycles at 500 / cycles at 750
+        speed, cycles_ratio = frequency_speedup(runner, p500, p750)
         paper_fast, paper_slow = paper_750.get(key), paper_500.get(key)
         rows.append({
             "scene": key[0],
@@ -39,10 +48,10 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
             "stream": key[2],
             "fps 750 model": e750.fps.value,
             "fps 750 paper": paper_fast,
-            "speedup model": clock * cycles.value,
-            "speedup 95% CI": ci_text(clock * cycles.low, clock * cycles.high, 3),
+            "speedup model": speed.value,
+            "speedup 95% CI": ci_text(speed.low, speed.high, 3),
             "speedup paper": paper_fast / paper_slow if paper_fast and paper_slow else None,
-            "cycles 750 / 500": 1 / cycles.value,
+            "cycles 750 / 500": cycles_ratio,
             "streams 750": e750.streams_simulated,
             "streams paired": runner.paired_streams(p500, p750),
         })  # fmt: skip
