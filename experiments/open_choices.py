@@ -80,26 +80,37 @@ CHOICES: tuple[Choice, ...] = (
     Choice("record layout", "ray_buffer.record_layout", ("one_bank", "across_banks")),
     Choice("step overlap", "kernel_control.step_overlap", ("none", "independent")),
     Choice(
-        "cores", "core.cores", ("16", "4", "64"), figures=("T5",),
+        "cores",
+        "core.cores",
+        ("16", "4"),
+        figures=("T5",),
         why="every stream is simulated alone on one core (frame_estimate: core.cores = 1) "
         "and the frame's cycles are the streams' over the cores, so the cores scale fps "
         "and move no ratio: T5 (fps) only",
-    ),  # fmt: skip
+    ),
     Choice(
-        "energy: leakage (mW/mm²)", "energy.leakage_mw_per_mm2", ("10", "1", "30"),
-        quick=True, figures=("T7",),
+        "energy: leakage (mW/mm²)",
+        "energy.leakage_mw_per_mm2",
+        ("10", "1", "30"),
+        quick=True,
+        figures=("T7",),
         why="the timing reads no energy.* field: T7 (power) only",
-    ),  # fmt: skip
+    ),
     Choice(
-        "energy: 45 → 90 nm scale (×)", "energy.scale_45_to_90nm", ("4.0", "3.6"),
-        figures=("T7",), why="the timing reads no energy.* field: T7 (power) only",
-    ),  # fmt: skip
+        "energy: 45 → 90 nm scale (×)",
+        "energy.scale_45_to_90nm",
+        ("4.0", "3.6"),
+        figures=("T7",),
+        why="the timing reads no energy.* field: T7 (power) only",
+    ),
     Choice(
-        "BVH leaf size (triangles)", None, ("4", "2", "8"),
+        "BVH leaf size (triangles)",
+        None,
+        ("4", "2", "8"),
         why="the BVH's leaf size (workloads/bvh.py build_bvh max_leaf_size, 4 in every "
         "traced workload) is an argument of the workload's build, not an ArchConfig field: "
         "the runner traces one workload per scene and stream size",
-    ),  # fmt: skip
+    ),
 )
 
 
@@ -213,7 +224,8 @@ def _summary(choice: Choice, option: str, detail: pd.DataFrame) -> dict[str, str
         cells["T1 simple"] = cells["T1 full"] = missing
     if "T5" in choice.figures:
         trend = col("T5 fps(12)/fps(8) (x)")
-        cells["T5 trend in N"] = f"{min(trend):.2f}–{max(trend):.2f}"
+        low, high = f"{min(trend):.2f}", f"{max(trend):.2f}"
+        cells["T5 trend in N"] = low if low == high else f"{low}–{high}"
         cells["fps N=12"] = f"{_mean(col('fps N=12 (frames/s)')):.3f}"
     else:
         cells["T5 trend in N"] = cells["fps N=12"] = missing
@@ -300,7 +312,7 @@ def run(runner: Runner, out: Path, choices: Sequence[Choice] | None = None) -> E
     result.tables[result.name] = table
     if len(detail):
         result.tables["per_scene"] = detail
-    skipped = [c.name for c in chosen if not (c.quick or not quick)]
+    skipped = [c.name for c in chosen if not c.quick and in_this_build(c.field)]
     result.notes += [
         "Each row is one option of a choice the paper does not state, every option a --set "
         "override on the paper preset; (preset) marks the preset's own value. Paired runs: "
