@@ -316,9 +316,10 @@ def run(runner: Runner, out: Path, choices: Sequence[Choice] | None = None) -> E
     result.notes += [
         "Each row is one option of a choice the paper does not state, every option a --set "
         "override on the paper preset; (preset) marks the preset's own value. Paired runs: "
-        "every option simulates the same streams of each scene (one draw order per scene "
-        f"and stream size, seed {runner.settings.seed}), and each ratio is paired on the "
-        "streams both its points simulated.",
+        "every option simulates the same streams of each scene (a prefix of one draw order "
+        f"per scene and stream size, seed {runner.settings.seed}; the first ones "
+        "everywhere, more where a full run's target asks for them), and each ratio is paired "
+        "on the streams both its points simulated.",
         f"Figures at {STREAM} streams over {', '.join(scenes)}: T1 = fps(variant) / "
         f"fps(neighbours) at N = {SIMD}, mean over the scenes (Table 1); T5 = fps(N = {SIMD}) "
         f"/ fps(N = {LOW_SIMD}), lowest–highest over the scenes (Table 5's rows at {STREAM}; "
