@@ -48,17 +48,28 @@ EXPERIMENTS: dict[str, str] = {
 #: Experiments whose ``--quick`` run covers fewer points (their `experiment_points` take
 #: ``quick``): the section says which.
 QUICK_SUBSETS: frozenset[str] = frozenset({"open"})
+#: Experiments run only when ``--tables`` names them: "What the paper leaves open" simulates
+#: 78 points beyond the paper's tables' 63 in a full run (30 with ``--quick``), more than the
+#: default run's time allows (`make demo`'s ``--quick`` within 10 minutes).
+ON_REQUEST: frozenset[str] = frozenset({"open"})
+#: The keys a run without ``--tables`` covers, in report order.
+DEFAULT_TABLES: tuple[str, ...] = tuple(k for k in EXPERIMENTS if k not in ON_REQUEST)
 
 
 def parse_tables(text: str | None) -> list[str]:
-    """The experiment keys of ``--tables 1,4,buffer`` (all, in report order, when None)."""
+    """The experiment keys of ``--tables 1,4,buffer`` (`DEFAULT_TABLES` when None; ``all``:
+    every experiment, `ON_REQUEST` ones too), in report order."""
     if text is None:
+        return list(DEFAULT_TABLES)
+    if text.strip() == "all":
         return list(EXPERIMENTS)
     keys = [k.strip() for k in text.split(",") if k.strip()]
     unknown = [k for k in keys if k not in EXPERIMENTS]
     if unknown or not keys:
         raise BadInputError(
-            "--tables", ",".join(unknown) or text, f"choose from {', '.join(EXPERIMENTS)}"
+            "--tables",
+            ",".join(unknown) or text,
+            f"choose from {', '.join(EXPERIMENTS)} (or all)",
         )
     return [k for k in EXPERIMENTS if k in keys]
 
@@ -107,7 +118,8 @@ def reproduce(
     executor: Executor | None = None,
     share: bool = True,
 ) -> list[ExperimentResult]:
-    """Run the chosen experiments (keys of `EXPERIMENTS`) and write ``out/report.md`` and
+    """Run the chosen experiments (keys of `EXPERIMENTS`; None: `DEFAULT_TABLES`) and write
+    ``out/report.md`` and
     ``out/headline.json``; `executor`: where the simulations run (`Runner`; None: local
     processes). `share`: one `Runner` for all, planned up front (False: a fresh `Runner`
     per experiment, each simulating its points as if run alone; the same figures, for
@@ -118,7 +130,7 @@ def reproduce(
     if out.exists() and not out.is_dir():
         raise BadInputError(out, None, "--out must be a directory")
     out.mkdir(parents=True, exist_ok=True)
-    keys = list(tables) if tables is not None else list(EXPERIMENTS)
+    keys = list(tables) if tables is not None else list(DEFAULT_TABLES)
     (out / "config.json").write_text(json.dumps(load_config().to_dict(), indent=2) + "\n")
     runner = Runner(settings, progress=progress, executor=executor)
     results: list[ExperimentResult] = []

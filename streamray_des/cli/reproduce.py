@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--tables",
         default=None,
         metavar="KEYS",
-        help="comma-separated subset of 1,4,5,6,7,8,buffer,simd,open (default: all)",
+        help="comma-separated subset of 1,4,5,6,7,8,buffer,simd,open, or all (default: not open)",
     )
     parser.add_argument("--out", type=Path, default=Path("report"), help="report directory")
     parser.add_argument("--workers", type=int, default=None, help="measuring processes (default 2)")

@@ -238,7 +238,8 @@ def test_sharing_simulates_each_point_once_and_changes_no_figure(
 
 
 def test_parse_tables() -> None:
-    assert parse_tables(None) == list(EXPERIMENTS)
+    assert parse_tables(None) == [k for k in EXPERIMENTS if k != "open"]  # open: on request
+    assert parse_tables("all") == list(EXPERIMENTS)
     assert parse_tables("buffer,1") == ["1", "buffer"]  # report order
     with pytest.raises(BadInputError, match="--tables"):
         parse_tables("1,9")
@@ -524,7 +525,8 @@ def test_reproduce_on_a_dask_cluster_gives_the_local_figures(
 @pytest.mark.slow
 def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     results = reproduce(replace(TINY, workers=2), tmp_path, progress=False)
-    assert [r.name for r in results] == list(EXPERIMENTS.values())
+    # every experiment but "open" (on request; its own tiny-frame test is test_open_choices)
+    assert [r.name for r in results] == [n for k, n in EXPERIMENTS.items() if k != "open"]
     for result in results:
         assert isinstance(result, ExperimentResult) and result.tables
         for path in result.figures:
