@@ -61,6 +61,7 @@ from components.interconnect import (
     RING_SLOTS,
     book_route,
     book_transfer,
+    latest_block,
     operand_cause,
 )
 from components.ray_buffer import (
@@ -706,9 +707,9 @@ def price_block_gathers(
                 booked, counts, routes, lengths, lane if copied else bank, lane, cycle, delay
             )
             arrival += wires[W_INTERCONNECT_TO_LANE]
-            if arrival > latest[i, 0]:
-                latest[i, 0] = arrival
-                latest[i, 1] = operand_cause(waits[access], mux_wait, 0)
+            latest[i, 0], latest[i, 1] = latest_block(
+                latest[i, 0], latest[i, 1], arrival, operand_cause(waits[access], mux_wait, 0)
+            )
             latest[i, 2] -= 1
             if latest[i, 2] == 0:
                 counts[I_OPERANDS] += 1

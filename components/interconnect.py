@@ -240,6 +240,17 @@ def operand_cause(bank_wait: int, mux_wait: int, dram_wait: int) -> int:
     return CAUSE_MUX
 
 
+@njit(cache=True, inline="always")
+def latest_block(latest: int, latest_cause: int, arrival: int, cause: int) -> tuple[int, int]:
+    """A record read of several blocks so far (its latest block's arrival at the lane and that
+    block's cause code; -1 before the first) with one more block arriving at `arrival`: the
+    operand reaches the lane with its latest block, named by that block's wait (the earlier
+    block on a tie)."""
+    if arrival > latest:
+        return arrival, cause
+    return latest, latest_cause
+
+
 #: Cleared rings of finished runs, by lanes (`MuxCalendar.release`).
 _FREE_RINGS: dict[int, list[Any]] = {}
 
@@ -323,7 +334,7 @@ class InterconnectLogic:
         self._arrivals = np.zeros(lanes, dtype=np.int64)  # a broadcast's, per lane
         self._layout = layout_code(config.record_layout)
         #: reads of several blocks on their way: (step, group, lane) -> [blocks still to
-        #: come, latest arrival at the lane, that block's cause, bytes so far]
+        #: come, latest arrival at the lane, that block's cause code, bytes so far]
         self._partial: dict[tuple[int, int, int], list[Any]] = {}
         self.counts = dict.fromkeys(COUNT_DOCS, 0)
 
@@ -407,24 +418,22 @@ class InterconnectLogic:
                     )
                 arrival = self._book(self.operand_routes, msg.bank, msg.lane, now)
                 code = _operand_cause(msg.bank_wait_cycles, self.last_wait, msg.dram_wait_cycles)
-                cause = CAUSE_NAMES[code]
                 data_bytes = msg.data_bytes
                 if msg.blocks > 1:  # one block of several: the operand waits for the last
                     key = (msg.step, msg.group, msg.lane)
                     partial = self._partial.get(key)
                     if partial is None:
-                        partial = self._partial[key] = [msg.blocks, arrival, cause, 0]
-                    elif arrival > partial[1]:
-                        partial[1], partial[2] = arrival, cause
+                        partial = self._partial[key] = [msg.blocks, -1, CAUSE_NONE, 0]
+                    partial[1], partial[2] = _latest_block(partial[1], partial[2], arrival, code)
                     partial[0] -= 1
                     partial[3] += data_bytes
                     if partial[0]:
                         continue
                     del self._partial[key]
-                    arrival, cause, data_bytes = partial[1], partial[2], partial[3]
+                    arrival, code, data_bytes = partial[1], partial[2], partial[3]
                 counts["operands"] += 1
                 operand = TimedLaneOperand(
-                    msg.step, msg.group, msg.lane, msg.ray_id, data_bytes, cause
+                    msg.step, msg.group, msg.lane, msg.ray_id, data_bytes, CAUSE_NAMES[code]
                 )
                 self.emit(self._lane_ports[msg.lane], arrival, operand)
             elif kind is SceneBroadcast:
@@ -476,6 +485,7 @@ def result_route(lane: int, bank_lane: int, variant: str, reach: int) -> list[in
 
 _via_lane = python_of(via_lane)
 _operand_cause = python_of(operand_cause)
+_latest_block = python_of(latest_block)
 _bank_of_block = python_of(bank_of_block)
 _record_blocks = python_of(record_blocks)
 #: A count's slot in the rules' count array (`components.rule_counts`), by name.
@@ -587,6 +597,7 @@ __all__ = [
     "book_route",
     "book_transfer",
     "hops",
+    "latest_block",
     "operand_cause",
     "result_route",
     "route",
