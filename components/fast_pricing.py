@@ -37,7 +37,7 @@ bank copies (``filter_engine`` with ``simple`` or ``aligned``) stay on the messa
 Records across banks (``record_layout = "across_banks"``: block ``j`` of slot ``s`` in bank
 ``(s + j) mod B``, the rule `components.ray_buffer.bank_of_block`): with the ray engine and
 one-block results, a step's gathers are booked block by block in time order
-(`price_block_gathers`: each block on its bank's AGU, port, copy and route; the operand
+(`price_gathers_in_order`: each block on its bank's AGU, port, copy and route; the operand
 arrives with its last block); fills write each block (`FillCompletions`); results stay one
 block, so `route_results` and `write_results` address block 0's bank, as under
 ``one_bank``. With lane-sent addresses (``filter_engine``) or results of several blocks, the
@@ -161,7 +161,7 @@ def _read_chain(
     """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause).
     One access of the whole element, in the bank of its record's block 0 (`bank_of_block`:
     the eager chains serve the ``one_bank`` layout; ``across_banks`` is
-    `price_block_gathers`')."""
+    `price_gathers_in_order`')."""
     bank = bank_of_block(slot, 0, banks, ONE_BANK)
     counts[R_HITS] += 1
     end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy, recovery)
@@ -319,88 +319,9 @@ _bank_of_block = python_of(bank_of_block)
 _record_blocks = python_of(record_blocks)
 _block_bytes = python_of(block_bytes)
 
-#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (element << 2) | stage
-#: (a step of fewer than 2**22 elements).
+#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (access << 2) | stage
+#: (a step of fewer than 2**22 accesses).
 CYCLE_SHIFT = 24
-
-
-@njit(cache=True)
-def price_gathers_in_order(
-    agu_free: Any,
-    ports: Any,
-    booked: Any,
-    counts: Any,
-    lane_operands: Any,
-    routes: Any,
-    lengths: Any,
-    slots: Any,
-    now: int,
-    buffer: int,
-    occupancy: int,
-    recovery: int,
-    resident: int,
-    banks: int,
-    lanes: int,
-    reach: int,
-    delay: int,
-    wires: Any,
-    agu_cycles: int,
-    records: Any,
-    miss_ready: Any,
-    heap: Any,
-    waits: Any,
-) -> int:
-    """`price_gathers` with bank copies: a read more than `reach` hops from its lane
-    (`via_lane`) is read, written into the lane's bank and read there, and the lane's bank
-    serves its own direct reads too. Each access is booked when it is ready, in (cycle,
-    element) order (the ray buffer's batch order), so the port order is the message path's
-    for the step's gathers.
-    Stages: 0 first read, 1 copy in, 2 copy out, 3 the route to the lane (at the cycle the
-    data reaches the interconnect). Banks are booked on their port calendar (`book_bank`: what
-    the step's accesses cannot order among the results, fills and misses booked at other
-    moments, a gap can still take). `heap` and `waits` hold an entry per element."""
-    _clear_records(records, slots.shape[0], lanes)
-    missing = 0
-    size = 0
-    for i in range(slots.shape[0]):
-        ready = _gather_address(agu_free, counts, miss_ready, i, slots[i], now, banks, lanes,
-                                agu_cycles, resident)  # fmt: skip
-        if ready < 0:
-            missing += 1
-            continue
-        counts[R_HITS] += 1
-        waits[i] = 0
-        at_buffer = ready + wires[W_AFU_TO_BUFFER]
-        size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (i << 2))
-    while size:
-        key = _heap_pop(heap, size)
-        size -= 1
-        cycle, i, stage = key >> CYCLE_SHIFT, (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
-        lane = i % lanes
-        bank = slots[i] % banks
-        copied = via_lane(bank % lanes, lane, reach) >= 0
-        if stage == 3:
-            arrival, mux_wait = book_route(
-                booked, counts, routes, lengths, lane if copied else bank, lane, cycle, delay
-            )
-            counts[I_OPERANDS] += 1
-            lane_operands[lane] += 1
-            arrival += wires[W_INTERCONNECT_TO_LANE]
-            _note(records, i // lanes, arrival, lane, operand_cause(waits[i], mux_wait, 0))
-            continue
-        end, wait = book_bank(
-            ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
-        )
-        waits[i] += wait
-        if stage == 0 and copied:
-            counts[R_COPIES] += 1
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (i << 2) | 1)
-        elif stage == 1:
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (i << 2) | 2)
-        else:
-            at_mux = end + wires[W_BANK_TO_INTERCONNECT]
-            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (i << 2) | 3)
-    return missing
 
 
 @njit(cache=True)
@@ -629,7 +550,7 @@ def take_results_then_price_gathers(
 
 
 @njit(cache=True)
-def price_block_gathers(
+def price_gathers_in_order(
     agu_free: Any,
     ports: Any,
     booked: Any,
@@ -657,19 +578,24 @@ def price_block_gathers(
     layout: int,
     latest: Any,
 ) -> int:
-    """A step's gathers accepted by the AFU at `now` (ray-engine placement) when each element
-    reads `blocks` blocks of its record, block ``j`` of slot ``s`` in bank
-    ``bank_of_block(s, j)`` (``across_banks``): ``elements * blocks`` accesses, as the AFU
-    issues them (element, then block order), each on its bank's AGU, its bank port (through
-    the lane's own bank when `via_lane` says so: read, copy in, copy out) and its route to the
-    lane; the operand arrives with its latest block (named by that block's wait).
+    """`price_gathers` with bank copies, or with records across banks: each element reads
+    `blocks` blocks of its record, block ``j`` of slot ``s`` in bank ``bank_of_block(s, j)``
+    (one block under ``one_bank``): ``elements * blocks`` accesses, as the AFU issues them
+    (element, then block order), each on its bank's AGU, its bank port and its route to the
+    lane. A read more than `reach` hops from its lane (`via_lane`) is read, written into the
+    lane's bank and read there, and the lane's bank serves its own direct reads too. Each
+    access is booked when it is ready, in (cycle, access) order (the ray buffer's and the
+    interconnect's batch order), so the port order is the message path's for the step's
+    gathers; the operand arrives with its latest block (`latest_block`).
 
-    Every access is booked when it is ready, in (cycle, access) order (the ray buffer's and
-    the interconnect's batch order), as `price_gathers_in_order` does. `occupancy`: cycles of
-    one block's access. `heap`, `waits` and `miss_ready` hold an entry per access (access
-    ``a = element * blocks + j``; `miss_ready[a]`: the cycle a missing block's address is
-    ready, else -1), `latest` a row per element [latest arrival, its cause, blocks to come].
-    Returns the number of missing accesses."""
+    Stages: 0 first read, 1 copy in, 2 copy out, 3 the route to the lane (at the cycle the
+    data reaches the interconnect). Banks are booked on their port calendar (`book_bank`: what
+    the step's accesses cannot order among the results, fills and misses booked at other
+    moments, a gap can still take). `occupancy`: cycles of one block's access. `heap`,
+    `waits` and `miss_ready` hold an entry per access (access ``a = element * blocks + j``;
+    `miss_ready[a]`: the cycle a missing block's address is ready, else -1), `latest` a row
+    per element [latest arrival, its cause, blocks to come]. Returns the number of missing
+    accesses."""
     _clear_records(records, slots.shape[0], lanes)
     missing = 0
     size = 0
@@ -839,7 +765,7 @@ class GroupPricer:
         #: assembly: copies share the lane's own bank with its direct reads) a step's gathers
         #: in time order, on a bank calendar, and not at all with lane-sent addresses
         #: (``filter_engine``): the message path. Records across banks: gathers of several
-        #: blocks in time order (`price_block_gathers`), with the ray engine and results of
+        #: blocks in time order (`price_gathers_in_order`), with the ray engine and results of
         #: one block (results are routed and written as block 0); otherwise the message path
         self.eager = (not self.copies or self.ray_engine) and (
             self.layout == ONE_BANK or (self.ray_engine and result_blocks == 1)
@@ -901,12 +827,14 @@ class GroupPricer:
             if len(self._heap) < len(slots):
                 self._heap = np.empty(2 * len(slots), dtype=np.int64)
                 self._waits = np.empty(2 * len(slots), dtype=np.int64)
+            if len(self._latest) < len(slots):
+                self._latest = np.empty((2 * len(slots), 3), dtype=np.int64)
             missing = price_gathers_in_order(
                 self.agu_free, self.ports, self.booked, self.counts,
                 self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
                 self.resident,
                 self.banks, self.lanes, self.reach, self.delay, self.wires, self.agu_cycles,
-                records, miss_ready, self._heap, self._waits,
+                records, miss_ready, self._heap, self._waits, 1, ONE_BANK, self._latest,
             )  # fmt: skip
         else:  # the results that reached the AFU by now first (`take_results`)
             self._room_for_misses()
@@ -933,7 +861,7 @@ class GroupPricer:
     def _block_gathers(
         self, step: int, slots: Any, buffer: int, data_bytes: int, blocks: int, now: int
     ) -> None:
-        """`take_gathers` of a step whose records lie across banks (`price_block_gathers`):
+        """`take_gathers` of a step whose records lie across banks (`price_gathers_in_order`):
         the results that reached the AFU by `now` first, then every block of every gather in
         time order; missing blocks go on as the message path's requests."""
         self.take_results(now)
@@ -951,7 +879,7 @@ class GroupPricer:
         routes, lengths = self.operand_routes
         width = self.bank_width
         occupancy = self.ray_buffer.schedule.occupancy(min(width, data_bytes))
-        missing = price_block_gathers(
+        missing = price_gathers_in_order(
             self.agu_free, self.ports, self.booked, self.counts,
             self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
             self.resident, self.banks, self.lanes, self.reach, self.delay, self.wires,
@@ -1200,7 +1128,6 @@ __all__ = [
     "GroupPricer",
     "book_bank",
     "price_addresses",
-    "price_block_gathers",
     "price_gathers",
     "route_results",
     "take_results_then_price_gathers",

@@ -8,7 +8,7 @@ from components import fast_pricing as fp
 from components import interconnect as ic
 from components import rule_counts as rc
 from components.interconnect import InterconnectConfig, InterconnectLogic
-from components.ray_buffer import NO_COPY_REACH
+from components.ray_buffer import NO_COPY_REACH, ONE_BANK
 from streamray_des.machine.topology import LinkConfig
 
 #: `copy_reach` of an interconnect without bank copies (neighbours in place, full).
@@ -238,7 +238,7 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
     missing = fp.price_gathers_in_order(
         agu_free, ring, booked, counts, lane_operands, routes, lengths,
         np.array([1, 3, 0], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, 0, 1, WIRES, 1, records,
-        miss, heap, waits,
+        miss, heap, waits, 1, ONE_BANK, np.zeros((3, 3), dtype=np.int64),
     )  # fmt: skip
     assert missing == 0
     assert records.tolist() == [[2, 11, 0, ic.CAUSE_NONE], [1, 7, 0, ic.CAUSE_NONE]]
