@@ -6,33 +6,48 @@ from __future__ import annotations
 
 import functools
 import itertools
+from typing import Any
 
 import pytest
 
 from streamray_des.analysis.results import summarize
-from streamray_des.machine.config import load_config
+from streamray_des.machine.config import ArchConfig, load_config
 from streamray_des.machine.system import MachineRun, run_machine
 from tests.system.conftest import tiny_jobs
 
 SIDE = 8
+MODES = ("fast", "detailed")
 
 
 @functools.cache
-def runs(scene: str, *overrides: str, preset: str = "paper") -> tuple[MachineRun, MachineRun]:
-    """The fast and the detailed run of `scene`'s tiny stream (kept: checks share them)."""
+def _run(scene: str, config: ArchConfig, mode: str) -> MachineRun:
+    """One fidelity's run of `scene`'s tiny stream, kept by the resolved configuration: every
+    check that asks for the same machine, however its overrides are spelt, shares it."""
+    return run_machine(config, tiny_jobs(scene, SIDE), mode)
+
+
+def runs(
+    scene: str, *overrides: str, preset: str = "paper", modes: tuple[str, ...] = MODES
+) -> tuple[MachineRun, ...]:
+    """The runs of `scene`'s tiny stream in `modes` (fast, then detailed, by default)."""
     config = load_config(
         preset_name=preset, overrides=["cores=1", f"stream_size={SIDE}x{SIDE}", *overrides]
     )
-    jobs = tiny_jobs(scene, SIDE)
-    fast, detailed = (run_machine(config, jobs, mode) for mode in ("fast", "detailed"))
-    return fast, detailed
+    return tuple(_run(scene, config, mode) for mode in modes)
 
 
-def both(scene: str, *overrides: str) -> tuple:
+def both(scene: str, *overrides: str, modes: tuple[str, ...] = MODES) -> tuple:
+    """The runs' summaries (`runs`)."""
     jobs = tiny_jobs(scene, SIDE)
     return tuple(
-        summarize(run, scene=scene, streams_total=len(jobs)) for run in runs(scene, *overrides)
+        summarize(run, scene=scene, streams_total=len(jobs))
+        for run in runs(scene, *overrides, modes=modes)
     )
+
+
+def fast_summary(scene: str, *overrides: str) -> Any:
+    """The fast run's summary alone, for a baseline whose detailed run no check reads."""
+    return both(scene, *overrides, modes=("fast",))[0]
 
 
 #: Stall cycles by cause may differ by this fraction of the run's cycles: the fast path books
@@ -106,7 +121,7 @@ def test_fast_and_detailed_agree_under_aligned_stream_assembly(
     assert_stalls_agree(fast, detailed)
     if placement == "filter_engine":  # lane-sent addresses with bank copies: the message path
         assert fast.cycles == detailed.cycles
-    in_place, _ = both(scene, *options)
+    in_place = fast_summary(scene, *options)
     assert fast.op_counts == in_place.op_counts  # the same work, only moved differently
 
 

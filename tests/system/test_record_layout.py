@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.system.test_fidelity import assert_agree, assert_stalls_agree, both, runs
+from tests.system.test_fidelity import assert_agree, assert_stalls_agree, both, fast_summary, runs
 
 ACROSS = "ray_buffer.record_layout=across_banks"
 #: The memory side's activity counts, which both fidelities count alike.
@@ -65,13 +65,13 @@ def test_fast_and_detailed_agree_with_records_across_banks(
     if placement == "filter_engine":  # records across banks with lane addresses: message path
         assert fast.cycles == detailed.cycles
         assert fast.stall_cycles == detailed.stall_cycles
-    one_bank, _ = both(scene, *options)
+    one_bank = fast_summary(scene, *options)
     assert fast.op_counts == one_bank.op_counts  # the same kernels' work, moved differently
 
 
 def test_the_default_layout_is_one_bank_and_moves_nothing() -> None:
-    default, _ = both("cornell", "simd_width=8")
-    explicit, _ = both("cornell", "simd_width=8", "ray_buffer.record_layout=one_bank")
+    default = fast_summary("cornell", "simd_width=8")
+    explicit = fast_summary("cornell", "simd_width=8", "ray_buffer.record_layout=one_bank")
     assert (default.cycles, default.stall_cycles) == (explicit.cycles, explicit.stall_cycles)
 
 
@@ -81,9 +81,9 @@ def test_records_across_banks_cost_the_simple_interconnect_copies() -> None:
     own bank, so the buffer makes more copies than with whole records in one bank."""
     counts = {}
     for layout in ("one_bank", "across_banks"):
-        fast, _ = both("cornell", "simd_width=8", "interconnect=simple",
-                       f"ray_buffer.record_layout={layout}")  # fmt: skip
-        counters = fast.frames["counters"]
+        run = fast_summary("cornell", "simd_width=8", "interconnect=simple",
+                           f"ray_buffer.record_layout={layout}")  # fmt: skip
+        counters = run.frames["counters"]
         copies = counters["name"].astype(str).str.endswith("ray_buffer.bank_copies")
         counts[layout] = int(counters.loc[copies, "value"].sum())
     assert counts["across_banks"] > counts["one_bank"]
