@@ -106,18 +106,11 @@ def test_ratio_needs_a_shared_population() -> None:
         runner.ratio(point("cornell", 8, "32x32"), point("cornell", 8, "64x64"), len)  # type: ignore[arg-type]
 
 
-def test_target_ci_draws_more_streams_until_narrow_enough() -> None:
-    settings = replace(TINY, width=64, height=64, target_ci=1e-9, batch=2, max_streams=6)
-    runner = Runner(settings, progress=False)
-    estimate = runner.run([point("cornell", 8, "32x32")])[point("cornell", 8, "32x32")]
-    assert estimate.streams_simulated == 6  # never narrow enough: stops at max_streams
-
-
-def test_each_point_grows_alone_and_a_ratio_pairs_its_points() -> None:
+def test_each_point_grows_alone_to_its_cap_and_a_ratio_pairs_its_points() -> None:
     settings = replace(TINY, width=64, height=64, target_ci=1e-9, batch=2, max_streams=6)
     runner = Runner(settings, progress=False)
     wide, narrow = point("cornell", 8, "32x32"), point("cornell", 16, "32x32")
-    assert runner.run([wide])[wide].streams_simulated == 6
+    assert runner.run([wide])[wide].streams_simulated == 6  # never narrow: to max_streams
     assert runner.run([narrow], figures=())[narrow].streams_simulated == settings.streams
     ratio = runner.ratio(wide, narrow, runner_module.steady_cycles)  # never narrow: to the cap
     assert runner.paired_streams(wide, narrow) == 6
