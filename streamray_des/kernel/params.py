@@ -339,11 +339,6 @@ def describe(config: Config, prefix: str = "") -> list[ParamDoc]:
     return docs
 
 
-def flat_dict(config: Config) -> dict[str, Any]:
-    """{dotted name: value} for every leaf parameter."""
-    return {doc.name: doc.value for doc in describe(config)}
-
-
 # --------------------------------------------------------------------------- loading
 def _field_map(cls: type) -> dict[str, dataclasses.Field[Any]]:
     return {f.name: f for f in dataclasses.fields(cls)}
@@ -396,11 +391,6 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         ) from None  # fmt: skip
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(path, None, f"not valid TOML: {error}") from None
-
-
-def load_toml(base: C, path: str | Path) -> C:
-    """`base` overlaid with the TOML file at `path` (unknown keys name the file and key)."""
-    return merge_mapping(base, read_toml(path), path)
 
 
 def parse_assignment(text: str, source: str = "--set") -> tuple[str, str]:
@@ -470,15 +460,3 @@ def apply_overrides(
                 ) from None
             raise
     return config
-
-
-def set_dotted(config: C, dotted: str, value: Any) -> C:
-    """`config` with one parameter, named by its dotted path, set to a typed Python value."""
-    resolve_dotted(config, dotted, "set_dotted")
-    nested: dict[str, Any] = {}
-    cursor = nested
-    parts = dotted.split(".")
-    for part in parts[:-1]:
-        cursor = cursor.setdefault(part, {})
-    cursor[parts[-1]] = value
-    return merge_mapping(config, nested, "set_dotted")

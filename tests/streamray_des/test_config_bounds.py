@@ -21,7 +21,6 @@ from streamray_des.kernel.params import (
     TCK_CEILING,
     ConfigError,
     describe,
-    flat_dict,
 )
 from streamray_des.machine.config import MIRRORS, SHORT_NAMES, ArchConfig, load_config
 from streamray_des.machine.system import block_configs
@@ -60,7 +59,7 @@ def _check_refusal(error: ConfigError, source: str, names: set[str]) -> None:
 
 
 def _check_valid(arch: ArchConfig) -> None:
-    for name, value in flat_dict(arch).items():
+    for name, value in ((d.name, d.value) for d in describe(arch)):
         if isinstance(value, float):
             assert math.isfinite(value), name
         if isinstance(value, int | float) and not isinstance(value, bool):

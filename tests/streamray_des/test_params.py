@@ -13,12 +13,10 @@ from streamray_des.kernel.params import (
     ConfigError,
     apply_overrides,
     describe,
-    flat_dict,
-    load_toml,
     merge_mapping,
     param,
+    read_toml,
     section_doc,
-    set_dotted,
 )
 
 
@@ -65,7 +63,7 @@ def test_defaults_and_to_dict():
     }
     docs = {doc.name: doc for doc in describe(config)}
     assert docs["bank.access_cycles"].unit == "cycles" and docs["bank.access_cycles"].why
-    assert flat_dict(config)["bank.energy_pj"] == 1.5
+    assert docs["bank.energy_pj"].value == 1.5
 
 
 @pytest.mark.parametrize(
@@ -123,30 +121,30 @@ def test_merge_mapping_value_errors_name_dotted_key():
         merge_mapping(SystemConfig(), {"bank": 3}, "f.toml")
 
 
-def test_load_toml(tmp_path):
+def test_toml_overlay(tmp_path):
     path = tmp_path / "arch.toml"
     path.write_text('name = "big"\n[bank]\naccess_cycles = 4\nlanes = [1, 2, 3]\n')
-    config = load_toml(SystemConfig(), path)
+    config = merge_mapping(SystemConfig(), read_toml(path), path)
     assert config.name == "big" and config.bank.access_cycles == 4
     assert config.bank.lanes == (1, 2, 3) and config.bank.ports == 1
 
 
-def test_load_toml_unknown_key_names_file_and_key(tmp_path):
+def test_toml_overlay_unknown_key_names_file_and_key(tmp_path):
     path = tmp_path / "arch.toml"
     path.write_text("[bank]\nbogus = 1\n")
     with pytest.raises(ConfigError) as info:
-        load_toml(SystemConfig(), path)
+        merge_mapping(SystemConfig(), read_toml(path), path)
     assert info.value.source == str(path) and info.value.field == "bank.bogus"
     assert str(info.value).startswith(f"{path}: bank.bogus: unknown key")
 
 
-def test_load_toml_bad_syntax_and_missing_file(tmp_path):
+def test_toml_overlay_bad_syntax_and_missing_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[bank\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
-        load_toml(SystemConfig(), bad)
+        merge_mapping(SystemConfig(), read_toml(bad), bad)
     with pytest.raises(ConfigError, match="cannot read"):
-        load_toml(SystemConfig(), tmp_path / "absent.toml")
+        read_toml(tmp_path / "absent.toml")
 
 
 def test_overrides_parse_by_type():
@@ -188,8 +186,8 @@ def test_overrides_with_aliases_and_errors():
         apply_overrides(SystemConfig(), ["bank=1"])
 
 
-def test_set_dotted_and_replace():
-    config = set_dotted(SystemConfig(), "bank.ports", 2)
+def test_override_and_replace():
+    config = apply_overrides(SystemConfig(), ["bank.ports=2"])
     assert config.bank.ports == 2
     assert config.bank.replace(ports=1).ports == 1
     with pytest.raises(ConfigError):
