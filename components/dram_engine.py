@@ -53,7 +53,6 @@ ROW_HIT_CAP = 4
 
 # DRAM commands, as issued on the command bus.
 ACT, PRE, RD, WR, REF = range(5)
-COMMAND_NAMES = ("ACT", "PRE", "RD", "WR", "REF")
 
 #: Called once per request: (token, completion DRAM cycle). For a read, the cycle its last
 #: data beat arrives; for a write, the cycle it is accepted into the write buffer plus one.

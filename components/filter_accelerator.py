@@ -89,8 +89,7 @@ LANE_OP_KINDS: tuple[str, ...] = (
 )
 
 _OPERAND_CAUSES = ("bank_conflict", "interconnect_conflict", "dram_wait", "hop_latency")
-#: Memory-port op kinds and the address-arithmetic kinds of the filter-engine placement.
-MEMORY_KINDS: tuple[str, ...] = ("load", "store", "scatter_gather", "address_send")
+#: The address-arithmetic op kinds of the filter-engine placement.
 ADDRESS_KINDS: tuple[str, ...] = ("address_mul", "address_add", "address_send")
 
 

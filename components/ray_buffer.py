@@ -173,7 +173,6 @@ def accesses_for(data_bytes: int, bank_width_bytes: int) -> int:
 
 
 # =============================================================================== messages
-Kind = Literal["read", "write", "fill"]
 _KIND_ORDER = {"read": 0, "write": 1, "fill": 2}
 
 

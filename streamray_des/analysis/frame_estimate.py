@@ -1674,13 +1674,6 @@ def estimate_frame(
         planned = min(sampler.population, sampler.sampled + batch)
 
 
-def measure_all(
-    population: FramePopulation, arch: Any, units: Iterable[int], mode: str = "fast"
-) -> list[StreamMeasure]:
-    """Measure the given units (for validation and benchmarks)."""
-    return [measure_stream(population.job_of(u), arch, mode) for u in units]
-
-
 __all__ = [
     "FirstPhase",
     "FrameEstimate",

@@ -53,11 +53,6 @@ class Clock:
         """Length of one cycle in nanoseconds."""
         return float(Fraction(1000) / self._mhz)
 
-    @property
-    def freq_hz(self) -> float:
-        """Frequency in hertz."""
-        return float(self._mhz * 1_000_000)
-
     def cycles_to_ns(self, cycles: int | float) -> float:
         """Duration of `cycles` cycles in nanoseconds."""
         return float(_exact(cycles) * 1000 / self._mhz)

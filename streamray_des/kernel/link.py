@@ -364,11 +364,6 @@ class Link:
             self.name = f"{src.full_name}->{dst.full_name}"
         return self
 
-    def cycles_to_enter(self, size_bytes: int) -> int:
-        """Serialisation cycles for a message of `size_bytes` bytes: ceil(size / width)."""
-        width = self.width_bytes_per_cycle
-        return 0 if width is None else -(-size_bytes // width)
-
     def register_stats(self, stats: StatsScope) -> None:
         """Export this link's counts (messages, bytes, busy and blocked) under `stats`."""
         stats.probe("messages", "messages", "messages accepted by the link", lambda: self.messages)
