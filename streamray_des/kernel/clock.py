@@ -65,10 +65,6 @@ class Clock:
         """Nanoseconds to whole cycles, rounded up to the next clock edge."""
         return math.ceil(_exact(ns) * self._mhz / 1000)
 
-    def seconds_to_cycles(self, seconds: float) -> int:
-        """Seconds to whole cycles, rounded up to the next clock edge."""
-        return math.ceil(_exact(seconds) * self._mhz * 1_000_000)
-
     def from_other_domain(self, other_cycles: int | float, other: Clock) -> int:
         """Cycles of clock `other` as whole cycles of this clock, rounded up.
 
@@ -76,10 +72,6 @@ class Clock:
         latency of 11 tCK (1.25 ns) is 13.75 ns, which a 500 MHz core sees as 7 cycles.
         """
         return math.ceil(_exact(other_cycles) * self._mhz / other._mhz)
-
-    def to_other_domain(self, cycles: int | float, other: Clock) -> int:
-        """Cycles of this clock as whole cycles of clock `other`, rounded up."""
-        return other.from_other_domain(cycles, self)
 
     def __str__(self) -> str:
         return f"{float(self._mhz):g} MHz"

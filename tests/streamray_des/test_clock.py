@@ -14,7 +14,6 @@ def test_core_clock_conversions():
     assert core.cycles_to_seconds(500_000_000) == 1.0
     assert core.ns_to_cycles(13.75) == 7  # rounds up
     assert core.ns_to_cycles(14) == 7  # exact stays exact
-    assert core.seconds_to_cycles(1e-6) == 500
 
 
 def test_dram_domain_rounds_up_to_next_core_cycle():
@@ -24,7 +23,7 @@ def test_dram_domain_rounds_up_to_next_core_cycle():
     assert core.from_other_domain(11, ddr3) == 7  # 13.75 ns -> 7 cycles of 2 ns
     assert core.from_other_domain(8, ddr3) == 5  # 10 ns exactly
     assert core.from_other_domain(0, ddr3) == 0
-    assert core.to_other_domain(7, ddr3) == 12  # 14 ns -> 11.2 -> 12 tCK
+    assert ddr3.from_other_domain(7, core) == 12  # 14 ns -> 11.2 -> 12 tCK
 
 
 def test_750_mhz_has_no_float_drift():
