@@ -119,11 +119,6 @@ def bank_of_slot(slot: int, banks: int) -> int:
     return int(_bank_of_block(slot, 0, banks, ONE_BANK))
 
 
-def row_of_slot(slot: int, banks: int) -> int:
-    """Row of ray slot `slot` inside its bank (slot // B)."""
-    return slot // banks
-
-
 def home_lane_of_bank(bank: int, lanes: int) -> int:
     """Lane whose own bank `bank` is (bank mod N; needs B >= N)."""
     return bank % lanes
@@ -803,5 +798,4 @@ __all__ = [
     "layout_code",
     "record_blocks",
     "request_key",
-    "row_of_slot",
 ]

@@ -35,8 +35,6 @@ from streamray_des.kernel.trace import CAUSES, Cause
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from streamray_des.kernel.block import Simulation
-
 #: Every state a block can be in: busy, each stall cause, idle (the kernel's order).
 STATES: tuple[str, ...] = tuple(cause.value for cause in CAUSES)
 #: The stall causes alone (neither busy nor idle).
@@ -189,11 +187,6 @@ def active_blocks(intervals: pd.DataFrame) -> list[str]:
 
 
 # =============================================================================== sources
-def frames_from_simulation(sim: Simulation) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(intervals, counters) of a finished simulation (tracing must have been on)."""
-    return sim.intervals_frame(), sim.counters_frame()
-
-
 def busy_count_levels(intervals: pd.DataFrame, state: str = Cause.BUSY.value) -> pd.DataFrame:
     """How many blocks of each group (``core0.filter_engine``...) are in `state`, over time.
 
@@ -743,7 +736,6 @@ __all__ = [
     "busy_count_levels",
     "clip_intervals",
     "clip_levels",
-    "frames_from_simulation",
     "interval_breakdown",
     "ordered_blocks",
     "parse_window",

@@ -125,7 +125,3 @@ class Timeline:
     def cycles(self, cause: Cause) -> int:
         """Cycles accounted to `cause` so far (closed intervals only)."""
         return int(self._counters[cause].value)
-
-    def cycles_by_cause(self) -> dict[str, int]:
-        """{cause name: cycles} for every cause."""
-        return {cause.value: int(counter.value) for cause, counter in self._counters.items()}

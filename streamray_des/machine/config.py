@@ -108,11 +108,6 @@ class CoreConfig(Config):
         """Stream height in rays (64 for "64x64")."""
         return int(self.stream_size.split("x")[1])
 
-    @property
-    def stream_rays(self) -> int:
-        """Rays per initial stream (4096 for "64x64")."""
-        return self.stream_width * self.stream_height
-
     def clock(self) -> Clock:
         """The core clock."""
         return Clock(self.clock_mhz)

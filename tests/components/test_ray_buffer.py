@@ -25,7 +25,6 @@ from components.ray_buffer import (
     expected_hit_rate,
     home_lane_of_bank,
     lane_of_element,
-    row_of_slot,
 )
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.clock import NEVER
@@ -144,7 +143,6 @@ def test_access_occupancy_scales_with_bytes_and_access_cycles() -> None:
 
 def test_bank_mapping_rules() -> None:
     assert [bank_of_slot(i, 12) for i in (0, 11, 12, 25)] == [0, 11, 0, 1]
-    assert [row_of_slot(i, 12) for i in (0, 11, 12, 25)] == [0, 0, 1, 2]
     assert [home_lane_of_bank(b, 8) for b in (0, 7, 8, 15)] == [0, 7, 0, 7]  # 16 banks, 8 lanes
     assert [lane_of_element(k, 12) for k in (0, 11, 12)] == [0, 11, 0]
 

@@ -26,7 +26,7 @@ def test_paper_preset_is_table_2():
     assert paper.interconnect.interconnect_delay_cycles == 1
     assert core.integer_units == "ray_engine" and core.stream_size == "64x64"
     assert paper.ray_buffer.banks == 12  # one bank per lane
-    assert core.stream_rays == 4096
+    assert core.stream_width * core.stream_height == 4096
     assert core.clock().period_ns == 2.0
     assert preset("paper").frame.primary_rays == 1024 * 1024 * 64
 
@@ -77,7 +77,7 @@ def test_short_names_reach_their_fields():
     )
     assert (network.interconnect, network.interconnect_delay_cycles) == ("full", 2)
     assert (core.integer_units, core.clock_mhz, core.cores) == ("filter_engine", 750.0, 4)
-    assert core.stream_rays == 1024
+    assert core.stream_width * core.stream_height == 1024
     # every repeat of a parameter carries its owner's value
     assert config.afu.simd_width == config.interconnect.simd_width == buffer.simd_width == 16
     assert config.afu.banks == config.interconnect.banks == 32

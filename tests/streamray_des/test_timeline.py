@@ -462,7 +462,7 @@ def test_real_dram_run_exports_consistently(tmp_path):
     sim.connect(source.out, dram.requests, latency_cycles=1)
     sim.connect(dram.responses, sink.inp, latency_cycles=1)
     end = sim.run(max_cycles=100_000)
-    intervals, counters = tl.frames_from_simulation(sim)
+    intervals, counters = sim.intervals_frame(), sim.counters_frame()
     assert "dram" in set(intervals["block"])
     breakdown = tl.stall_breakdown(counters, blocks=["dram"])
     pd.testing.assert_frame_equal(breakdown, tl.interval_breakdown(intervals).loc[["dram"]])

@@ -51,8 +51,8 @@ def test_tracing_off_keeps_counters_but_no_intervals():
     sim.run(max_cycles=100)
     assert worker.tracing is False
     assert sim.intervals_frame().empty
-    assert worker.timeline.cycles_by_cause()["busy"] == 4
-    assert worker.timeline.cycles_by_cause()["dram_wait"] == 2
+    assert worker.timeline.cycles(Cause.BUSY) == 4
+    assert worker.timeline.cycles(Cause.DRAM_WAIT) == 2
 
 
 def test_per_block_flag_overrides_simulation_setting():
