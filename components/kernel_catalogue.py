@@ -25,6 +25,8 @@ from functools import cache
 import numpy as np
 
 from components.kernel_schedule import (
+    PHASE_APPLIES_TO,
+    PHASE_ORDER,
     DagNode,
     ExecutionUnitsConfig,
     IntegerUnits,
@@ -38,15 +40,6 @@ from workloads.op_counting import (
     Trace,
     table6,
 )
-
-#: When each phase runs: once per stream step, per input element, or per active element.
-PHASE_APPLIES_TO: dict[str, str] = {
-    "setup": "step",
-    "test": "input",
-    "partition": "input",
-    "shade": "active",
-}
-PHASE_ORDER: tuple[str, ...] = ("setup", "test", "partition", "shade")
 
 # Material slots of the example scene.
 LAMBERT, DIELECTRIC, COUPLED = 0, 1, 2

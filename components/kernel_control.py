@@ -64,6 +64,8 @@ from components.filter_accelerator import (
 )
 from components.kernel_schedule import (
     INTEGER_UNIT_PLACEMENTS,
+    PHASE_APPLIES_TO,
+    PHASE_ORDER,
     DagNode,
     ExecutionUnitsConfig,
     add_address_arithmetic,
@@ -78,14 +80,6 @@ from streamray_des.kernel.params import Config, param
 from streamray_des.kernel.trace import Cause
 from workloads.ray_layout import KERNEL_RAY_ACCESS
 
-#: When each phase runs (as in components.kernel_catalogue.PHASE_APPLIES_TO).
-PHASE_APPLIES_TO: dict[str, str] = {
-    "setup": "step",
-    "test": "input",
-    "partition": "input",
-    "shade": "active",
-}
-PHASE_ORDER: tuple[str, ...] = ("setup", "test", "partition", "shade")
 PARTITION = "partition"
 
 

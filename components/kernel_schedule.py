@@ -47,6 +47,15 @@ from streamray_des.kernel.params import Config, param
 
 INTEGER_UNIT_PLACEMENTS: tuple[str, ...] = ("ray_engine", "filter_engine")
 
+#: When each phase runs: once per stream step, per input element, or per active element.
+PHASE_APPLIES_TO: dict[str, str] = {
+    "setup": "step",
+    "test": "input",
+    "partition": "input",
+    "shade": "active",
+}
+PHASE_ORDER: tuple[str, ...] = ("setup", "test", "partition", "shade")
+
 #: Which unit kind executes each op kind. Compares run on the comparators, which also do the
 #: partition (paper, section 3: "comparators partition the input set"); memory ops occupy the
 #: lane's single interconnect/register-file port; address ops are added by this module.
