@@ -45,9 +45,10 @@ import simpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from components.kernel_control import ComputeParams
 from streamray_des.machine.config import load_config
 from streamray_des.machine.replay import stream_job, traced_workload
-from streamray_des.machine.system import compute_params, microcode_for, run_machine
+from streamray_des.machine.system import microcode_for, run_machine
 
 #: SimPy timeouts per second on the machine the issue's targets were set on.
 REFERENCE_TIMEOUTS = 1.3e6
@@ -183,7 +184,7 @@ def main() -> None:
         f"{len(job.steps)} ({sum(len(s.ray_ids) for s in job.steps):,} ray ids) "
         f"[{time.perf_counter() - start:.1f} s]"
     )
-    microcode_for(compute_params(arch))  # build the micro-code store before timing
+    microcode_for(ComputeParams.from_arch(arch))  # build the micro-code store before timing
     # load the fast path's numba functions (compiled once, cached on disk) before timing
     run_machine(arch, [replace(job, steps=job.steps[:20])], "fast")
     for mode in ("fast", "detailed"):

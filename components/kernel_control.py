@@ -150,21 +150,17 @@ class ComputeParams:
             raise BadInputError("compute", "buffer_access_cycles", "must be an integer >= 1")
 
     @classmethod
-    def from_arch(cls, arch: Any, units: ExecutionUnitsConfig | None = None) -> ComputeParams:
-        """From an `ArchConfig` (its ``filter_accelerator``/``kernel_control`` sections if any).
-
-        The spill passes' bank access time is ``ray_buffer.buffer_access_cycles``.
-        """
-        core = arch.core
+    def from_arch(cls, arch: Any) -> ComputeParams:
+        """From an `ArchConfig`: its core's lanes and integer-unit placement, the spill
+        passes' bank access time (``ray_buffer.buffer_access_cycles``) and its
+        ``execution_units``, ``filter_accelerator`` and ``kernel_control`` sections."""
         return cls(
-            simd_width=core.simd_width,
-            integer_units=core.integer_units,
+            simd_width=arch.core.simd_width,
+            integer_units=arch.core.integer_units,
             buffer_access_cycles=arch.ray_buffer.buffer_access_cycles,
-            units=units
-            if units is not None
-            else getattr(arch, "execution_units", None) or ExecutionUnitsConfig(),
-            accelerator=getattr(arch, "filter_accelerator", None) or FilterAcceleratorConfig(),
-            control=getattr(arch, "kernel_control", None) or KernelControlConfig(),
+            units=arch.execution_units,
+            accelerator=arch.filter_accelerator,
+            control=arch.kernel_control,
         )
 
 

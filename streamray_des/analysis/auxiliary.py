@@ -47,7 +47,7 @@ import numpy as np
 
 from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
 from streamray_des.machine.replay import StepJob, kernel_request, stream_ray_counts
-from streamray_des.machine.system import compute_params, microcode_for
+from streamray_des.machine.system import microcode_for
 from workloads.recorder import KERNEL_NAMES
 from workloads.recorder import STAGE_NAMES as STAGES
 from workloads.workload_format import FIRST_SECONDARY_GENERATION
@@ -124,7 +124,7 @@ class CostModel:
 
 def cost_model(arch: Any) -> CostModel:
     """The cost model of `arch`'s kernel control and micro-code (cached per machine)."""
-    return _cost_model(compute_params(arch))
+    return _cost_model(ComputeParams.from_arch(arch))
 
 
 @functools.lru_cache(maxsize=64)

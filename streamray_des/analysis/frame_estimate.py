@@ -93,7 +93,7 @@ from streamray_des.machine.replay import (
     recording_tracer,
     stream_job,
 )
-from streamray_des.machine.system import MachineRun, compute_params, microcode_for, run_machine
+from streamray_des.machine.system import MachineRun, microcode_for, run_machine
 from workloads.recorder import STAGE_NAMES as STAGES
 from workloads.workload_format import FIRST_SECONDARY_GENERATION
 
@@ -682,7 +682,7 @@ def secondary_useful(steps: Iterable[StepJob], arch: Any) -> dict[str, float]:
     control's plans (`useful_lane_cycles`): known without simulating. A step's figure
     depends on its kernel, rays in and rays active (the partition is not useful work), and
     on its mask only when the partition is fused into the test phase (`_step_useful`)."""
-    params = compute_params(arch)
+    params = ComputeParams.from_arch(arch)
     fused = params.control.partition_schedule == "fused"
     known: dict[tuple[Any, ...], int] = {}  # this call's memo: no hash of `params` per step
     useful = dict.fromkeys(STAGES, 0.0)

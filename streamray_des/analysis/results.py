@@ -82,7 +82,7 @@ from streamray_des.machine.replay import (
     WorkloadSource,
     stream_jobs,
 )
-from streamray_des.machine.system import MachineRun, compute_params, microcode_for, run_machine
+from streamray_des.machine.system import MachineRun, microcode_for, run_machine
 from workloads.recorder import STAGE_NAMES as STAGES
 from workloads.utilization import LaneTally
 from workloads.workload_format import FIRST_SECONDARY_GENERATION
@@ -320,7 +320,7 @@ def stage_cycles(
     stream control's log of (step, sent, received) and kernel control's cycles by cause (the
     module docstring's definitions; `kernel_causes` gives the core's operand stalls).
     `plans(step)`: the step's `StepPlanCycles` (default: `step_plan_cycles` on `arch`)."""
-    params = compute_params(arch)
+    params = ComputeParams.from_arch(arch)
     lanes = params.simd_width
     links = arch.links
     if plans is None:

@@ -77,23 +77,11 @@ def block_configs(arch: ArchConfig) -> BlockConfigs:
         ray_buffer=arch.ray_buffer,
         interconnect=arch.interconnect,
         scratchpad=arch.scratchpad,
-        compute=compute_params(arch),
+        compute=ComputeParams.from_arch(arch),
         dram=arch.dram,
         cores=arch.core.cores,
         clock_mhz=arch.core.clock_mhz,
         links=arch.links,
-    )
-
-
-def compute_params(arch: ArchConfig) -> ComputeParams:
-    """The compute side's parameters from `arch` (its sections and the core's lanes)."""
-    return ComputeParams(
-        simd_width=arch.core.simd_width,
-        integer_units=arch.core.integer_units,
-        buffer_access_cycles=arch.ray_buffer.buffer_access_cycles,
-        units=arch.execution_units,
-        accelerator=arch.filter_accelerator,
-        control=arch.kernel_control,
     )
 
 

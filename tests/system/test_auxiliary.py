@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from components.kernel_control import plan_request, useful_lane_cycles
+from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
 from streamray_des.analysis.auxiliary import (
     STAGES,
     StepProfile,
@@ -22,14 +22,14 @@ from streamray_des.analysis.frame_estimate import (
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.config import load_config
 from streamray_des.machine.replay import StepJob, kernel_request, stream_job, traced_workload
-from streamray_des.machine.system import compute_params, microcode_for
+from streamray_des.machine.system import microcode_for
 from workloads.recorder import KERNEL_NAMES
 from workloads.workload_format import FIRST_SECONDARY_GENERATION
 
 
 def _planned(arch: object, kernel: str, mask: tuple[bool, ...]) -> tuple[int, int]:
     """(useful lane-cycles, issue cycles) of one step from kernel control's own plan."""
-    params = compute_params(arch)  # type: ignore[arg-type]
+    params = ComputeParams.from_arch(arch)
     step = StepJob(0, kernel, 0, 1, tuple(range(len(mask))), mask, 16)
     useful = issue = 0
     for phase in plan_request(kernel_request(step), microcode_for(params)[kernel], params):
@@ -138,7 +138,7 @@ def test_secondary_useful_is_the_sum_of_fresh_plans(schedule: str) -> None:
         kernel = KERNEL_NAMES[int(rng.integers(len(KERNEL_NAMES)))]
         steps.append(StepJob(i, kernel, int(rng.integers(3)), int(rng.integers(3)),
                              tuple(range(n_in)), mask, 16))  # fmt: skip
-    params = compute_params(arch)
+    params = ComputeParams.from_arch(arch)
     expected = dict.fromkeys(STAGES, 0.0)
     for step in steps:
         if step.generation >= FIRST_SECONDARY_GENERATION:
