@@ -475,21 +475,3 @@ def energy_by_block(
     return pd.DataFrame(
         rows, columns=["block", "dynamic_pj", "area_mm2", "leakage_pj", "energy_pj", "power_mw"]
     )
-
-
-def total_energy_pj(
-    counters: pd.DataFrame,
-    cycles: int,
-    clock: Clock,
-    *,
-    table: EventEnergies | None = None,
-    areas: Mapping[str, float] | None = None,
-    config: EnergyConfig | None = None,
-    events: Mapping[str, str] | None = None,
-) -> float:
-    """The whole run's energy, summed over events and areas directly (not through blocks)."""
-    c = config if config is not None else EnergyConfig()
-    seconds = clock.cycles_to_seconds(cycles)
-    dynamic = float(energy_events(counters, table, events)["pj"].sum())
-    leakage = sum((areas or {}).values()) * c.leakage_mw_per_mm2 * seconds * 1e9
-    return dynamic + leakage

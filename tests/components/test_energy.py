@@ -20,7 +20,6 @@ from components.energy import (
     memory_side_areas,
     sram_access_pj,
     sram_area_mm2,
-    total_energy_pj,
 )
 from components.kernel_control import ComputeParams, MicroCodeStore, build_compute_side
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
@@ -158,9 +157,7 @@ def test_tiny_run_by_hand():
     assert by_block.loc["kernel_control", "leakage_pj"] == pytest.approx(10_000)
     assert by_block.loc["kernel_control", "dynamic_pj"] == 0
     assert by_block.loc["dram", "leakage_pj"] == 0
-    total = total_energy_pj(counters, 1000, clock, table=table, areas=areas, config=ROUND)
-    assert total == pytest.approx(48 + 500 + 50_000)
-    assert total == pytest.approx(result["energy_pj"].sum())
+    assert result["energy_pj"].sum() == pytest.approx(48 + 500 + 50_000)
     # Power: lane0 (40,048 pJ over 2 us) = 20.024 mW.
     assert by_block.loc["filter_engine.lane0", "power_mw"] == pytest.approx(40_048e-9 / 2e-6)
 
@@ -297,8 +294,6 @@ def test_total_equals_sum_over_blocks(counts, cycles, lane_area):
             expected += count * table[event_of[name]]
     expected += (lane_area + 0.4) * 10.0 * 1e-3 * cycles * 2e-9 * 1e12  # mW x s -> pJ
     result = energy_by_block(counters, cycles, clock, areas=areas)
-    total = total_energy_pj(counters, cycles, clock, areas=areas)
-    assert math.isclose(total, expected, rel_tol=1e-9, abs_tol=1e-6)
     assert math.isclose(result["energy_pj"].sum(), expected, rel_tol=1e-9, abs_tol=1e-6)
     assert (result["energy_pj"] >= 0).all()
 
@@ -336,9 +331,9 @@ def test_energy_of_a_simulated_step():
     assert result.loc["kernel_control", "dynamic_pj"] == pytest.approx(
         stats["kernel_control.microcode_reads"] * table["microcode_read"]
     )
-    assert result["energy_pj"].sum() == pytest.approx(
-        total_energy_pj(counters, end, sim.clock, areas=areas)
-    )
+    # The blocks' energies add up to every counted event's plus the leakage of every area.
+    leakage = sum(areas.values()) * 10.0 * sim.clock.cycles_to_seconds(end) * 1e9
+    assert result["energy_pj"].sum() == pytest.approx(energy_events(counters)["pj"].sum() + leakage)
 
 
 def test_energy_config_errors():
