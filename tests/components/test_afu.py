@@ -18,7 +18,7 @@ from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.model_errors import CycleLimitError, ModelError
 from streamray_des.kernel.params import ConfigError
 from streamray_des.kernel.testing import Sink, Source
-from streamray_des.machine.memory_side import build_memory_side
+from tests.components.memory_side_rig import build_memory_side
 from tests.components.pricer_rig import gather_records, pricer_side
 
 LANES = 4

@@ -28,7 +28,7 @@ from components.ray_buffer import (
 from streamray_des.kernel.block import Simulation
 from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.testing import Sink, Source
-from streamray_des.machine.memory_side import build_memory_side
+from tests.components.memory_side_rig import build_memory_side
 from tests.components.pricer_rig import pricer_side
 from tests.components.test_ray_buffer import build
 from workloads.ray_layout import KERNEL_RAY_ACCESS, field_bytes

@@ -22,7 +22,6 @@ from streamray_des.kernel.fast_engine import FastEngine
 from streamray_des.kernel.model_errors import CycleLimitError, UnansweredRequestError
 from streamray_des.kernel.testing import Sink
 from streamray_des.machine.config import load_config
-from streamray_des.machine.memory_side import build_memory_side
 from streamray_des.machine.replay import (
     LANE_RESULT_BYTES,
     FastStreamControl,
@@ -33,6 +32,7 @@ from streamray_des.machine.replay import (
 )
 from streamray_des.machine.system import run_machine
 from streamray_des.machine.topology import LinkConfig
+from tests.components.memory_side_rig import build_memory_side
 
 LANES = 2
 DRAM_CYCLES = 10  # the test DRAM answers 10 cycles after a request arrives

@@ -1,5 +1,5 @@
-"""A core's memory side alone (AFU -> ray buffer -> interconnect -> AFU) in the SimPy machine,
-for test rigs: its wires are those of `CORE_NETLIST` between these three blocks
+"""A test rig: a core's memory side alone (AFU -> ray buffer -> interconnect -> AFU) in the
+SimPy machine: its wires are those of `CORE_NETLIST` between these three blocks
 (`streamray_des.machine.wiring.connect_blocks`).
 """
 
@@ -37,6 +37,3 @@ def build_memory_side(
         partial=True,
     )
     return blocks
-
-
-__all__ = ["build_memory_side"]
