@@ -314,14 +314,11 @@ def compute_side_areas(
     units: ExecutionUnitsConfig,
     register_file_kb: float,
     config: EnergyConfig | None = None,
-    *,
-    control_name: str = "kernel_control",
-    engine_name: str = "filter_engine",
 ) -> dict[str, float]:
     """{block: mm²} for kernel control and every filter lane (for `energy_by_block`)."""
     lane = lane_area_mm2(units, register_file_kb, config)
-    areas = {control_name: kernel_control_area_mm2(config)}
-    areas.update({f"{engine_name}.lane{i}": lane for i in range(simd_width)})
+    areas = {"kernel_control": kernel_control_area_mm2(config)}
+    areas.update({f"filter_engine.lane{i}": lane for i in range(simd_width)})
     return areas
 
 
@@ -340,11 +337,6 @@ def memory_side_areas(
     scratchpad_kb: float,
     interconnect: str = "neighbours",
     config: EnergyConfig | None = None,
-    *,
-    ray_buffer_name: str = "ray_buffer",
-    afu_name: str = "afu",
-    interconnect_name: str = "interconnect",
-    scratchpad_name: str = "scratchpad",
 ) -> dict[str, float]:
     """{block: mm²} for the two banked ray buffers, the AGU lanes, the muxes, the scratchpad.
 
@@ -353,14 +345,12 @@ def memory_side_areas(
     """
     c = config if config is not None else EnergyConfig()
     bank = sram_area_mm2(buffer_kb / banks, c)
-    areas = {
-        f"{ray_buffer_name}.buf{buffer}_bank{b}": bank for buffer in (0, 1) for b in range(banks)
-    }
+    areas = {f"ray_buffer.buf{buffer}_bank{b}": bank for buffer in (0, 1) for b in range(banks)}
     agu = c.agu_area_mm2 + sram_area_mm2(c.agu_register_file_kb, c, c.register_file_cell_factor)
-    areas.update({f"{afu_name}.agu{a}": agu for a in range(simd_width)})
+    areas.update({f"afu.agu{a}": agu for a in range(simd_width)})
     mux = mux_inputs(interconnect, simd_width) * c.mux_input_area_mm2
-    areas.update({f"{interconnect_name}.mux{q}": mux for q in range(simd_width)})
-    areas[scratchpad_name] = sram_area_mm2(scratchpad_kb, c, c.dual_port_factor)
+    areas.update({f"interconnect.mux{q}": mux for q in range(simd_width)})
+    areas["scratchpad"] = sram_area_mm2(scratchpad_kb, c, c.dual_port_factor)
     return areas
 
 
@@ -374,21 +364,19 @@ class EnergyInputs:
 
 
 def energy_inputs(arch: Any) -> EnergyInputs:
-    """The energy config, table and areas of an `ArchConfig` (sections it lacks: defaults).
+    """The energy config, table and areas of an `ArchConfig`.
 
     Reads ``core.simd_width``, ``ray_buffer`` (buffer_kb, banks), ``interconnect.interconnect``,
-    ``execution_units``, and, when present, ``energy``, ``filter_accelerator``
-    (register_file_kb) and ``scratchpad`` (scratchpad_kb).
+    ``execution_units``, ``energy``, ``filter_accelerator`` (register_file_kb) and
+    ``scratchpad`` (scratchpad_kb).
     """
     core = arch.core
     buffer_kb, banks = arch.ray_buffer.buffer_kb, arch.ray_buffer.banks
     interconnect = arch.interconnect.interconnect
-    config = getattr(arch, "energy", None) or EnergyConfig()
-    units = getattr(arch, "execution_units", None) or ExecutionUnitsConfig()
-    accelerator = getattr(arch, "filter_accelerator", None)
-    register_file_kb = accelerator.register_file_kb if accelerator is not None else 8
-    scratchpad = getattr(arch, "scratchpad", None)
-    scratchpad_kb = scratchpad.scratchpad_kb if scratchpad is not None else 32
+    config = arch.energy
+    units = arch.execution_units
+    register_file_kb = arch.filter_accelerator.register_file_kb
+    scratchpad_kb = arch.scratchpad.scratchpad_kb
     bank_kb = buffer_kb / banks
     table = event_energies(
         config, register_file_kb=register_file_kb, bank_kb=bank_kb, scratchpad_kb=scratchpad_kb
