@@ -979,15 +979,12 @@ def build_compute_side(
     sim: Simulation,
     params: ComputeParams,
     microcode: MicroCodeStore | None = None,
-    *,
-    control_name: str = "kernel_control",
-    engine_name: str = "filter_engine",
 ) -> tuple[KernelControl, FilterEngine]:
     """Kernel control and the filter engine, wired together (latency 0, side by side)."""
-    control = KernelControl(sim, control_name, params, microcode)
+    control = KernelControl(sim, "kernel_control", params, microcode)
     engine = FilterEngine(
         sim,
-        engine_name,
+        "filter_engine",
         params.accelerator,
         simd_width=params.simd_width,
         units=params.units,
