@@ -620,6 +620,22 @@ class _Pending:
         self.via_port = via_port
 
 
+#: The DRAM's counts: {name: (unit, description)}, for the detailed block and the fast path's
+#: rows (`streamray_des.machine.counter_docs`).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "reads": ("requests", "read requests answered"),
+    "writes": ("requests", "write requests answered"),
+    "bursts": ("bursts", "64-byte bursts the requests covered"),
+    "read_latency_cycles": ("cycles", "sum over reads of core cycles from arrival to done"),
+    "activates": ("commands", "ACT commands"),
+    "precharges": ("commands", "PRE commands"),
+    "refreshes": ("commands", "REF commands"),
+    "read_row_hits": ("commands", "READs to an already-used open row"),
+    "write_row_hits": ("commands", "WRITEs to an already-used open row"),
+    "energy_pj": ("pJ", "DRAM energy (IDD model, DRAMsim3)"),
+}
+
+
 class Dram(Block):
     """The DRAM as a block: requests in, exactly one response per request out.
 
@@ -660,12 +676,10 @@ class Dram(Block):
         self.requests = self.in_port("requests", DramRequest)
         self.responses = self.out_port("responses", DramResponse)
         stats = self.stats
-        self.reads = stats.counter("reads", "requests", "read requests answered")
-        self.writes = stats.counter("writes", "requests", "write requests answered")
-        self.bursts = stats.counter("bursts", "bursts", "64-byte bursts the requests covered")
-        self.read_latency = stats.counter(
-            "read_latency_cycles", "cycles", "sum over reads of core cycles from arrival to done"
-        )
+        self.reads = stats.counter("reads", *COUNT_DOCS["reads"])
+        self.writes = stats.counter("writes", *COUNT_DOCS["writes"])
+        self.bursts = stats.counter("bursts", *COUNT_DOCS["bursts"])
+        self.read_latency = stats.counter("read_latency_cycles", *COUNT_DOCS["read_latency_cycles"])
         self.admission_wait = stats.counter(
             "admission_wait_cycles",
             "cycles",
@@ -674,29 +688,19 @@ class Dram(Block):
         self.outstanding = stats.level(
             "outstanding", "requests", "requests accepted and not yet answered"
         )
-        self._probe("activates", "commands", "ACT commands", lambda r: r.counts.num_act_cmds)
-        self._probe("precharges", "commands", "PRE commands", lambda r: r.counts.num_pre_cmds)
-        self._probe("refreshes", "commands", "REF commands", lambda r: r.counts.num_ref_cmds)
-        self._probe(
-            "read_row_hits",
-            "commands",
-            "READs to an already-used open row",
-            lambda r: r.counts.num_read_row_hits,
-        )
-        self._probe(
-            "write_row_hits",
-            "commands",
-            "WRITEs to an already-used open row",
-            lambda r: r.counts.num_write_row_hits,
-        )
-        self._probe("energy_pj", "pJ", "DRAM energy (IDD model, DRAMsim3)", lambda r: r.energy_pj)
+        self._probe("activates", lambda r: r.counts.num_act_cmds)
+        self._probe("precharges", lambda r: r.counts.num_pre_cmds)
+        self._probe("refreshes", lambda r: r.counts.num_ref_cmds)
+        self._probe("read_row_hits", lambda r: r.counts.num_read_row_hits)
+        self._probe("write_row_hits", lambda r: r.counts.num_write_row_hits)
+        self._probe("energy_pj", lambda r: r.energy_pj)
         self.answers = self.tracker("requests")
         self.timeline.enter(Cause.IDLE)  # busy = some request outstanding
         self.process(self._serve_port(), "serve_port")
         self.process(self._send_responses(), "send_responses")
 
-    def _probe(self, name: str, unit: str, text: str, pick: Callable[[DramResult], float]) -> None:
-        self.stats.probe(name, unit, text, lambda: float(pick(self.result())))
+    def _probe(self, name: str, pick: Callable[[DramResult], float]) -> None:
+        self.stats.probe(name, *COUNT_DOCS[name], lambda: float(pick(self.result())))
 
     # ------------------------------------------------------------------ direct interface
     def submit(
@@ -838,6 +842,7 @@ class Dram(Block):
 
 
 __all__ = [
+    "COUNT_DOCS",
     "DRAM_PRESETS",
     "Dram",
     "DramClocks",

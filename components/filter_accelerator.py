@@ -383,6 +383,21 @@ class GroupCompleted(Message):
 
 
 # --------------------------------------------------------------------------- blocks
+#: A lane's counters beyond its ``ops_<kind>``: {name: (unit, description)}, for the detailed
+#: lane and the fast path's rows (`streamray_des.machine.counter_docs`).
+LANE_COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "rf_reads": ("words", "register-file words read"),
+    "rf_writes": ("words", "register-file words written"),
+    "moves_active": ("elements", "elements moved to the active register file"),
+    "moves_inactive": ("elements", "elements moved to the inactive register file"),
+    "spill_records": ("records", "records spilled to the bank and read back"),
+    "spill_bank_accesses": ("accesses", "bank-port accesses made by register-file spills"),
+    "addresses_sent": ("addresses", "addresses sent to the AFU (filter_engine placement)"),
+    "results_sent": ("messages", "partition verdicts sent towards the scatter"),
+    "operands_received": ("messages", "operands received from the interconnect"),
+}
+
+
 class FilterLane(Block):
     """One accelerator lane: its operand input, result and address outputs, and counters."""
 
@@ -396,29 +411,18 @@ class FilterLane(Block):
             kind: self.stats.counter(f"ops_{kind}", "ops", f"{kind} operations executed")
             for kind in LANE_OP_KINDS
         }
-        self.rf_reads = self.stats.counter("rf_reads", "words", "register-file words read")
-        self.rf_writes = self.stats.counter("rf_writes", "words", "register-file words written")
-        self.moves_active = self.stats.counter(
-            "moves_active", "elements", "elements moved to the active register file"
+        counter = self.stats.counter
+        self.rf_reads = counter("rf_reads", *LANE_COUNT_DOCS["rf_reads"])
+        self.rf_writes = counter("rf_writes", *LANE_COUNT_DOCS["rf_writes"])
+        self.moves_active = counter("moves_active", *LANE_COUNT_DOCS["moves_active"])
+        self.moves_inactive = counter("moves_inactive", *LANE_COUNT_DOCS["moves_inactive"])
+        self.spilled_records = counter("spill_records", *LANE_COUNT_DOCS["spill_records"])
+        self.spill_bank_accesses = counter(
+            "spill_bank_accesses", *LANE_COUNT_DOCS["spill_bank_accesses"]
         )
-        self.moves_inactive = self.stats.counter(
-            "moves_inactive", "elements", "elements moved to the inactive register file"
-        )
-        self.spilled_records = self.stats.counter(
-            "spill_records", "records", "records spilled to the bank and read back"
-        )
-        self.spill_bank_accesses = self.stats.counter(
-            "spill_bank_accesses", "accesses", "bank-port accesses made by register-file spills"
-        )
-        self.addresses_sent = self.stats.counter(
-            "addresses_sent", "addresses", "addresses sent to the AFU (filter_engine placement)"
-        )
-        self.results_sent = self.stats.counter(
-            "results_sent", "messages", "partition verdicts sent towards the scatter"
-        )
-        self.operands_received = self.stats.counter(
-            "operands_received", "messages", "operands received from the interconnect"
-        )
+        self.addresses_sent = counter("addresses_sent", *LANE_COUNT_DOCS["addresses_sent"])
+        self.results_sent = counter("results_sent", *LANE_COUNT_DOCS["results_sent"])
+        self.operands_received = counter("operands_received", *LANE_COUNT_DOCS["operands_received"])
         self.arrived: dict[tuple[int, int], tuple[int, LaneOperand]] = {}
         self.ray_ids: dict[tuple[int, int], int] = {}
         self.waiter: Event | None = None

@@ -825,6 +825,16 @@ def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> Gr
 
 
 # --------------------------------------------------------------------------- the block
+#: Kernel control's counters: {name: (unit, description)}, for the detailed block and the
+#: fast path's rows (`streamray_des.machine.counter_docs`).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "requests": ("requests", "kernel requests completed"),
+    "groups_issued": ("groups", "SIMD groups issued"),
+    "microcode_reads": ("words", "horizontal micro-code words read (one per issue cycle)"),
+    "operand_stall_cycles": ("cycles", "cycles groups waited for their operands"),
+}
+
+
 class KernelControl(Block):
     """Runs kernel requests one at a time on the filter engine, phase by phase with barriers.
 
@@ -862,13 +872,12 @@ class KernelControl(Block):
         self.started = self.in_port("started", GroupStarted)
         self.completed = self.in_port("completed", GroupCompleted)
         self.pending = self.tracker("kernel_requests")
-        self.requests = self.stats.counter("requests", "requests", "kernel requests completed")
-        self.groups_issued = self.stats.counter("groups_issued", "groups", "SIMD groups issued")
-        self.microcode_words = self.stats.counter(
-            "microcode_reads", "words", "horizontal micro-code words read (one per issue cycle)"
-        )
-        self.stall_by_operands = self.stats.counter(
-            "operand_stall_cycles", "cycles", "cycles groups waited for their operands"
+        counter = self.stats.counter
+        self.requests = counter("requests", *COUNT_DOCS["requests"])
+        self.groups_issued = counter("groups_issued", *COUNT_DOCS["groups_issued"])
+        self.microcode_words = counter("microcode_reads", *COUNT_DOCS["microcode_reads"])
+        self.stall_by_operands = counter(
+            "operand_stall_cycles", *COUNT_DOCS["operand_stall_cycles"]
         )
         #: step -> completions still to come of a step that overlapped the next (`step_end`)
         self._owed: dict[int, int] = {}

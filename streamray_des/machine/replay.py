@@ -351,6 +351,14 @@ def _counter() -> Any:
 
 
 # =============================================================================== detailed
+#: Stream control's counters: {name: (unit, description)}, for the detailed block and the fast
+#: path's rows (`streamray_des.machine.counter_docs`).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "streams": ("streams", "streams completed"),
+    "steps": ("steps", "filter steps completed"),
+}
+
+
 class ReplayStreamControl(Block):
     """Stream control as a SimPy block, fed by a `WorkQueue`.
 
@@ -379,8 +387,8 @@ class ReplayStreamControl(Block):
         self.scratchpad = self.out_port("scratchpad", ScratchpadStage)
         self.acks = self.in_port("acks", GroupAck)
         self.kernel_done = self.in_port("kernel_done", KernelDone)
-        self.stream_count = self.stats.counter("streams", "streams", "streams completed")
-        self.step_count = self.stats.counter("steps", "steps", "filter steps completed")
+        self.stream_count = self.stats.counter("streams", *COUNT_DOCS["streams"])
+        self.step_count = self.stats.counter("steps", *COUNT_DOCS["steps"])
         self.log = ControlLog()
         self.kernels = self.tracker("kernel_requests")
         self.fills = self.tracker("fill_groups")
