@@ -501,9 +501,6 @@ class RequestTracker:
         self.answered += 1
         return request
 
-    def is_outstanding(self, tag: Any) -> bool:
-        return tag in self._outstanding
-
     def __len__(self) -> int:
         return len(self._outstanding)
 

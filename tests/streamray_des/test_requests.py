@@ -57,7 +57,7 @@ def test_duplicate_outstanding_tag_raises_and_tag_reuse_after_answer_is_fine():
 def test_explicit_tag():
     tracker = RequestTracker("x")
     assert tracker.register(Data(3), tag=("lane", 3)) == ("lane", 3)
-    assert tracker.is_outstanding(("lane", 3))
+    assert tracker.answer(("lane", 3)) == Data(3)  # answered by its explicit tag
 
 
 class Client(Block):
