@@ -1111,7 +1111,6 @@ class AddressMapping:
         for token in reversed(tokens):
             self.positions[token] = position
             position += widths[token]
-        self.total_bits = position + offset_bits
         p, w = self.positions, self.widths
         self._fields = [(p[name], (1 << w[name]) - 1) for name in ("ch", "ra", "ba", "ro", "co")]
 

@@ -747,7 +747,6 @@ class FastCompute:
         self.step = -1  # the request's step (a memoised plan's issues carry another's)
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
-        self.request_start = 0
         #: per kind: {elements in group: op count} (per-lane counts derived at export)
         self.ops_by_size: dict[str, list[int]] = {k: [0] * (lanes + 1) for k in LANE_OP_KINDS}
         self.rf_by_size = {"rf_reads": [0] * (lanes + 1), "rf_writes": [0] * (lanes + 1)}
@@ -881,7 +880,6 @@ class FastCompute:
     def _start_request(self, now: int) -> None:
         request = self.queue.popleft()
         self.request = request
-        self.request_start = now
         # forget the steps before the last (only the current step's entries are read), a
         # few steps' at a time
         if len(self.step_slots) > STEPS_HELD:
