@@ -53,7 +53,6 @@ ROW_HIT_CAP = 4
 
 # DRAM commands, as issued on the command bus.
 ACT, PRE, RD, WR, REF = range(5)
-COMMAND_NAMES = ("ACT", "PRE", "RD", "WR", "REF")
 
 #: Called once per request: (token, completion DRAM cycle). For a read, the cycle its last
 #: data beat arrives; for a write, the cycle it is accepted into the write buffer plus one.
@@ -1112,7 +1111,6 @@ class AddressMapping:
         for token in reversed(tokens):
             self.positions[token] = position
             position += widths[token]
-        self.total_bits = position + offset_bits
         p, w = self.positions, self.widths
         self._fields = [(p[name], (1 << w[name]) - 1) for name in ("ch", "ra", "ba", "ro", "co")]
 

@@ -64,6 +64,8 @@ from components.filter_accelerator import (
 )
 from components.kernel_schedule import (
     INTEGER_UNIT_PLACEMENTS,
+    PHASE_APPLIES_TO,
+    PHASE_ORDER,
     DagNode,
     ExecutionUnitsConfig,
     add_address_arithmetic,
@@ -78,14 +80,6 @@ from streamray_des.kernel.params import Config, param
 from streamray_des.kernel.trace import Cause
 from workloads.ray_layout import KERNEL_RAY_ACCESS
 
-#: When each phase runs (as in components.kernel_catalogue.PHASE_APPLIES_TO).
-PHASE_APPLIES_TO: dict[str, str] = {
-    "setup": "step",
-    "test": "input",
-    "partition": "input",
-    "shade": "active",
-}
-PHASE_ORDER: tuple[str, ...] = ("setup", "test", "partition", "shade")
 PARTITION = "partition"
 
 
@@ -156,21 +150,17 @@ class ComputeParams:
             raise BadInputError("compute", "buffer_access_cycles", "must be an integer >= 1")
 
     @classmethod
-    def from_arch(cls, arch: Any, units: ExecutionUnitsConfig | None = None) -> ComputeParams:
-        """From an `ArchConfig` (its ``filter_accelerator``/``kernel_control`` sections if any).
-
-        The spill passes' bank access time is ``ray_buffer.buffer_access_cycles``.
-        """
-        core = arch.core
+    def from_arch(cls, arch: Any) -> ComputeParams:
+        """From an `ArchConfig`: its core's lanes and integer-unit placement, the spill
+        passes' bank access time (``ray_buffer.buffer_access_cycles``) and its
+        ``execution_units``, ``filter_accelerator`` and ``kernel_control`` sections."""
         return cls(
-            simd_width=core.simd_width,
-            integer_units=core.integer_units,
+            simd_width=arch.core.simd_width,
+            integer_units=arch.core.integer_units,
             buffer_access_cycles=arch.ray_buffer.buffer_access_cycles,
-            units=units
-            if units is not None
-            else getattr(arch, "execution_units", None) or ExecutionUnitsConfig(),
-            accelerator=getattr(arch, "filter_accelerator", None) or FilterAcceleratorConfig(),
-            control=getattr(arch, "kernel_control", None) or KernelControlConfig(),
+            units=arch.execution_units,
+            accelerator=arch.filter_accelerator,
+            control=arch.kernel_control,
         )
 
 
@@ -835,6 +825,16 @@ def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> Gr
 
 
 # --------------------------------------------------------------------------- the block
+#: Kernel control's counters: {name: (unit, description)}, for the detailed block and the
+#: fast path's rows (`streamray_des.machine.counter_docs`).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "requests": ("requests", "kernel requests completed"),
+    "groups_issued": ("groups", "SIMD groups issued"),
+    "microcode_reads": ("words", "horizontal micro-code words read (one per issue cycle)"),
+    "operand_stall_cycles": ("cycles", "cycles groups waited for their operands"),
+}
+
+
 class KernelControl(Block):
     """Runs kernel requests one at a time on the filter engine, phase by phase with barriers.
 
@@ -872,13 +872,12 @@ class KernelControl(Block):
         self.started = self.in_port("started", GroupStarted)
         self.completed = self.in_port("completed", GroupCompleted)
         self.pending = self.tracker("kernel_requests")
-        self.requests = self.stats.counter("requests", "requests", "kernel requests completed")
-        self.groups_issued = self.stats.counter("groups_issued", "groups", "SIMD groups issued")
-        self.microcode_words = self.stats.counter(
-            "microcode_reads", "words", "horizontal micro-code words read (one per issue cycle)"
-        )
-        self.stall_by_operands = self.stats.counter(
-            "operand_stall_cycles", "cycles", "cycles groups waited for their operands"
+        counter = self.stats.counter
+        self.requests = counter("requests", *COUNT_DOCS["requests"])
+        self.groups_issued = counter("groups_issued", *COUNT_DOCS["groups_issued"])
+        self.microcode_words = counter("microcode_reads", *COUNT_DOCS["microcode_reads"])
+        self.stall_by_operands = counter(
+            "operand_stall_cycles", *COUNT_DOCS["operand_stall_cycles"]
         )
         #: step -> completions still to come of a step that overlapped the next (`step_end`)
         self._owed: dict[int, int] = {}
@@ -989,15 +988,12 @@ def build_compute_side(
     sim: Simulation,
     params: ComputeParams,
     microcode: MicroCodeStore | None = None,
-    *,
-    control_name: str = "kernel_control",
-    engine_name: str = "filter_engine",
 ) -> tuple[KernelControl, FilterEngine]:
     """Kernel control and the filter engine, wired together (latency 0, side by side)."""
-    control = KernelControl(sim, control_name, params, microcode)
+    control = KernelControl(sim, "kernel_control", params, microcode)
     engine = FilterEngine(
         sim,
-        engine_name,
+        "filter_engine",
         params.accelerator,
         simd_width=params.simd_width,
         units=params.units,

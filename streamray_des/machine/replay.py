@@ -351,6 +351,14 @@ def _counter() -> Any:
 
 
 # =============================================================================== detailed
+#: Stream control's counters: {name: (unit, description)}, for the detailed block and the fast
+#: path's rows (`streamray_des.machine.counter_docs`).
+COUNT_DOCS: dict[str, tuple[str, str]] = {
+    "streams": ("streams", "streams completed"),
+    "steps": ("steps", "filter steps completed"),
+}
+
+
 class ReplayStreamControl(Block):
     """Stream control as a SimPy block, fed by a `WorkQueue`.
 
@@ -379,8 +387,8 @@ class ReplayStreamControl(Block):
         self.scratchpad = self.out_port("scratchpad", ScratchpadStage)
         self.acks = self.in_port("acks", GroupAck)
         self.kernel_done = self.in_port("kernel_done", KernelDone)
-        self.stream_count = self.stats.counter("streams", "streams", "streams completed")
-        self.step_count = self.stats.counter("steps", "steps", "filter steps completed")
+        self.stream_count = self.stats.counter("streams", *COUNT_DOCS["streams"])
+        self.step_count = self.stats.counter("steps", *COUNT_DOCS["steps"])
         self.log = ControlLog()
         self.kernels = self.tracker("kernel_requests")
         self.fills = self.tracker("fill_groups")
@@ -739,7 +747,6 @@ class FastCompute:
         self.step = -1  # the request's step (a memoised plan's issues carry another's)
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
-        self.request_start = 0
         #: per kind: {elements in group: op count} (per-lane counts derived at export)
         self.ops_by_size: dict[str, list[int]] = {k: [0] * (lanes + 1) for k in LANE_OP_KINDS}
         self.rf_by_size = {"rf_reads": [0] * (lanes + 1), "rf_writes": [0] * (lanes + 1)}
@@ -873,7 +880,6 @@ class FastCompute:
     def _start_request(self, now: int) -> None:
         request = self.queue.popleft()
         self.request = request
-        self.request_start = now
         # forget the steps before the last (only the current step's entries are read), a
         # few steps' at a time
         if len(self.step_slots) > STEPS_HELD:
