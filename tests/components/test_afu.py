@@ -136,10 +136,22 @@ def test_stream_assembly_copies_into_the_lanes_bank_what_its_mux_cannot_reach(
 def configs(
     placement: str, access_cycles: int = 1
 ) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
+    """The memory side at N = B = 4 under `placement`, with ``in_place`` stream assembly: the
+    cycles below were worked for it (the default until ``aligned``)."""
     return (
-        AfuConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
+        AfuConfig(
+            simd_width=LANES,
+            banks=LANES,
+            integer_units=placement,  # type: ignore[arg-type]
+            stream_assembly="in_place",
+        ),
         RayBufferConfig(simd_width=LANES, banks=LANES, buffer_access_cycles=access_cycles),
-        InterconnectConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
+        InterconnectConfig(
+            simd_width=LANES,
+            banks=LANES,
+            integer_units=placement,  # type: ignore[arg-type]
+            stream_assembly="in_place",
+        ),
     )
 
 
