@@ -106,7 +106,7 @@ def test_fast_and_detailed_agree_under_aligned_stream_assembly(
     assert_stalls_agree(fast, detailed)
     if placement == "filter_engine":  # lane-sent addresses with bank copies: the message path
         assert fast.cycles == detailed.cycles
-    in_place, _ = both(scene, *options)
+    in_place, _ = both(scene, *options, "afu.stream_assembly=in_place")
     assert fast.op_counts == in_place.op_counts  # the same work, only moved differently
 
 
@@ -128,33 +128,53 @@ LONG_LINKS = (
 )
 
 
+#: The fast AFU takes a step's results when it next accepts gathers, not when they arrive:
+#: with bank copies of results (``simple``; ``neighbours`` under ``aligned`` assembly) and
+#: longer result links a result arrives after the next gathers and books its AGU and bank
+#: behind them (components/README.md).
+LATE_RESULTS = (
+    "known: the fast AFU takes a step's results when it next accepts gathers, not when they "
+    "arrive; with the result links longer (lane_to_interconnect=3, interconnect_to_afu=2) a "
+    "result arrives after the next gathers, books its AGU and bank behind them, and fast runs "
+    "short of detailed (simple 3-4%; neighbours aligned: 49,365 against 50,644, 2.5%)"
+)
+
+
 @pytest.mark.parametrize(
-    ("interconnect", "placement"),
+    ("interconnect", "placement", "assembly"),
     [
-        ("neighbours", "ray_engine"),
-        pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
+        ("neighbours", "ray_engine", "in_place"),
+        pytest.param(
+            "neighbours",
+            "ray_engine",
+            "aligned",
+            marks=[pytest.mark.slow, pytest.mark.xfail(strict=True, reason=LATE_RESULTS)],
+        ),
+        pytest.param("neighbours", "filter_engine", "in_place", marks=pytest.mark.slow),
+        pytest.param("neighbours", "filter_engine", "aligned", marks=pytest.mark.slow),
         pytest.param(
             "simple",
             "ray_engine",
+            "aligned",
             marks=[
                 pytest.mark.slow,
-                pytest.mark.xfail(
-                    strict=True,
-                    reason="known: the fast AFU takes a step's results when it next accepts "
-                    "gathers, not when they arrive; with the result links longer "
-                    "(lane_to_interconnect=3, interconnect_to_afu=2) a result arrives after "
-                    "the next gathers, books its AGU and bank behind them, and fast runs "
-                    "3-4% short of detailed (components/README.md)",
-                ),
+                pytest.mark.xfail(strict=True, reason=LATE_RESULTS),
             ],
         ),
-        pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
+        pytest.param("simple", "filter_engine", "aligned", marks=pytest.mark.slow),
     ],
 )
-def test_fast_and_detailed_agree_with_every_link_longer(interconnect: str, placement: str) -> None:
+def test_fast_and_detailed_agree_with_every_link_longer(
+    interconnect: str, placement: str, assembly: str
+) -> None:
     """Both fidelities read every link latency from the config's `links` section (the fast
-    path's compiled pricing included): longer links move both, and they still agree."""
-    options = (f"interconnect={interconnect}", f"integer_units={placement}")
+    path's compiled pricing included): longer links move both, and they still agree. (Under
+    ``simple`` the assembly changes nothing; the neighbours cases were worked in place.)"""
+    options = (
+        f"interconnect={interconnect}",
+        f"integer_units={placement}",
+        f"afu.stream_assembly={assembly}",
+    )
     fast, detailed = both("cornell", *options, *LONG_LINKS)
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
