@@ -247,12 +247,16 @@ RATIOS = {
     "table8 speedup": ((), lambda base, other: 1.5 * base / other),
 }
 #: (scene, N, ratio): where the two modes' ratios differ by more than 0.5%, measured on
-#: one 8x8 stream: simple/neighbours, fast over detailed, +0.78% (N 8), +0.68% (12), +0.53%
-#: (16) on cornell (the fast path's route booking order, `components.fast_pricing`).
+#: one 8x8 stream under the default aligned stream assembly: Table 8's speedup, fast over
+#: detailed, +2.9% (N 8: 1.524 against 1.481), +3.0% (12: 1.528 / 1.484), +3.5% (16: 1.525 /
+#: 1.473) on cornell: with the interconnect delay doubled, results copied through the lane's
+#: bank reach the fast AFU late (`LATE_RESULTS`). (Under in_place, the default before, it was
+#: simple/neighbours, +0.78%, +0.68%, +0.53%: the route booking order; under aligned the
+#: neighbours runs copy too, and that ratio agrees within 0.5%.)
 OVER_HALF_A_PERCENT = {
-    ("cornell", 8, "simple/neighbours"): 0.78,
-    ("cornell", 12, "simple/neighbours"): 0.68,
-    ("cornell", 16, "simple/neighbours"): 0.53,
+    ("cornell", 8, "table8 speedup"): 2.9,
+    ("cornell", 12, "table8 speedup"): 3.0,
+    ("cornell", 16, "table8 speedup"): 3.5,
 }
 
 
