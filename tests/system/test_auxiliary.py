@@ -103,11 +103,7 @@ def test_profile_keeps_every_step_once() -> None:
 
 
 def test_auxiliary_useful_equals_the_simulated_streams_useful() -> None:
-    # Measured in place (the default stream assembly then): the work model leaves out the
-    # bank copies of the aligned default, under which it is 8.6% below (129,773 / 141,962).
-    arch = load_config(
-        overrides=["cores=1", "stream_size=16x16", "simd_width=8", "afu.stream_assembly=in_place"]
-    )
+    arch = load_config(overrides=["cores=1", "stream_size=16x16", "simd_width=8"])
     source = traced_workload("cornell", (16, 16), width=16, height=16, spp=1, seed=0)
     steps = next(iter(source.streams))
     job = stream_job(steps, source.address_map, 0)
