@@ -136,22 +136,10 @@ def test_stream_assembly_copies_into_the_lanes_bank_what_its_mux_cannot_reach(
 def configs(
     placement: str, access_cycles: int = 1
 ) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
-    """The memory side at N = B = 4 under `placement`, with ``in_place`` stream assembly: the
-    cycles below were worked for it (the default until ``aligned``)."""
     return (
-        AfuConfig(
-            simd_width=LANES,
-            banks=LANES,
-            integer_units=placement,  # type: ignore[arg-type]
-            stream_assembly="in_place",
-        ),
+        AfuConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
         RayBufferConfig(simd_width=LANES, banks=LANES, buffer_access_cycles=access_cycles),
-        InterconnectConfig(
-            simd_width=LANES,
-            banks=LANES,
-            integer_units=placement,  # type: ignore[arg-type]
-            stream_assembly="in_place",
-        ),
+        InterconnectConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
     )
 
 

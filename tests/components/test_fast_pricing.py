@@ -33,12 +33,7 @@ def busy_until(ports: np.ndarray, buffer: int) -> list[int]:
 def _routes(lanes: int, banks: int, variant: str = "neighbours") -> tuple:
     logic = InterconnectLogic()
     logic._init_logic(
-        InterconnectConfig(
-            simd_width=lanes,
-            banks=banks,
-            interconnect=variant,  # type: ignore[arg-type]
-            stream_assembly="in_place",  # routes without copies, as `NO_COPY`
-        )
+        InterconnectConfig(simd_width=lanes, banks=banks, interconnect=variant)  # type: ignore[arg-type]
     )
     return logic.operand_routes, logic.result_routes
 

@@ -38,18 +38,12 @@ from tests.components.pricer_rig import gather_records, pricer_side
 LANES = 4
 
 
-def config(
-    variant: str = "neighbours", delay: int = 1, stream_assembly: str = "in_place", **kw: Any
-) -> InterconnectConfig:
-    """The interconnect at N = B = 4. The routes below were worked for ``in_place`` stream
-    assembly (multi-hop on neighbours; the default until ``aligned``): pass `stream_assembly`
-    for the other."""
+def config(variant: str = "neighbours", delay: int = 1, **kw: Any) -> InterconnectConfig:
     return InterconnectConfig(
         simd_width=LANES,
         banks=LANES,
         interconnect=variant,  # type: ignore[arg-type]
         interconnect_delay_cycles=delay,
-        stream_assembly=stream_assembly,  # type: ignore[arg-type]
         **kw,
     )
 
@@ -441,12 +435,7 @@ def test_route_booking_agrees_with_the_block(pairs: list[tuple[int, int]], varia
     sim.run(max_cycles=1000)
     # the production fast path's route booking (`book_route` on the pricer's calendar)
     pricer, _compute = pricer_side(
-        AfuConfig(
-            simd_width=LANES,
-            banks=LANES,
-            interconnect=variant,  # type: ignore[arg-type]
-            stream_assembly="in_place",  # as `config`: the routes the block takes
-        ),
+        AfuConfig(simd_width=LANES, banks=LANES, interconnect=variant),  # type: ignore[arg-type]
         RayBufferConfig(simd_width=LANES, banks=LANES),
         config(variant),
     )

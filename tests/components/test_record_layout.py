@@ -55,15 +55,12 @@ def test_the_rule_of_each_layout() -> None:
 
 
 def configs(variant: str, layout: str) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
-    """The memory side's configs at N = B = 4 with that interconnect and record layout, and
-    ``in_place`` stream assembly: the cycles below were worked for it (multi-hop on
-    neighbours; the default until ``aligned``)."""
+    """The memory side's configs at N = B = 4 with that interconnect and record layout."""
     afu = AfuConfig(
         simd_width=LANES,
         banks=LANES,
         interconnect=variant,  # type: ignore[arg-type]
         record_layout=layout,  # type: ignore[arg-type]
-        stream_assembly="in_place",
     )
     ray_buffer = RayBufferConfig(
         simd_width=LANES,
@@ -75,7 +72,6 @@ def configs(variant: str, layout: str) -> tuple[AfuConfig, RayBufferConfig, Inte
         banks=LANES,
         interconnect=variant,  # type: ignore[arg-type]
         record_layout=layout,  # type: ignore[arg-type]
-        stream_assembly="in_place",
     )
     return afu, ray_buffer, interconnect
 

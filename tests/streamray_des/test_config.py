@@ -86,12 +86,11 @@ def test_short_names_reach_their_fields():
 
 
 def test_stream_assembly_is_the_afus_and_the_interconnect_follows_it():
-    default = load_config()  # the default: Section 3's stream assembly (components/README.md)
-    assert default.afu.stream_assembly == default.interconnect.stream_assembly == "aligned"
-    config = load_config(overrides=["afu.stream_assembly=in_place"])  # the earlier behaviour
-    assert config.afu.stream_assembly == config.interconnect.stream_assembly == "in_place"
+    assert load_config().afu.stream_assembly == "in_place"  # the default: today's behaviour
+    config = load_config(overrides=["afu.stream_assembly=aligned"])
+    assert config.afu.stream_assembly == config.interconnect.stream_assembly == "aligned"
     with pytest.raises(ConfigError, match=r"is set by afu.stream_assembly"):
-        load_config(overrides=["interconnect.stream_assembly=in_place"])
+        load_config(overrides=["interconnect.stream_assembly=aligned"])
     with pytest.raises(ConfigError, match=r"afu.stream_assembly"):
         load_config(overrides=["afu.stream_assembly=partitioned"])
 

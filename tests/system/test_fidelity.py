@@ -92,18 +92,15 @@ def test_fast_and_detailed_agree_on_the_suite(
     )
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
-    if placement == "filter_engine":
-        # lane-sent addresses with bank copies (simple, and neighbours under the aligned
-        # default): the message path, exactly detailed's order
+    if interconnect == "simple" and placement == "filter_engine":
+        # lane-sent addresses with bank copies: the message path, exactly detailed's order
         assert fast.cycles == detailed.cycles
-        if interconnect == "simple":
-            assert fast.stall_cycles == detailed.stall_cycles
+        assert fast.stall_cycles == detailed.stall_cycles
 
 
-#: In-place stream assembly (`afu.stream_assembly`, the option beside the aligned default): no
-#: bank copies on neighbours, an operand routed as many hops as its bank is from its lane.
-IN_PLACE = list(itertools.product(["cornell", "conf", "rtrt"], [8, 12, 16], ["ray_engine"]))
-IN_PLACE += [("cornell", 12, "filter_engine"), ("conf", 16, "filter_engine")]
+#: Aligned stream assembly (`afu.stream_assembly`): bank copies on neighbours, one hop at most.
+ALIGNED = list(itertools.product(["cornell", "conf", "rtrt"], [8, 12, 16], ["ray_engine"]))
+ALIGNED += [("cornell", 12, "filter_engine"), ("conf", 16, "filter_engine")]
 
 
 @pytest.mark.parametrize(
@@ -112,18 +109,20 @@ IN_PLACE += [("cornell", 12, "filter_engine"), ("conf", 16, "filter_engine")]
         entry
         if entry == ("cornell", 8, "ray_engine")
         else pytest.param(*entry, marks=pytest.mark.slow)
-        for entry in IN_PLACE
+        for entry in ALIGNED
     ],
 )
-def test_fast_and_detailed_agree_under_in_place_stream_assembly(
+def test_fast_and_detailed_agree_under_aligned_stream_assembly(
     scene: str, simd: int, placement: str
 ) -> None:
     options = (f"simd_width={simd}", f"integer_units={placement}")
-    fast, detailed = both(scene, *options, "afu.stream_assembly=in_place")
+    fast, detailed = both(scene, *options, "afu.stream_assembly=aligned")
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
-    aligned = fast_summary(scene, *options)  # the default
-    assert fast.op_counts == aligned.op_counts  # the same work, only moved differently
+    if placement == "filter_engine":  # lane-sent addresses with bank copies: the message path
+        assert fast.cycles == detailed.cycles
+    in_place = fast_summary(scene, *options)
+    assert fast.op_counts == in_place.op_counts  # the same work, only moved differently
 
 
 #: Every link of `LinkConfig` longer than its default, each by a different amount.
@@ -144,53 +143,33 @@ LONG_LINKS = (
 )
 
 
-#: The fast AFU takes a step's results when it next accepts gathers, not when they arrive:
-#: with bank copies of results (``simple``; ``neighbours`` under ``aligned`` assembly) and
-#: longer result links a result arrives after the next gathers and books its AGU and bank
-#: behind them (components/README.md).
-LATE_RESULTS = (
-    "known: the fast AFU takes a step's results when it next accepts gathers, not when they "
-    "arrive; with the result links longer (lane_to_interconnect=3, interconnect_to_afu=2) a "
-    "result arrives after the next gathers, books its AGU and bank behind them, and fast runs "
-    "short of detailed (simple 3-4%; neighbours aligned: 49,365 against 50,644, 2.5%)"
-)
-
-
 @pytest.mark.parametrize(
-    ("interconnect", "placement", "assembly"),
+    ("interconnect", "placement"),
     [
-        ("neighbours", "ray_engine", "in_place"),
-        pytest.param(
-            "neighbours",
-            "ray_engine",
-            "aligned",
-            marks=[pytest.mark.slow, pytest.mark.xfail(strict=True, reason=LATE_RESULTS)],
-        ),
-        pytest.param("neighbours", "filter_engine", "in_place", marks=pytest.mark.slow),
-        pytest.param("neighbours", "filter_engine", "aligned", marks=pytest.mark.slow),
+        ("neighbours", "ray_engine"),
+        pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
         pytest.param(
             "simple",
             "ray_engine",
-            "aligned",
             marks=[
                 pytest.mark.slow,
-                pytest.mark.xfail(strict=True, reason=LATE_RESULTS),
+                pytest.mark.xfail(
+                    strict=True,
+                    reason="known: the fast AFU takes a step's results when it next accepts "
+                    "gathers, not when they arrive; with the result links longer "
+                    "(lane_to_interconnect=3, interconnect_to_afu=2) a result arrives after "
+                    "the next gathers, books its AGU and bank behind them, and fast runs "
+                    "3-4% short of detailed (components/README.md)",
+                ),
             ],
         ),
-        pytest.param("simple", "filter_engine", "aligned", marks=pytest.mark.slow),
+        pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
     ],
 )
-def test_fast_and_detailed_agree_with_every_link_longer(
-    interconnect: str, placement: str, assembly: str
-) -> None:
+def test_fast_and_detailed_agree_with_every_link_longer(interconnect: str, placement: str) -> None:
     """Both fidelities read every link latency from the config's `links` section (the fast
-    path's compiled pricing included): longer links move both, and they still agree. (Under
-    ``simple`` the assembly changes nothing; the neighbours cases were worked in place.)"""
-    options = (
-        f"interconnect={interconnect}",
-        f"integer_units={placement}",
-        f"afu.stream_assembly={assembly}",
-    )
+    path's compiled pricing included): longer links move both, and they still agree."""
+    options = (f"interconnect={interconnect}", f"integer_units={placement}")
     fast, detailed = both("cornell", *options, *LONG_LINKS)
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
@@ -263,16 +242,12 @@ RATIOS = {
     "table8 speedup": ((), lambda base, other: 1.5 * base / other),
 }
 #: (scene, N, ratio): where the two modes' ratios differ by more than 0.5%, measured on
-#: one 8x8 stream under the default aligned stream assembly: Table 8's speedup, fast over
-#: detailed, +2.9% (N 8: 1.524 against 1.481), +3.0% (12: 1.528 / 1.484), +3.5% (16: 1.525 /
-#: 1.473) on cornell: with the interconnect delay doubled, results copied through the lane's
-#: bank reach the fast AFU late (`LATE_RESULTS`). (Under in_place, the default before, it was
-#: simple/neighbours, +0.78%, +0.68%, +0.53%: the route booking order; under aligned the
-#: neighbours runs copy too, and that ratio agrees within 0.5%.)
+#: one 8x8 stream: simple/neighbours, fast over detailed, +0.78% (N 8), +0.68% (12), +0.53%
+#: (16) on cornell (the fast path's route booking order, `components.fast_pricing`).
 OVER_HALF_A_PERCENT = {
-    ("cornell", 8, "table8 speedup"): 2.9,
-    ("cornell", 12, "table8 speedup"): 3.0,
-    ("cornell", 16, "table8 speedup"): 3.5,
+    ("cornell", 8, "simple/neighbours"): 0.78,
+    ("cornell", 12, "simple/neighbours"): 0.68,
+    ("cornell", 16, "simple/neighbours"): 0.53,
 }
 
 

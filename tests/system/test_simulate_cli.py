@@ -185,31 +185,3 @@ def test_recorded_workload_replays_and_checks_the_stream_size(tmp_path, capsys) 
         "settings.stream_size",
         capsys,
     )
-
-
-def test_aligned_stream_assembly_is_the_default_and_in_place_stays_an_option(tmp_path) -> None:
-    """The default is Section 3's stream assembly (`aligned`, components/README.md); `--set
-    afu.stream_assembly=in_place` gives the cycles of the earlier behaviour: those of a run on
-    an explicit in-place config, and different from the default's on this frame."""
-    jobs = tiny_jobs("cornell", 8)
-    small = ["cores=1", "stream_size=8x8"]
-    default = load_config(overrides=small)
-    assert default.afu.stream_assembly == default.interconnect.stream_assembly == "aligned"
-    in_place = load_config(overrides=[*small, "afu.stream_assembly=in_place"])
-    assert in_place.afu.stream_assembly == in_place.interconnect.stream_assembly == "in_place"
-    expected = {
-        "aligned": run_machine(default, jobs).cycles,
-        "in_place": run_machine(in_place, jobs).cycles,
-    }
-    assert expected["aligned"] != expected["in_place"]  # the frame has operands to align
-    got = {}
-    for assembly, extra in (
-        ("aligned", []),
-        ("in_place", ["--set", "afu.stream_assembly=in_place"]),
-    ):
-        out = tmp_path / f"{assembly}.json"
-        assert main(["simulate", "cornell", *TINY, *extra, "--json", str(out)]) == 0
-        data = json.loads(out.read_text())
-        assert data["config"]["afu"]["stream_assembly"] == assembly
-        got[assembly] = data["cycles"]
-    assert got == expected

@@ -155,21 +155,8 @@ def test_slower_parts_make_the_default_machine_slower() -> None:
 
     base = cycles()
     assert cycles("dram.tck_ns=2.5") > base
+    assert cycles("interconnect_delay_cycles=2") > base
     assert cycles("banks=12", "simd_width=12") >= cycles("banks=24", "simd_width=12")
-    in_place = cycles("afu.stream_assembly=in_place")
-    assert cycles("afu.stream_assembly=in_place", "interconnect_delay_cycles=2") > in_place
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured: under the default aligned stream assembly the fast path runs cornell "
-    "8x8 in 46,087 cycles at interconnect delay 1 and 45,252 at delay 2 (detailed: 46,031 "
-    "and 46,532); the fast path's bank-copy booking with 2-cycle hops, not yet found",
-)
-def test_a_longer_interconnect_delay_makes_the_default_machine_slower() -> None:
-    jobs = tiny_jobs("cornell", SIDE)
-    base = run_machine(arch(), jobs).cycles
-    assert run_machine(arch("interconnect_delay_cycles=2"), jobs).cycles > base
 
 
 def test_a_warm_plan_cache_and_a_shared_one_change_no_count() -> None:
@@ -301,10 +288,7 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
             taken.add(logic.fast_name.rsplit(".", 1)[-1])
         return claimed
 
-    # the filter engine's addresses are priced eagerly only without bank copies: in place
-    # (under the default aligned assembly they take the message path, and no batch is handed on)
-    filter_engine = ("integer_units=filter_engine", "afu.stream_assembly=in_place")
-    extras = ((), ("cores=2",), ("buffer_kb=2", "simd_width=16"), filter_engine)
+    extras = ((), ("cores=2",), ("buffer_kb=2", "simd_width=16"), ("integer_units=filter_engine",))
     for extra in extras:
         monkeypatch.setattr(FastEngine, "claim_next", noted)
         direct = run_machine(arch(*extra), jobs, "fast")
