@@ -30,12 +30,8 @@ demo: $(STAMP)
 	$(BIN)/streamray render cornell --out out/cornell.png --radiance out/cornell.npy
 
 ## The whole suite, slow end-to-end tests included (what CI runs), on every core (pytest-xdist),
-## then ruff and mypy. Every command's numba kernels are compiled first, once, so that the test
-## workers load them from the cache rather than each compiling them (the log is kept in
-## .venv/compile_kernels.log). `.venv/bin/python -m pytest` alone runs the suite in one process.
+## then ruff and mypy. `.venv/bin/python -m pytest` alone runs it in one process.
 test: $(STAMP)
-	$(BIN)/python -m streamray_des.cli.compile_kernels --all > $(VENV)/compile_kernels.log 2>&1 \
-		|| { cat $(VENV)/compile_kernels.log; exit 1; }
 	$(BIN)/python -m pytest -q -n auto
 	$(MAKE) --no-print-directory lint
 
