@@ -205,23 +205,24 @@ def _gather_address(
     agu_free: Any,
     counts: Any,
     miss_ready: Any,
-    element: int,
+    access: int,
     slot: int,
+    bank: int,
     now: int,
-    banks: int,
     lanes: int,
     agu_cycles: int,
     resident: int,
 ) -> int:
-    """A gathered element's address on its bank's AGU, accepted at `now`: the cycle it is
-    ready, or -1 for a capacity miss (``miss_ready[element]`` then holds that cycle; else -1)."""
-    ready = reserve_agu(agu_free, bank_of_block(slot, 0, banks, ONE_BANK) % lanes, now, agu_cycles)
+    """A gathered access's address (`slot`'s block in `bank`) on that bank's AGU, accepted at
+    `now`: the cycle it is ready, or -1 for a capacity miss (``miss_ready[access]`` then holds
+    that cycle; else -1)."""
+    ready = reserve_agu(agu_free, bank % lanes, now, agu_cycles)
     counts[A_COMPUTED] += 1
     counts[A_BANK_REQUESTS] += 1
     if slot >= resident:
-        miss_ready[element] = ready
+        miss_ready[access] = ready
         return -1
-    miss_ready[element] = -1
+    miss_ready[access] = -1
     return ready
 
 
@@ -261,7 +262,8 @@ def price_gathers(
     for i in range(slots.shape[0]):
         slot = slots[i]
         lane = i % lanes
-        ready = _gather_address(agu_free, counts, miss_ready, i, slot, now, banks, lanes,
+        bank = bank_of_block(slot, 0, banks, ONE_BANK)
+        ready = _gather_address(agu_free, counts, miss_ready, i, slot, bank, now, lanes,
                                 agu_cycles, resident)  # fmt: skip
         if ready < 0:
             missing += 1
@@ -607,14 +609,11 @@ def price_gathers_in_order(
         for j in range(blocks):
             access = i * blocks + j
             bank = bank_of_block(slot, j, banks, layout)
-            ready = reserve_agu(agu_free, bank % lanes, now, agu_cycles)
-            counts[A_COMPUTED] += 1
-            counts[A_BANK_REQUESTS] += 1
-            if slot >= resident:
-                miss_ready[access] = ready
+            ready = _gather_address(agu_free, counts, miss_ready, access, slot, bank, now,
+                                    lanes, agu_cycles, resident)  # fmt: skip
+            if ready < 0:
                 missing += 1
                 continue
-            miss_ready[access] = -1
             counts[R_HITS] += 1
             waits[access] = 0
             at_buffer = ready + wires[W_AFU_TO_BUFFER]
