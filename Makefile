@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 # gives the same result on every run; HYPOTHESIS_PROFILE=default searches afresh.
 export HYPOTHESIS_PROFILE ?= ci
 
-.PHONY: setup demo test test-fast lint bench clean
+.PHONY: setup demo test test-slow test-all lint clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,15 +29,19 @@ demo: $(STAMP)
 	$(BIN)/streamray reproduce --quick --out report
 	$(BIN)/streamray render cornell --out out/cornell.png --radiance out/cornell.npy
 
-## The whole suite, slow end-to-end tests included (what CI runs), on every core (pytest-xdist),
-## then ruff and mypy. `.venv/bin/python -m pytest` alone runs it in one process.
+## The default suite: every test not marked `slow`, on every core (pytest-xdist), then ruff,
+## mypy and the import layers. `.venv/bin/python -m pytest -m "not slow"` runs it in one process.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
 	$(MAKE) --no-print-directory lint
 
-## The suite without the tests marked slow, for a quick local loop.
-test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto -m "not slow"
+## The tests marked `slow`: end-to-end runs (whole experiments, the fidelity suite's larger
+## machines, the documentation's examples). CI runs them after `make test`.
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n auto -m slow
+
+## Everything CI runs: the default suite and lint, then the slow tests.
+test-all: test test-slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
