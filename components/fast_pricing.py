@@ -29,7 +29,7 @@ With bank copies (``simple``; ``neighbours`` with ``aligned`` stream assembly: t
 through the lane's bank,
 which also serves its own direct reads, so booking a chain at once would take the lane's
 bank before reads that are ready earlier. A step's gathers are therefore booked access by
-access in (cycle, element) order (`price_gathers_in_order`, the ray buffer's batch order),
+access in cycle order, a cycle's in the ray buffer's same-cycle order (`price_gathers_in_order`),
 and a bank's calendar lets a gap left by a booking made for a later cycle still be used (in
 ready order, the calendar is busy-until). Lane-sent addresses with
 bank copies (``filter_engine`` with ``simple`` or ``aligned``) stay on the message path.
@@ -69,7 +69,9 @@ from components.ray_buffer import (
     NO_COPY_REACH,
     ONE_BANK,
     PORT_CALENDAR_CYCLES,
+    READ,
     UNMOVED_FILL_CYCLES,
+    WRITE,
     BankRequest,
     GroupAck,
     arbitration_order,
@@ -79,6 +81,7 @@ from components.ray_buffer import (
     copy_reach,
     home_lane_of_bank,
     record_blocks,
+    same_cycle_order,
     via_lane,
 )
 from components.rule_counts import (
@@ -321,9 +324,31 @@ _bank_of_block = python_of(bank_of_block)
 _record_blocks = python_of(record_blocks)
 _block_bytes = python_of(block_bytes)
 
-#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (access << 2) | stage
-#: (a step of fewer than 2**22 accesses).
+#: `price_gathers_in_order`'s event keys: (cycle << CYCLE_SHIFT) | (rank << 2) | stage, where
+#: rank is the access's place in the same-cycle order (`same_cycle_rank`; a step of fewer
+#: than 2**21 accesses).
 CYCLE_SHIFT = 24
+
+
+@njit(cache=True)
+def same_cycle_rank(elements: int, blocks: int, lanes: int) -> tuple[Any, Any]:
+    """Each of a step's block accesses, as a read and as a write (access ``a = element *
+    blocks + block``, entry ``2a + kind``), ranked by the ray buffer's same-cycle order
+    (`components.ray_buffer.same_cycle_order` of its group, lane, kind and block), and the
+    entry at each rank. The step is one, so its field orders nothing here."""
+    entries = []
+    for i in range(elements):
+        for j in range(blocks):
+            for kind in (READ, WRITE):
+                order = same_cycle_order(0, i // lanes, i % lanes, kind, j)
+                entries.append((order, 2 * (i * blocks + j) + kind))
+    entries.sort()
+    rank = np.empty(len(entries), dtype=np.int64)
+    entry_at = np.empty(len(entries), dtype=np.int64)
+    for r in range(len(entries)):
+        rank[entries[r][1]] = r
+        entry_at[r] = entries[r][1]
+    return rank, entry_at
 
 
 @njit(cache=True)
@@ -586,8 +611,9 @@ def price_gathers_in_order(
     (element, then block order), each on its bank's AGU, its bank port and its route to the
     lane. A read more than `reach` hops from its lane (`via_lane`) is read, written into the
     lane's bank and read there, and the lane's bank serves its own direct reads too. Each
-    access is booked when it is ready, in (cycle, access) order (the ray buffer's and the
-    interconnect's batch order), so the port order is the message path's for the step's
+    access is booked when it is ready, in cycle order and, within a cycle, in the ray
+    buffer's same-cycle order (`same_cycle_rank`: group, lane, reads before writes, block),
+    so the port order is the message path's for the step's
     gathers; the operand arrives with its latest block (`latest_block`).
 
     Stages: 0 first read, 1 copy in, 2 copy out, 3 the route to the lane (at the cycle the
@@ -599,6 +625,7 @@ def price_gathers_in_order(
     per element [latest arrival, its cause, blocks to come]. Returns the number of missing
     accesses."""
     _clear_records(records, slots.shape[0], lanes)
+    rank, entry_at = same_cycle_rank(slots.shape[0], blocks, lanes)
     missing = 0
     size = 0
     for i in range(slots.shape[0]):
@@ -617,12 +644,14 @@ def price_gathers_in_order(
             counts[R_HITS] += 1
             waits[access] = 0
             at_buffer = ready + wires[W_AFU_TO_BUFFER]
-            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (access << 2))
+            at = rank[2 * access + READ]
+            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (at << 2))
     while size:
         key = _heap_pop(heap, size)
         size -= 1
         cycle = key >> CYCLE_SHIFT
-        access, stage = (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
+        access, stage = entry_at[(key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1)] >> 1, key & 3
+        read, write = rank[2 * access + READ] << 2, rank[2 * access + WRITE] << 2
         i = access // blocks
         lane = i % lanes
         bank = bank_of_block(slots[i], access % blocks, banks, layout)
@@ -645,14 +674,14 @@ def price_gathers_in_order(
             ports, counts, buffer, bank if stage == 0 else lane, cycle, occupancy, recovery
         )
         waits[access] += wait
-        if stage == 0 and copied:
+        if stage == 0 and copied:  # the copy into the lane's bank: a write
             counts[R_COPIES] += 1
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 1)
-        elif stage == 1:
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 2)
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | write | 1)
+        elif stage == 1:  # the copy read back: a read
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | read | 2)
         else:
             at_mux = end + wires[W_BANK_TO_INTERCONNECT]
-            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (access << 2) | 3)
+            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | read | 3)
     return missing
 
 

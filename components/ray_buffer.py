@@ -168,7 +168,9 @@ def accesses_for(data_bytes: int, bank_width_bytes: int) -> int:
 
 
 # =============================================================================== messages
-_KIND_ORDER = {"read": 0, "write": 1, "fill": 2}
+#: Request kinds by code, in their same-cycle order (`same_cycle_order`).
+READ, WRITE, FILL = 0, 1, 2
+_KIND_ORDER = {"read": READ, "write": WRITE, "fill": FILL}
 
 
 @message
@@ -228,14 +230,27 @@ class GroupAck(Message):
     tag: int
 
 
+@njit(cache=True, inline="always")
+def same_cycle_order(
+    step: int, group: int, lane: int, kind: int, tag: int
+) -> tuple[int, int, int, int, int]:
+    """The order in which the ray buffer serves requests that reach it in the same cycle, the
+    one definition both fidelities call: by filter step (fills are step -1, first), SIMD
+    group, lane, then kind (`READ` before `WRITE` before `FILL`), then tag (a block's
+    index among its record's accesses, in the order the AFU issues them). The ray buffer and
+    the fast path's fills sort by it (`arbitration_order`), the compiled gather pricing ranks
+    a step's accesses by it (`components.fast_pricing.price_gathers_in_order`)."""
+    return (step, group, lane, kind, tag)
+
+
+_same_cycle_order = python_of(same_cycle_order)
+
+
 def arbitration_order(
     step: int, group: int, lane: int, kind: str, tag: int
 ) -> tuple[int, int, int, int, int]:
-    """The order in which the ray buffer serves requests that reach it in the same cycle, the
-    one definition: by filter step (fills are step -1, first), SIMD group, lane, then reads
-    before writes before fills, then tag. (The fast path's compiled pricing books one step's
-    reads in element order, which is the same (group, lane) order.)"""
-    return (step, group, lane, _KIND_ORDER.get(kind, 3), tag)
+    """`same_cycle_order` of a request kind given by name (an unknown one after them all)."""
+    return _same_cycle_order(step, group, lane, _KIND_ORDER.get(kind, 3), tag)
 
 
 def request_key(msg: BankRequest) -> tuple[int, int, int, int, int]:
@@ -774,8 +789,10 @@ __all__ = [
     "ACROSS_BANKS",
     "ONE_BANK",
     "PORT_CALENDAR_CYCLES",
+    "READ",
     "RECORD_LAYOUTS",
     "UNMOVED_FILL_CYCLES",
+    "WRITE",
     "BankData",
     "BankPort",
     "BankRequest",
@@ -798,4 +815,5 @@ __all__ = [
     "layout_code",
     "record_blocks",
     "request_key",
+    "same_cycle_order",
 ]

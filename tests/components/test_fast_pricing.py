@@ -8,7 +8,7 @@ from components import fast_pricing as fp
 from components import interconnect as ic
 from components import rule_counts as rc
 from components.interconnect import InterconnectConfig, InterconnectLogic
-from components.ray_buffer import NO_COPY_REACH, ONE_BANK
+from components.ray_buffer import NO_COPY_REACH, ONE_BANK, arbitration_order
 from streamray_des.machine.topology import LinkConfig
 
 #: `copy_reach` of an interconnect without bank copies (neighbours in place, full).
@@ -357,3 +357,20 @@ def test_a_recovering_bank_port_waits_after_each_access() -> None:
     assert fp.book_bank(ring, counts, 0, 0, 0, 2, 1) == (2, 0)
     assert fp.book_bank(ring, counts, 0, 0, 0, 2, 1) == (5, 3)
     assert fp.book_bank(ring, counts, 0, 0, 5, 2, 1) == (8, 1)
+
+
+def test_a_steps_accesses_are_ranked_in_the_ray_buffers_same_cycle_order() -> None:
+    # Three elements on two lanes (element 2 is group 1's lane 0), records of two blocks:
+    # by group, lane, then every read before any write, then block (the ray buffer's
+    # `arbitration_order`). Entry 2 * (element * blocks + block) + kind (read 0, write 1).
+    rank, entry_at = fp.same_cycle_rank(3, 2, 2)
+    expected = [0, 2, 1, 3, 4, 6, 5, 7, 8, 10, 9, 11]
+    assert entry_at.tolist() == expected
+    assert [rank[e] for e in expected] == list(range(12))
+    by_order = sorted(
+        range(12),
+        key=lambda e: arbitration_order(
+            0, (e // 2) // 2 // 2, (e // 2) // 2 % 2, ("read", "write")[e % 2], e // 2 % 2
+        ),
+    )
+    assert by_order == expected
