@@ -53,20 +53,28 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Generator, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any, Literal
 
+import numpy as np
 import simpy
 from numba import njit
 from simpy.events import Event
 
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig, list_schedule
 from components.messages import AddressToAfu, LaneOperand, LaneResult
+from components.ray_buffer import (
+    PORT_CALENDAR_CYCLES,
+    BankSchedule,
+    RayBufferConfig,
+    book_bank_port,
+)
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.compiled import python_of
 from streamray_des.kernel.link import Message, message
+from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.params import Config, param
 from streamray_des.kernel.trace import Cause
 
@@ -309,9 +317,117 @@ def spill_records_per_lane(
     ]
 
 
+def spill_accesses_per_pass(config: FilterAcceleratorConfig) -> int:
+    """Bank accesses per spilled record and pass (out, or back): one per ``bank_port_bytes``
+    chunk of the record."""
+    return math.ceil(config.record_bytes / config.bank_port_bytes)
+
+
 def spill_accesses_per_record(config: FilterAcceleratorConfig) -> int:
     """Bank accesses per spilled record: out and back, each ceil(record/port) accesses."""
-    return 2 * math.ceil(config.record_bytes / config.bank_port_bytes)
+    return 2 * spill_accesses_per_pass(config)
+
+
+@njit(cache=True)
+def book_spill_pass(
+    ports: Any,
+    buffer: int,
+    records: Any,
+    accesses_per_pass: int,
+    start: int,
+    occupancy: int,
+    recovery: int,
+) -> tuple[int, bool]:
+    """The register-file spill pass's timing, the one definition both fidelities call: lane
+    ``i`` (``records[i]`` records spilled) books its own bank ``i`` of `buffer` (the active
+    buffer) with the bank-port rule (`components.ray_buffer.book_bank_port`, on the ray
+    buffer's own calendar `ports`), one access per ``bank_port_bytes`` chunk (holding the port
+    `occupancy` cycles, then `recovery`): the write pass (every record out), then the read
+    pass (every record back), each access ready when the lane's previous one ends and the
+    first at `start`. Accesses booked before on the port (a scatter still draining) go first;
+    the pass books all its accesses at `start`, so later ones wait for it or use its gaps.
+    Returns (the cycle the last lane's last access ends, which ends the lock-step pass, or
+    `start` if nothing spills; whether a booking aliased the calendar)."""
+    end = start
+    aliased = False
+    for lane in range(records.shape[0]):
+        ready = start
+        for _access in range(2 * records[lane] * accesses_per_pass):
+            begin, wrapped = book_bank_port(ports, buffer, lane, ready, occupancy, recovery)
+            aliased = aliased or wrapped
+            ready = begin + occupancy
+        if ready > end:
+            end = ready
+    return end, aliased
+
+
+class SpillPorts:
+    """The lanes' own bank ports as the spill pass books them (`book_spill_pass`): on a ray
+    buffer's port calendar (a `components.ray_buffer.BankSchedule`, shared with every other
+    access of the banks) in the buffer `active_buffer()` names. Lane ``i`` sits beside bank
+    ``i`` (`components.ray_buffer.home_lane_of_bank`) and books its port directly, no link.
+    Both fidelities' compute sides hold one: the detailed `FilterEngine` (on the `RayBuffer`
+    block's schedule, given by the system builder) and the fast path's `FastCompute` (on the
+    fast ray buffer's, from its pricer). Without a ray buffer, `private` gives one of its own
+    (no other traffic: the no-contention case)."""
+
+    __slots__ = ("access_cycles", "active_buffer", "recovery", "schedule")
+
+    def __init__(self, schedule: Any, active_buffer: Callable[[], int]) -> None:
+        self.schedule = schedule
+        self.active_buffer = active_buffer
+        self.access_cycles = schedule.config.buffer_access_cycles
+        self.recovery = schedule.config.port_recovery_cycles
+
+    @classmethod
+    def private(cls, lanes: int, access_cycles: int, recovery: int = 0) -> SpillPorts:
+        """Ports of a buffer of its own, `lanes` banks, buffer 0 active."""
+        config = RayBufferConfig(
+            simd_width=lanes,
+            banks=lanes,
+            buffer_access_cycles=access_cycles,
+            port_recovery_cycles=recovery,
+        )
+        return cls(BankSchedule(config), lambda: 0)
+
+    def book(self, records: Any, accesses_per_pass: int, start: int) -> int:
+        """Book a spill pass of `records` (per lane, an int64 array) starting at `start`:
+        the cycle it ends (`book_spill_pass`)."""
+        end, aliased = book_spill_pass(
+            self.schedule.ports,
+            self.active_buffer(),
+            records,
+            accesses_per_pass,
+            start,
+            self.access_cycles,
+            self.recovery,
+        )
+        if aliased:
+            raise ModelError(
+                f"spill pass at {start}: a bank booked {PORT_CALENDAR_CYCLES} or more cycles "
+                "apart (raise components.ray_buffer.PORT_CALENDAR_CYCLES)"
+            )
+        return int(end)
+
+
+def spill_cycles(
+    records_per_lane: Sequence[int],
+    config: FilterAcceleratorConfig,
+    buffer_access_cycles: int,
+    port_recovery_cycles: int = 0,
+) -> int:
+    """Cycles of a spill pass on ports no other access uses: `book_spill_pass` from cycle 0
+    on empty ports (the no-contention case of the one rule; the spill issue's slots)."""
+    records = np.asarray(records_per_lane, dtype=np.int64)
+    if not records.any():
+        return 0
+    per_pass = spill_accesses_per_pass(config)
+    held = 2 * int(records.max()) * per_pass * (buffer_access_cycles + port_recovery_cycles)
+    ports = np.zeros((1, len(records), 1 << max(1, held.bit_length())), dtype=np.int64)
+    end, _aliased = book_spill_pass(
+        ports, 0, records, per_pass, 0, buffer_access_cycles, port_recovery_cycles
+    )
+    return int(end)
 
 
 @njit(cache=True, inline="always")
@@ -323,14 +439,6 @@ def group_span(latency_cycles: int, initiation_interval: int) -> int:
 
 
 _group_span = python_of(group_span)
-
-
-def spill_cycles(
-    records_per_lane: Sequence[int], config: FilterAcceleratorConfig, buffer_access_cycles: int
-) -> int:
-    """Cycles the lock-step engine waits for the slowest lane's spill traffic."""
-    worst = max(records_per_lane, default=0)
-    return worst * spill_accesses_per_record(config) * buffer_access_cycles
 
 
 # --------------------------------------------------------------------------- messages
@@ -366,12 +474,15 @@ class GroupIssue(Message):
 
 @message
 class GroupStarted(Message):
-    """Filter engine → kernel control: the group began issuing after ``stall_cycles``."""
+    """Filter engine → kernel control: the group began issuing after ``stall_cycles``; it
+    completes at ``completes`` (its `group_span` after it starts, or for a spill pass the end
+    of its lanes' bank accesses, `book_spill_pass`)."""
 
     step: int
     group: int
     stall_cycles: int
     stall_cause: str
+    completes: int = -1
 
 
 @message
@@ -459,7 +570,8 @@ class FilterEngine(Block):
     """N `FilterLane`s in lock step, driven one `GroupIssue` at a time by kernel control.
 
     simd_width: lanes (``core.simd_width``). units: the lanes' execution units.
-    buffer_access_cycles: ray-buffer access (``core.buffer_access_cycles``), for spills.
+    buffer_access_cycles, port_recovery_cycles: the ray buffer's access and port recovery
+    cycles, for the spill pass's own ports when no ray buffer's are given (`spill_ports`).
     Wire ``kernel_control.issue -> issue`` and ``started``/``completed`` back with latency 0
     (the two sit side by side; the fast path assumes it).
     """
@@ -473,6 +585,7 @@ class FilterEngine(Block):
         simd_width: int,
         units: ExecutionUnitsConfig,
         buffer_access_cycles: int,
+        port_recovery_cycles: int = 0,
     ) -> None:
         super().__init__(parent, name)
         self.config = config
@@ -488,6 +601,11 @@ class FilterEngine(Block):
         self._slot_end = 0
         self._waiting = False
         self._request_open = False
+        #: the lanes' own bank ports the spill pass books (the system builder gives the ray
+        #: buffer's, `SpillPorts`); by default ports of its own (no other traffic)
+        self.spill_ports = SpillPorts.private(
+            simd_width, buffer_access_cycles, port_recovery_cycles
+        )
         self.process(self._run(), "run")
 
     # -- lane states ----------------------------------------------------------------
@@ -559,9 +677,15 @@ class FilterEngine(Block):
             self._slot_end = self.now + issue.initiation_interval
             self.groups.value += 1
             self._start_group(issue)
+            complete = self.now + _group_span(issue.latency_cycles, issue.initiation_interval)
+            if issue.spill:  # the lanes' bank accesses, booked on their ports now
+                records = np.asarray(issue.spill, dtype=np.int64)
+                accesses = spill_accesses_per_pass(self.config)
+                complete = self.spill_ports.book(records, accesses, self.now)
             stall = self.now - issued
-            yield self.started.send(GroupStarted(issue.step, issue.group, stall, cause))
-            self.env.process(self._finish_group(issue, self.now))
+            started = GroupStarted(issue.step, issue.group, stall, cause, complete)
+            yield self.started.send(started)
+            self.env.process(self._finish_group(issue, self.now, complete))
 
     def _start_group(self, issue: GroupIssue) -> None:
         work = Cause(issue.work)
@@ -611,9 +735,10 @@ class FilterEngine(Block):
                         ),
                     )
 
-    def _finish_group(self, issue: GroupIssue, start: int) -> Generator[Event, Any, None]:
+    def _finish_group(
+        self, issue: GroupIssue, start: int, complete: int
+    ) -> Generator[Event, Any, None]:
         slot_end = start + issue.initiation_interval
-        complete = start + _group_span(issue.latency_cycles, issue.initiation_interval)
         if issue.partition_slots:
             # A fused partition: the group's last issue slots are the partition's extra ones.
             yield self.env.timeout(slot_end - issue.partition_slots - self.now)

@@ -129,12 +129,14 @@ class ComputeParams:
     """Everything the compute side's timing depends on, gathered from the architecture config.
 
     simd_width: lanes N (``core.simd_width``); integer_units: ``core.integer_units``;
-    buffer_access_cycles: ``ray_buffer.buffer_access_cycles`` (spill passes).
+    buffer_access_cycles, port_recovery_cycles: ``ray_buffer.buffer_access_cycles`` and
+    ``ray_buffer.port_recovery_cycles`` (the spill pass's issue slots, `spill_cycles`).
     """
 
     simd_width: int = 12
     integer_units: str = "ray_engine"
     buffer_access_cycles: int = 2
+    port_recovery_cycles: int = 0
     units: ExecutionUnitsConfig = field(default_factory=ExecutionUnitsConfig)
     accelerator: FilterAcceleratorConfig = field(default_factory=FilterAcceleratorConfig)
     control: KernelControlConfig = field(default_factory=KernelControlConfig)
@@ -148,6 +150,8 @@ class ComputeParams:
             )
         if not isinstance(self.buffer_access_cycles, int) or self.buffer_access_cycles < 1:
             raise BadInputError("compute", "buffer_access_cycles", "must be an integer >= 1")
+        if not isinstance(self.port_recovery_cycles, int) or self.port_recovery_cycles < 0:
+            raise BadInputError("compute", "port_recovery_cycles", "must be an integer >= 0")
 
     @classmethod
     def from_arch(cls, arch: Any) -> ComputeParams:
@@ -158,6 +162,7 @@ class ComputeParams:
             simd_width=arch.core.simd_width,
             integer_units=arch.core.integer_units,
             buffer_access_cycles=arch.ray_buffer.buffer_access_cycles,
+            port_recovery_cycles=arch.ray_buffer.port_recovery_cycles,
             units=arch.execution_units,
             accelerator=arch.filter_accelerator,
             control=arch.kernel_control,
@@ -809,7 +814,9 @@ _group_span = python_of(group_span)
 def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> GroupIssue | None:
     """The register-file spill pass after a step's partition, if any lane overflows."""
     records = spill_records_per_lane(mask, params.simd_width, params.accelerator)
-    cycles = spill_cycles(records, params.accelerator, params.buffer_access_cycles)
+    cycles = spill_cycles(
+        records, params.accelerator, params.buffer_access_cycles, params.port_recovery_cycles
+    )
     if not cycles:
         return None
     return GroupIssue(
@@ -885,12 +892,13 @@ class KernelControl(Block):
 
     def _issue(self, issue: GroupIssue) -> Generator[Event, Any, int]:
         """Issue one group: wait for it to start (operands), then for its issue slots.
-        Returns the cycle it completes (`group_span` after it starts)."""
+        Returns the cycle it completes (as the filter engine reports it: `group_span` after
+        it starts, a spill pass when its bank accesses end)."""
         issued = self.now
         self.timeline.close()
         yield self.issue.send(issue)
         started: GroupStarted = yield self.started.recv()
-        completes = self.now + _group_span(issue.latency_cycles, issue.initiation_interval)
+        completes = started.completes
         if started.stall_cycles:
             self.timeline.record(issued, self.now, Cause(started.stall_cause))
             self.stall_by_operands.value += started.stall_cycles
@@ -905,10 +913,13 @@ class KernelControl(Block):
             yield self.env.timeout(issue.initiation_interval)
         return completes
 
-    def _completions(self, outstanding: int, step: int) -> Generator[Event, Any, None]:
-        """Wait for `outstanding` of `step`'s groups to complete. Completions of an earlier
-        step that overlapped this one (`step_end`) are taken as they come and not waited for."""
-        self.timeline.enter(Cause.KERNEL_DEPENDENCY)
+    def _completions(
+        self, outstanding: int, step: int, cause: Cause = Cause.KERNEL_DEPENDENCY
+    ) -> Generator[Event, Any, None]:
+        """Wait for `outstanding` of `step`'s groups to complete (in `cause`). Completions of an
+        earlier step that overlapped this one (`step_end`) are taken as they come and not
+        waited for."""
+        self.timeline.enter(cause)
         owed = self._owed
         while outstanding:
             done: GroupCompleted = yield self.completed.recv()
@@ -926,22 +937,33 @@ class KernelControl(Block):
         """The barrier after `phase` (its groups issued, the last completing at `phase_end`):
         its cycles are `step_end`'s (`phase_barrier`'s unless `overlap`); the groups'
         completions, the spill pass and the lanes' sync are the events that realise them. A
-        barrier the next step may overlap waits for nothing: its completions are owed."""
+        barrier the next step may overlap waits for nothing: its completions are owed.
+
+        The spill pass (if any) starts at `phase_end` and ends when the filter engine's lanes
+        have made their bank accesses (`filter_accelerator.book_spill_pass`, on the ray
+        buffer's ports): its issue slots are partition work, the cycles it then waits for
+        busy ports ``bank_conflict``; its cycles are what `step_end` takes as the spill's."""
         spill = phase.spill
-        spill_span = (
-            0 if spill is None else _group_span(spill.latency_cycles, spill.initiation_interval)
-        )
-        next_issue, _wait = _step_end(
-            phase_end, self.now, spill_span, self.config.barrier_sync_cycles, overlap
-        )
+        issued_until = self.now
+        sync = self.config.barrier_sync_cycles
         step = phase.groups[0].step if phase.groups else -1
-        if overlap and next_issue == self.now:  # the next step issues while these drain
-            self._owed[step] = len(phase.groups)
+        next_issue, _wait = _step_end(phase_end, issued_until, 0, sync, overlap)
+        if spill is None and overlap and next_issue == issued_until:
+            self._owed[step] = len(phase.groups)  # the next step issues while these drain
             return
         yield from self._completions(len(phase.groups), step)
         if spill is not None:
-            yield from self._issue(replace(spill, last=True) if spill is last else spill)
-            yield from self._completions(1, spill.step)
+            if self.now != phase_end:
+                raise ModelError(
+                    f"kernel control: step {spill.step}'s spill pass would start at "
+                    f"{self.now}, not at its partition's end {phase_end}"
+                )
+            ends = yield from self._issue(replace(spill, last=True) if spill is last else spill)
+            waits = Cause.BANK_CONFLICT if ends > self.now else Cause.KERNEL_DEPENDENCY
+            yield from self._completions(1, spill.step, waits)
+            self.timeline.enter(Cause.KERNEL_DEPENDENCY)  # the lanes' sync
+            spill_cycles = self.now - phase_end
+            next_issue, _wait = _step_end(phase_end, issued_until, spill_cycles, sync, overlap)
         if next_issue < self.now:
             raise ModelError(
                 f"kernel control: step {phase.groups[0].step if phase.groups else '?'}'s "
@@ -998,6 +1020,7 @@ def build_compute_side(
         simd_width=params.simd_width,
         units=params.units,
         buffer_access_cycles=params.buffer_access_cycles,
+        port_recovery_cycles=params.port_recovery_cycles,
     )
     sim.connect(control.issue, engine.issue, latency_cycles=0)
     sim.connect(engine.started, control.started, latency_cycles=0)

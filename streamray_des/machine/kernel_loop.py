@@ -26,8 +26,8 @@ from components.kernel_control import step_end
 # `entries[k]`: one group issue of the plan, phases in order.
 E_GROUP, E_ELEMENTS, E_NEEDS, E_II, E_SPAN, E_MASK = range(6)
 N_ENTRY = 6
-# `phases[p]`: its first entry, the entry after its last, its spill pass (cycles).
-P_START, P_STOP, P_SPILL = range(3)
+# `phases[p]`: its first entry, the entry after its last.
+P_START, P_STOP = range(2)
 
 # `state`: where the request stands (kept between calls while it waits), the machine's
 # constants, then the cycles added per cause code since `FastCompute.settle` last folded them
@@ -61,20 +61,23 @@ N_STATE = K_FIRSTS + N_CAUSES
 DONE, WAITING = 0, 1
 
 
-def plan_arrays(phases: list[tuple[list[tuple[Any, ...]], int]]) -> tuple[Any, Any] | None:
-    """`entries` and `phases` of a plan's (group entries, spill cycles) pairs, or None if a
-    group sends addresses (those requests stay in Python)."""
+def plan_arrays(phases: list[tuple[list[tuple[Any, ...]], Any]]) -> tuple[Any, Any] | None:
+    """`entries` and `phases` of a plan's (group entries, spill pass) pairs, or None if a
+    group sends addresses or a phase has a spill pass (those requests stay in Python: the
+    spill pass books the lanes' bank ports, `FastCompute._spill_pass`)."""
     rows: list[list[int]] = []
     spans: list[list[int]] = []
     for groups, spill in phases:
+        if spill is not None:
+            return None
         start = len(rows)
         for group, elements, needs, ii, span, address_group, _n, _offsets, issue in groups:
             if address_group >= 0:
                 return None
             rows.append([group, elements, int(bool(needs)), ii, span, int(bool(issue.mask))])
-        spans.append([start, len(rows), spill])
+        spans.append([start, len(rows)])
     entries = np.array(rows, dtype=np.int64).reshape(len(rows), N_ENTRY)
-    return entries, np.array(spans, dtype=np.int64).reshape(len(spans), 3)
+    return entries, np.array(spans, dtype=np.int64).reshape(len(spans), 2)
 
 
 @njit(cache=True, inline="always")
@@ -198,7 +201,7 @@ def run_groups(
             t = now + entries[k, E_II]
             k += 1
         final = state[K_OVERLAP] != 0 and phase == phases.shape[0] - 1
-        t, wait = step_end(phase_end, t, phases[phase, P_SPILL], sync, final)
+        t, wait = step_end(phase_end, t, 0, sync, final)  # no spill pass (`plan_arrays`)
         if wait:
             n_firsts = _add_cause(state, n_firsts, CAUSE_DEPENDENCY, wait)
         phase_end = -1

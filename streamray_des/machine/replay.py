@@ -39,10 +39,13 @@ from simpy.events import Event
 
 from components.afu import FILL_STEP, ActiveBuffer, AfuRequest, StepGathers
 from components.dram import DramRequest, DramResponse
+from components.fast_pricing import W_AFU_TO_BUFFER
 from components.filter_accelerator import (
     ADDRESS_KINDS,
     LANE_OP_KINDS,
+    SpillPorts,
     group_span,
+    spill_accesses_per_pass,
     spill_accesses_per_record,
 )
 from components.interconnect import CAUSE_NAMES
@@ -518,6 +521,7 @@ CAUSE_CODES = {name: code for code, name in enumerate(CAUSE_NAMES)}
 #: A record row of no operands.
 NO_RECORD = (0, -1, 0, 0)
 PARTITION_WORK = Cause.PARTITION.value
+BANK_CONFLICT = Cause.BANK_CONFLICT.value
 KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value
 
 
@@ -583,24 +587,26 @@ class _CompiledIssue:
 
 
 class _CompiledPlan:
-    """A request's phases as the pairs (group entries, spill cycles) `FastCompute` runs, and
-    the compiled issues whose counts a run adds."""
+    """A request's phases as the pairs (group entries, spill pass) `FastCompute` runs, and
+    the compiled issues whose counts a run adds. A phase's spill pass is None or (records
+    per lane as an int64 array, its issue slots: `filter_accelerator.spill_cycles`)."""
 
     __slots__ = ("issues", "loop", "phases")
 
     def __init__(self, phases: list[Any], cache: _PlanCache) -> None:
         self.issues: list[_CompiledIssue] = []
-        self.phases: list[tuple[list[Any], int]] = []
+        self.phases: list[tuple[list[Any], tuple[Any, int] | None]] = []
         for phase in phases:
             entries = []
             for issue in phase.groups:
                 part = cache.issue(issue)
                 self.issues.append(part)
                 entries.append(part.entry)
-            spill = 0
+            spill = None
             if phase.spill is not None:
                 self.issues.append(cache.issue(phase.spill))
-                spill = _group_span(phase.spill.latency_cycles, phase.spill.initiation_interval)
+                records = np.asarray(phase.spill.spill, dtype=np.int64)
+                spill = (records, phase.spill.initiation_interval)
             self.phases.append((entries, spill))
         #: `streamray_des.machine.kernel_loop`'s arrays, with the groups its records cover and the
         #: results its groups send (elements, groups); None: the plan runs in Python
@@ -626,6 +632,7 @@ class _PlanCache:
         self.lanes = params.simd_width
         self.record_words = params.accelerator.record_words
         self.spill_accesses = spill_accesses_per_record(params.accelerator)
+        self.spill_accesses_per_pass = spill_accesses_per_pass(params.accelerator)
         self.plans: dict[Any, _CompiledPlan] = {}
         #: per kernel, `plan_request`'s phase cache; per group issue (by identity), compiled
         self.phase_plans: dict[str, dict[Any, Any]] = {}
@@ -780,6 +787,11 @@ class FastCompute:
         self._no_records = np.zeros((0, 4), dtype=np.int64)
         self.looping = False  # the current request runs in the compiled loop
         self._loop_start = -1  # the step of a request the loop has not started yet
+        #: the lanes' own bank ports the spill pass books (`use_pricer` gives the ray
+        #: buffer's); without a memory side, ports of its own (no other traffic)
+        self.spill_ports = SpillPorts.private(
+            lanes, params.buffer_access_cycles, params.port_recovery_cycles
+        )
 
     #: run the requests the compiled loop serves in it (False: every request in Python, the
     #: reference the loop is tested against)
@@ -856,6 +868,8 @@ class FastCompute:
     def use_pricer(self, pricer: Any) -> None:
         """Take the memory side's `GroupPricer` (the compiled loop books results on it)."""
         self.pricer = pricer
+        afu = pricer.afu
+        self.spill_ports = SpillPorts(pricer.ray_buffer.schedule, lambda: afu.active_buffer)
         state = self.loop_state
         state[K_BANKS], state[K_DELAY], state[K_RESIDENT] = (
             pricer.banks,
@@ -1028,14 +1042,40 @@ class FastCompute:
                     self.pricer.results(step, group, self._group_ray_ids(issue), end)
                 t = now + ii
                 g += 1
+            spill_cycles = 0
+            if spill is not None:
+                if self.fast_engine.now < phase_end - 1:
+                    # book the pass when every other access booked before its first cycle
+                    # is on the ports (the detailed ray buffer's batches up to phase_end - 1)
+                    self.group, self.t, self.phase_end = g, t, phase_end
+                    self._tick(phase_end - 1)
+                    return
+                spill_cycles = self._spill_pass(spill, phase_end)
             final = self.overlap and self.phase == len(phases) - 1
-            self.t, wait = _step_end(phase_end, t, spill, self.sync_cycles, final)
+            self.t, wait = _step_end(phase_end, t, spill_cycles, self.sync_cycles, final)
             if wait:
                 by_cause = self.by_cause
                 by_cause[KERNEL_DEPENDENCY] = by_cause.get(KERNEL_DEPENDENCY, 0) + wait
             self.phase_end = -1
             self.phase += 1
             self.group = 0
+
+    def _spill_pass(self, spill: tuple[Any, int], start: int) -> int:
+        """Book the spill pass `spill` (records per lane, issue slots) of the phase ending at
+        `start` on the lanes' bank ports (`SpillPorts.book`, the rule detailed mode's filter
+        engine books with), after the results whose writes reach their banks before `start`
+        (at the earliest: an AGU free when they reach the AFU); returns its cycles, those
+        beyond its issue slots (waits for busy ports) counted as ``bank_conflict``."""
+        records, slots = spill
+        pricer = self.pricer
+        if pricer is not None:
+            wire = int(pricer.wires[W_AFU_TO_BUFFER])
+            pricer.take_results(start - 1 - wire - pricer.agu_cycles)
+        per_pass = self.plan_cache.spill_accesses_per_pass
+        cycles = self.spill_ports.book(records, per_pass, start) - start
+        if cycles > slots:
+            self.by_cause[BANK_CONFLICT] = self.by_cause.get(BANK_CONFLICT, 0) + cycles - slots
+        return cycles
 
     def _run_loop(self, now: int) -> int:
         """Run the current request in the compiled loop from `now` until it ends or waits for

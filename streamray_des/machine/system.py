@@ -25,7 +25,7 @@ from components.afu import AddressFetchUnit, AfuConfig, FastAfu
 from components.dram import Dram, DramConfig
 from components.fast_dram import DramDoor, FastDram
 from components.fast_pricing import GroupPricer
-from components.filter_accelerator import FilterEngine
+from components.filter_accelerator import FilterEngine, SpillPorts
 from components.interconnect import FastInterconnect, Interconnect, InterconnectConfig
 from components.kernel_control import ComputeParams, KernelControl, MicroCodeStore
 from components.ray_buffer import FastRayBuffer, RayBuffer, RayBufferConfig
@@ -184,21 +184,31 @@ def _build_core(
         simd_width=lanes,
         record_bytes=configs.ray_buffer.record_bytes,
     )
+    afu = AddressFetchUnit(parent, "afu", configs.afu)
+    ray_buffer = RayBuffer(parent, "ray_buffer", configs.ray_buffer)
+    interconnect = Interconnect(parent, "interconnect", configs.interconnect)
+    scratchpad = Scratchpad(parent, "scratchpad", configs.scratchpad)
+    kernel_control = KernelControl(parent, "kernel_control", params, microcode)
+    filter_engine = FilterEngine(
+        parent,
+        "filter_engine",
+        params.accelerator,
+        simd_width=lanes,
+        units=params.units,
+        buffer_access_cycles=params.buffer_access_cycles,
+        port_recovery_cycles=params.port_recovery_cycles,
+    )
+    # Each lane sits beside its own bank: its spill pass books that port of the active buffer
+    # directly, on the ray buffer's calendar (as `FastCompute.use_pricer` does on the fast one).
+    filter_engine.spill_ports = SpillPorts(ray_buffer.schedule, lambda: afu.active_buffer)
     blocks: dict[str, Block] = {
         "stream_control": control,
-        "afu": AddressFetchUnit(parent, "afu", configs.afu),
-        "ray_buffer": RayBuffer(parent, "ray_buffer", configs.ray_buffer),
-        "interconnect": Interconnect(parent, "interconnect", configs.interconnect),
-        "scratchpad": Scratchpad(parent, "scratchpad", configs.scratchpad),
-        "kernel_control": KernelControl(parent, "kernel_control", params, microcode),
-        "filter_engine": FilterEngine(
-            parent,
-            "filter_engine",
-            params.accelerator,
-            simd_width=lanes,
-            units=params.units,
-            buffer_access_cycles=params.buffer_access_cycles,
-        ),
+        "afu": afu,
+        "ray_buffer": ray_buffer,
+        "interconnect": interconnect,
+        "scratchpad": scratchpad,
+        "kernel_control": kernel_control,
+        "filter_engine": filter_engine,
         "ray_buffer_dram_port": DramPort(parent, "ray_buffer_dram_port", dram, core),
         "scratchpad_dram_port": DramPort(parent, "scratchpad_dram_port", dram, core),
     }

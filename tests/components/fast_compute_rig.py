@@ -9,6 +9,7 @@ from typing import Any
 
 from components.afu import AfuConfig, FastAfu
 from components.fast_pricing import GroupPricer
+from components.filter_accelerator import SpillPorts
 from components.interconnect import FastInterconnect, InterconnectConfig
 from components.kernel_control import ComputeParams, MicroCodeStore
 from components.messages import KernelDone, KernelRequest, TimedLaneOperand
@@ -36,6 +37,8 @@ def run_fast(
     *,
     operands: Sequence[tuple[int, TimedLaneOperand]] | None = None,
     compiled: bool = True,
+    booked: Sequence[tuple[int, int, int, int]] = (),
+    spill_on_memory_side: bool = False,
 ) -> tuple[list[tuple[int, KernelDone]], FastCompute]:
     """Run `requests` ((arrival cycle, request)) through the fast path's kernel control, each
     when it has arrived and the one before is done; returns its `KernelDone`s (cycle sent,
@@ -43,7 +46,11 @@ def run_fast(
 
     `operands` (cycle, operand) reach the lanes as the message path's do; None: every
     element's operand is there at cycle 0, and lane-sent addresses bring none (as the
-    detailed rig whose lanes' operand and address ports are left unconnected)."""
+    detailed rig whose lanes' operand and address ports are left unconnected).
+    The spill pass books ports of its own, as the detailed rig's filter engine (which has no
+    memory side), unless `spill_on_memory_side`: then the rig's ray buffer's, which its
+    results' writes book too. `booked` (buffer, bank, ready, data bytes): accesses booked on
+    the spill pass's ports before the run (other traffic, `BankSchedule.reserve`)."""
     lanes = params.simd_width
     engine = FastEngine()
     afu = FastAfu(AfuConfig(simd_width=lanes, banks=lanes, integer_units=params.integer_units))
@@ -64,6 +71,12 @@ def run_fast(
         links=LINKS,
     )
     pricer.fast_engine = engine
+    if not spill_on_memory_side:
+        compute.spill_ports = SpillPorts.private(
+            lanes, params.buffer_access_cycles, params.port_recovery_cycles
+        )
+    for buffer, bank, ready, data_bytes in booked:
+        compute.spill_ports.schedule.reserve(buffer, bank, ready, data_bytes)
     engine.route("kernel_control", "lane_out", interconnect, 1)
     engine.route("afu", "to_buffer", ray_buffer, 1)
     if operands is None:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from components.filter_accelerator import (
     FilterAcceleratorConfig,
+    book_spill_pass,
     lane_counts,
     mask_runs,
     partition_dag,
@@ -24,6 +26,7 @@ from components.kernel_control import (
 )
 from components.kernel_schedule import DagNode, ExecutionUnitsConfig
 from components.messages import KernelDone, LaneOperand, LaneResult, MaskedKernelRequest
+from components.ray_buffer import PORT_CALENDAR_CYCLES, book_bank_port
 from streamray_des.kernel.block import Simulation
 from streamray_des.kernel.params import ConfigError
 from streamray_des.kernel.testing import Sink, Source
@@ -130,10 +133,12 @@ def test_spill_rule_by_hand():
 TEST = [DagNode(0, "add_sub", (), "test"), DagNode(1, "mul", (0,), "test")]
 
 
-def run_one(params, microcode, request, *, results=False, operands=None):
+def run_one(params, microcode, request, *, results=False, operands=None, booked=()):
     sim = Simulation(trace=True)
     source = Source(sim, "stream_control", [(0, request)])
     control, engine = build_compute_side(sim, params, microcode)
+    for buffer, bank, ready, data_bytes in booked:  # other traffic on the lanes' bank ports
+        engine.spill_ports.schedule.reserve(buffer, bank, ready, data_bytes)
     sink = Sink(sim, "sink", count=1)
     sim.connect(source.out, control.request, latency_cycles=0)
     sim.connect(control.done, sink.inp, latency_cycles=0)
@@ -162,24 +167,122 @@ def test_register_file_spill_adds_the_bank_passes():
     sim, sink, _ = run_one(params, microcode, request)
     # Test: 50 groups, add (2) -> mul (3): II 1, latency 5: issues 1..50, last done 55;
     # barrier -> 56. Partition: groups 0-39 all active (1 run: II 2, latency 4), 40-49
-    # inactive (1 run): issues 56, 58, ..., 154; last done 158. Spill: 8 records per lane x
-    # 2 accesses x 2 cycles = 32 -> 190; barrier sync -> 191.
+    # inactive (1 run): issues 56, 58, ..., 154; last done 158. Spill (no other traffic on
+    # the lanes' ports): 8 records per lane x 2 accesses x 2 cycles = 32 -> 190; barrier
+    # sync -> 191.
     assert sink.log == [(191, KernelDone(0, 80))]
     stats = sim.stats.to_dict()
     assert stats["filter_engine.lane0.spill_records"] == 8
     assert stats["filter_engine.lane1.spill_bank_accesses"] == 16
     assert stats["kernel_control.partition_cycles"] == 50 * 2 + 32
-    # The fast path (compiled loop and Python loop) prices the same spill.
-    for compiled in (True, False):
-        done, compute = run_fast(params, microcode, [(0, request)], compiled=compiled)
-        assert done == [(191, KernelDone(0, 80))]
-        assert compute.by_cause["partition"] == 50 * 2 + 32
-        totals = compute.lane_totals()
-        assert totals["spill_records"] == [8, 8] and totals["spill_bank_accesses"] == [16, 16]
+    assert stats["kernel_control.bank_conflict_cycles"] == 0
+    assert stats["kernel_control.kernel_dependency_cycles"] == 8
     # Without the spill (8 KB files), the same step ends at 158 + 1.
     roomy = ComputeParams(simd_width=2, units=units)
     assert run_one(roomy, microcode, request)[1].log == [(159, KernelDone(0, 80))]
     assert run_fast(roomy, microcode, [(0, request)])[0] == [(159, KernelDone(0, 80))]
+
+
+def _spill_step() -> tuple[ComputeParams, MicroCodeStore, MaskedKernelRequest]:
+    """The step of `test_register_file_spill_adds_the_bank_passes` (spill from cycle 158)."""
+    config = FilterAcceleratorConfig(register_file_kb=1, record_bytes=32, bank_port_bytes=32)
+    units = ExecutionUnitsConfig(comparator_units=2)
+    params = ComputeParams(simd_width=2, units=units, accelerator=config)
+    microcode = MicroCodeStore.from_dags({"k": {"only": TEST}}, units)
+    mask = (True,) * 80 + (False,) * 20
+    return params, microcode, MaskedKernelRequest(0, "k", 100, 80, mask)
+
+
+#: Writes on both lanes' banks in [157, 159), just before the spill pass (from 158); a
+#: 16-byte write holds a port 2 cycles.
+EARLY_WRITES = ((0, 0, 157, 16), (0, 1, 157, 16))
+#: A write on lane 1's bank in the middle of its spill pass.
+LATE_WRITE = (0, 1, 170, 16)
+
+
+@pytest.mark.parametrize(
+    ("booked", "done", "conflict"),
+    [
+        ((), 191, 0),  # no other traffic: 158 + 32, sync -> 191
+        # Both lanes' ports busy until 159: each pass runs 159..191 (16 accesses of 2
+        # cycles); done 191 + 1.
+        (EARLY_WRITES, 192, 1),
+        # Lane 1's accesses at 159, 161, ..., 167 (the 5th ends 169); the 6th wants
+        # [169, 171) but 170-171 are booked, so it starts at 172, and its last ten end at
+        # 172 + 11 * 2 = 194; the lock-step pass ends with lane 1: done 194 + 1.
+        ((*EARLY_WRITES, LATE_WRITE), 195, 4),
+    ],
+)
+def test_the_spill_pass_books_the_lanes_bank_ports_in_both_fidelities(booked, done, conflict):
+    """The spill pass books each lane's own bank port (`book_spill_pass`): writes booked on
+    those ports before it delay it, in detailed mode and in fast mode (its compiled loop and
+    Python loop). Its issue slots stay partition work; the cycles beyond them wait for the
+    ports (``bank_conflict``)."""
+    params, microcode, request = _spill_step()
+    sim, sink, _ = run_one(params, microcode, request, booked=booked)
+    assert sink.log == [(done, KernelDone(0, 80))]
+    stats = sim.stats.to_dict()
+    assert stats["kernel_control.partition_cycles"] == 50 * 2 + 32
+    assert stats["kernel_control.bank_conflict_cycles"] == conflict
+    for compiled in (True, False):
+        got, compute = run_fast(params, microcode, [(0, request)], compiled=compiled, booked=booked)
+        assert got == [(done, KernelDone(0, 80))]
+        assert compute.by_cause["partition"] == 50 * 2 + 32
+        assert compute.by_cause.get("bank_conflict", 0) == conflict
+        totals = compute.lane_totals()
+        assert totals["spill_records"] == [8, 8] and totals["spill_bank_accesses"] == [16, 16]
+
+
+def test_the_fast_spill_pass_waits_for_the_scatters_booked_before_it():
+    """On the memory side's own ports the step's result writes are the other traffic: group
+    46's results (sent at its end, 60 + 2 * 46 = 152; mux 153, AFU 155, AGU ready 156, at the
+    bank 157) write slots 92 and 93 (banks 0 and 1) in [157, 159), so both passes start at
+    159, as with `EARLY_WRITES` (done 192); group 47's (at the banks at 159, after the pass
+    is booked at 158) wait for it. With `LATE_WRITE` too: 195."""
+    params, microcode, request = _spill_step()
+    for booked, done in (((), 192), ((LATE_WRITE,), 195)):
+        got, compute = run_fast(
+            params, microcode, [(0, request)], booked=booked, spill_on_memory_side=True
+        )
+        assert got == [(done, KernelDone(0, 80))]
+        compute.pricer.take_results(10**9)  # the AFU takes the rest
+        ports = compute.pricer.ports
+        # group 47's write to slot 94 (bank 0, ready at 159) goes after the pass (ends 191)
+        assert ports[0, 0, 191] == 192 and ports[0, 0, 192] == 193
+
+
+def test_book_spill_pass_by_hand():
+    """Lane i books bank i of the buffer named, write pass then read pass, each access when
+    the lane's last ends; the pass ends with its slowest lane."""
+    lanes = 2
+    records = np.array([3, 1], dtype=np.int64)
+
+    def ports() -> np.ndarray:
+        return np.zeros((2, lanes, PORT_CALENDAR_CYCLES), dtype=np.int64)
+
+    # Lane 0: 3 records out and back, one access each: 6 accesses of 2 cycles from 10 -> 22;
+    # lane 1: 2 accesses -> 14.
+    calendar = ports()
+    assert book_spill_pass(calendar, 1, records, 1, 10, 2, 0) == (22, False)
+    assert not calendar[0].any()  # buffer 1's ports only
+    # A write booked on bank 0 at [12, 14) first: lane 0's second access waits: 10, 14, 16,
+    # ..., 22 -> 24.
+    calendar = ports()
+    book_bank_port(calendar, 0, 0, 12, 2, 0)
+    assert book_bank_port(calendar, 0, 1, 12, 2, 0) == (12, False)
+    assert book_spill_pass(calendar, 0, records, 1, 10, 2, 0) == (24, False)
+    # ... and one booked after the pass, ready at 12 too, waits for the whole pass.
+    assert book_bank_port(calendar, 0, 0, 12, 2, 0) == (24, False)
+    # Two accesses per pass (a 64-byte record on a 32-byte port): lane 0 makes 12 -> 34.
+    assert book_spill_pass(ports(), 0, records, 2, 10, 2, 0)[0] == 34
+    # A port that recovers 1 cycle after each access: lane 0's accesses start 10, 13, ..., 25
+    # -> 27.
+    assert book_spill_pass(ports(), 0, records, 1, 10, 2, 1)[0] == 27
+    # The no-contention case, from 0: the spill issue's slots.
+    config = FilterAcceleratorConfig(register_file_kb=1, record_bytes=32, bank_port_bytes=32)
+    assert spill_cycles([3, 1], config, 2) == 12
+    assert spill_cycles([3, 1], config, 2, port_recovery_cycles=1) == 17
+    assert spill_cycles([0, 0], config, 2) == 0
 
 
 def test_op_and_register_file_counts():
