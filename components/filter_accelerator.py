@@ -23,10 +23,15 @@ Timing rules shared with the transaction-level path (`components.kernel_control`
 - **Register-file spill.** Element ``e`` of a step lives on lane ``e mod N``. After the
   partition, a lane's active elements sit in its active register file and its inactive ones in
   the inactive file, ``record_bytes`` each. Records beyond a file's capacity spill to the lane's
-  own ray-buffer bank: each spilled record is written out and read back (two passes through the
-  single-ported bank port), ``ceil(record_bytes / bank_port_bytes)`` accesses per pass, each
-  taking the buffer access time. Lanes spill in parallel (each to its own bank); the lock-step
-  engine waits for the slowest lane. See `spill_records_per_lane`, `spill_cycles`.
+  own ray-buffer bank (lane ``i``: bank ``i`` of the active buffer): each spilled record is
+  written out and read back (two passes through the single-ported bank port),
+  ``ceil(record_bytes / bank_port_bytes)`` accesses per pass, each booked on the port with the
+  bank-port rule (`components.ray_buffer.book_bank_port`, the buffer access time, on the ray
+  buffer's own calendar, so a scatter still draining delays it and later accesses wait for
+  it). Lanes spill in parallel (each to its own bank); the lock-step pass ends when the last
+  lane's last access does. The rule is `book_spill_pass`, called by this engine and by the fast
+  path's `FastCompute` (through `SpillPorts`); `spill_cycles` is its no-contention case (the
+  spill issue's slots). See `spill_records_per_lane`.
 - **Operands.** Element ``e`` of the step's operand phase (its first per-input phase that
   gathers) is group ``e // N``, lane ``e mod N``. A group cannot issue before the `LaneOperand`
   of every lane holding an element has arrived; the lock-step engine stalls until then. The

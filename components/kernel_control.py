@@ -17,7 +17,9 @@ come from the mask (`components.filter_accelerator.partition_timing`).
    started and complete ``latency`` cycles after it started (the modulo schedule's latency).
    A group of the operand phase does not start before its operands are at every lane holding
    an element (the stall is recorded with the cause the filter engine reports);
-3. after the partition phase, the register-file spill pass, if any (PARTITION);
+3. after the partition phase, the register-file spill pass, if any: the lanes' bank accesses
+   (`filter_accelerator.book_spill_pass`); its no-contention cycles are PARTITION, its waits
+   for busy ports BANK_CONFLICT;
 4. a barrier after each phase: wait for the last group to complete (drain) and
    ``barrier_sync_cycles`` for the lanes' done flags (KERNEL_DEPENDENCY);
 5. `KernelDone` when the last phase's barrier is passed; every request is answered once.
@@ -719,7 +721,8 @@ def phase_barrier(
     """The barrier after each phase of a kernel request, the one definition of its cycles.
 
     The next phase issues once this phase's last group has completed (`phase_end`, the latest
-    issue + `group_span`), its spill pass has run (`spill_cycles`, 0 when no lane overflows)
+    issue + `group_span`), its spill pass has run (`spill_cycles`: from `phase_end` to the end
+    of its last bank access, `filter_accelerator.book_spill_pass`; 0 when no lane overflows)
     and the lanes' done flags have synchronised (`sync_cycles`, ``barrier_sync_cycles``).
     Returns (the next phase's first issue cycle, the cycles kernel control waits in
     ``kernel_dependency`` after its last issue slot at `issued_until`; the spill pass is

@@ -3,7 +3,8 @@ phases (`streamray_des.machine.replay.FastCompute`'s rules) until the request en
 group's operands, booking each group's results on the memory side's arrays as it goes
 (`components.fast_pricing.route_results`).
 
-It serves the requests whose plans send no addresses from the lanes, with the memory side
+It serves the requests whose plans send no addresses from the lanes and have no spill pass
+(which books the lanes' bank ports, `FastCompute._spill_pass`), with the memory side
 pricing eagerly (`GroupPricer.eager`); `FastCompute` runs the others itself, by the same rules
 in Python (the reference the compiled loop is tested against, tests/system/test_system.py).
 

@@ -193,6 +193,38 @@ def test_fast_and_detailed_agree_on_a_multicore_machine() -> None:
     assert_stalls_agree(fast, detailed)
 
 
+#: Register files of 4 records (1 KB of 256-byte records): a step of the 8x8 stream puts
+#: up to 8 elements on each of 8 lanes, so most steps spill (458 records on cornell).
+SPILLS = ("simd_width=8", "filter_accelerator.register_file_kb=1",
+          "filter_accelerator.record_bytes=256")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("interconnect", "placement"),
+    [
+        ("neighbours", "ray_engine"),
+        pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
+        pytest.param("simple", "ray_engine", marks=pytest.mark.slow),
+        pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
+    ],
+)
+def test_fast_and_detailed_agree_when_register_files_spill(
+    interconnect: str, placement: str
+) -> None:
+    """Spill passes booking the lanes' bank ports among the scatters and gathers
+    (`filter_accelerator.book_spill_pass`), in both fidelities."""
+    options = (*SPILLS, f"interconnect={interconnect}", f"integer_units={placement}")
+    for run in runs("cornell", *options):
+        spilled = sum(v for n, v in run.counter_values().items() if n.endswith("spill_records"))
+        assert spilled == 458, run.mode
+    fast, detailed = both("cornell", *options)
+    assert_agree(fast, detailed)
+    assert_stalls_agree(fast, detailed)
+    if interconnect == "simple" and placement == "filter_engine":  # the message path
+        assert fast.cycles == detailed.cycles
+        assert fast.stall_cycles == detailed.stall_cycles
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("simd", "buffer_kb", "placement"),
