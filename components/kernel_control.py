@@ -54,7 +54,6 @@ from components.filter_accelerator import (
     GroupIssue,
     GroupStarted,
     PartitionTiming,
-    group_span,
     mask_runs,
     op_counts,
     ops_tuple,
@@ -811,7 +810,6 @@ def feeds_next_step(
 
 
 _step_end = python_of(step_end)
-_group_span = python_of(group_span)
 
 
 def _spill_issue(step: int, mask: tuple[bool, ...], params: ComputeParams) -> GroupIssue | None:

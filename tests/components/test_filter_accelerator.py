@@ -231,6 +231,8 @@ def test_the_spill_pass_books_the_lanes_bank_ports_in_both_fidelities(booked, do
         assert compute.by_cause.get("bank_conflict", 0) == conflict
         totals = compute.lane_totals()
         assert totals["spill_records"] == [8, 8] and totals["spill_bank_accesses"] == [16, 16]
+        # a plan with a spill pass runs in Python (the pass books the ports between events)
+        assert compute.plan_cache.plan(request).loop is None
 
 
 def test_the_fast_spill_pass_waits_for_the_scatters_booked_before_it():
