@@ -13,18 +13,25 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Generator
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from fractions import Fraction
 from typing import Any, Literal, cast
 
+import numpy as np
 from simpy.events import Event
 
 from components.dram_engine import (
     MAX_BANKS,
+    N_LAYOUT,
+    X_COUNTS,
+    X_CYCLE,
     AddressMapping,
     ChannelController,
     ChannelCounts,
     CompletionCallback,
+    fixed_latency_add,
+    fixed_latency_advance,
+    fixed_latency_memory,
 )
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.clock import NEVER
@@ -440,6 +447,17 @@ class DramEngine:
             return self._single.next_activity_for_requests()
         return min(channel.next_activity_for_requests() for channel in self.channels)
 
+    def memory(self) -> tuple[tuple[Any, ...], Any]:
+        """The channels' memory blocks and their layouts (one row each), for compiled code
+        that drives the controllers itself (`components.fast_dram`); valid until `reserve`."""
+        channels = self.channels
+        return tuple(c.mem for c in channels), np.stack([c.layout for c in channels])
+
+    def reserve(self, slots: int) -> None:
+        """At least `slots` free transaction slots in every channel (`memory` changes)."""
+        for channel in self.channels:
+            channel.reserve(slots)
+
     def result(self, end_cycle: int | None = None) -> DramResult:
         """Statistics of cycles 0 .. end_cycle - 1 (advancing to `end_cycle` if given)."""
         if end_cycle is not None and end_cycle > self.cycle:
@@ -461,33 +479,34 @@ class DramEngine:
 class FixedLatencyDram:
     """Every request completes a fixed number of DRAM cycles after it arrives (DRAMsim3's
     ideal memory): no banks, no queue limit, no bandwidth limit. Energy counts one burst per
-    request and precharge standby for every rank-cycle (no activations or refresh)."""
+    request and precharge standby for every rank-cycle (no activations or refresh).
+
+    Its state is one array (`mem`) and its rule the compiled `fixed_latency_add` /
+    `fixed_latency_advance` (`components.dram_engine`), which the fast DRAM calls too."""
 
     def __init__(self, config: DramConfig, on_complete: CompletionCallback) -> None:
         self.config = config
         self.on_complete = on_complete
-        self.cycle = 0
-        self.counts = ChannelCounts()
+        self.mem = fixed_latency_memory(config.fixed_latency_cycles)
+
+    @property
+    def cycle(self) -> int:
+        return int(self.mem[X_CYCLE])
+
+    @property
+    def counts(self) -> ChannelCounts:
+        return ChannelCounts(*self.mem[X_COUNTS:].tolist())
 
     def advance(self, until: int) -> None:
         if until < self.cycle:
             raise ValueError(f"DRAM time runs forward: cycle {until} < {self.cycle}")
-        self.cycle = until
+        fixed_latency_advance(self.mem, until)
 
     def can_accept(self, address: int, is_write: bool) -> bool:
         return True
 
     def add(self, address: int, is_write: bool, token: Any) -> None:
-        latency = self.config.fixed_latency_cycles
-        counts = self.counts
-        if is_write:
-            counts.num_writes_done += 1
-            counts.num_write_cmds += 1
-        else:
-            counts.num_reads_done += 1
-            counts.num_read_cmds += 1
-            counts.total_read_latency_cycles += latency
-        self.on_complete(token, self.cycle + latency)
+        self.on_complete(token, int(fixed_latency_add(self.mem, is_write)))
 
     def admit(self, backlog: deque[tuple[int, bool, Any]]) -> None:
         """Add every request (address, is_write, token) of `backlog` (never full)."""
@@ -497,11 +516,18 @@ class FixedLatencyDram:
     def next_activity(self) -> int:
         return NEVER
 
+    def memory(self) -> tuple[tuple[Any, ...], Any]:
+        """`DramEngine.memory`: the one array (it has no layout)."""
+        return (self.mem,), np.zeros((1, N_LAYOUT), np.int64)
+
+    def reserve(self, slots: int) -> None:
+        """`DramEngine.reserve`: there is always room."""
+
     def result(self, end_cycle: int | None = None) -> DramResult:
         if end_cycle is not None and end_cycle > self.cycle:
             self.advance(end_cycle)
         rank_cycles = self.cycle * self.config.ranks * self.config.channels
-        return DramResult(self.config, self.cycle, replace(self.counts), 0, rank_cycles)
+        return DramResult(self.config, self.cycle, self.counts, 0, rank_cycles)
 
 
 AnyDramEngine = DramEngine | FixedLatencyDram

@@ -789,7 +789,7 @@ def _accept(
     return _add(_views(mem, layout), address, is_write, rank, bank, row, column, -1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _next_activity(mem: Any, layout: Any) -> int:
     """The earliest cycle at which a queued request may progress; NEVER if none can."""
     timing = mem[layout[L_TIMING] : layout[L_COUNTS]]
@@ -808,6 +808,42 @@ def next_activity(state: Any, timing: Any) -> int:
         ):
             return NEVER
     return max(state[S_WAKE], state[S_CYCLE])
+
+
+# ------------------------------------------------------------------ the fixed-latency model
+# `components.dram.FixedLatencyDram`'s state, one array: the next cycle, the latency (tCK),
+# then `counts` (ChannelCounts' fields, C_* above).
+X_CYCLE, X_LATENCY, X_COUNTS = range(3)
+
+
+def fixed_latency_memory(latency: int) -> Any:
+    """The fixed-latency model's array, at cycle 0 with nothing counted."""
+    mem = np.zeros(X_COUNTS + N_COUNTS, np.int64)
+    mem[X_LATENCY] = latency
+    return mem
+
+
+@njit(cache=True, inline="always")
+def fixed_latency_advance(mem: Any, until: int) -> None:
+    """Time runs to `until` (nothing else changes with it)."""
+    if until > mem[X_CYCLE]:
+        mem[X_CYCLE] = until
+
+
+@njit(cache=True, inline="always")
+def fixed_latency_add(mem: Any, is_write: bool) -> int:
+    """Accept a request at cycle mem[X_CYCLE] (there is always room): count it, and return
+    its completion cycle, the fixed latency later."""
+    latency = mem[X_LATENCY]
+    counts = mem[X_COUNTS:]
+    if is_write:
+        counts[C_WRITES_DONE] += 1
+        counts[C_WRITE_CMDS] += 1
+    else:
+        counts[C_READS_DONE] += 1
+        counts[C_READ_CMDS] += 1
+        counts[C_READ_LATENCY] += latency
+    return mem[X_CYCLE] + latency
 
 
 class ChannelController:
