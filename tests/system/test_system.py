@@ -187,7 +187,7 @@ def test_driving_the_dram_ahead_to_the_horizon_changes_no_count(monkeypatch) -> 
     """The fast DRAM is driven ahead of the other logics up to `FastEngine.horizon`, by the
     lookaheads the system builder gives them. With every lookahead 0 it is driven only up to
     the next pending batch (an event per activity beyond): same cycles and counts, on one
-    core and on two sharing the DRAM, and for the Python front end (two channels) too."""
+    core and on two sharing the DRAM, and with two DRAM channels."""
     from streamray_des.kernel.fast_engine import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
