@@ -579,7 +579,13 @@ def price_gathers_in_order(
     blocks: int,
     layout: int,
     latest: Any,
-) -> int:
+    pending: Any,
+    count: int,
+    result_buffer: int,
+    result_occupancy: int,
+    misses: Any,
+    order: Any,
+) -> tuple[int, int]:
     """`price_gathers` with bank copies, or with records across banks: each element reads
     `blocks` blocks of its record, block ``j`` of slot ``s`` in bank ``bank_of_block(s, j)``
     (one block under ``one_bank``): ``elements * blocks`` accesses, as the AFU issues them
@@ -596,11 +602,34 @@ def price_gathers_in_order(
     moments, a gap can still take). `occupancy`: cycles of one block's access. `heap`,
     `waits` and `miss_ready` hold an entry per access (access ``a = element * blocks + j``;
     `miss_ready[a]`: the cycle a missing block's address is ready, else -1), `latest` a row
-    per element [latest arrival, its cause, blocks to come]. Returns the number of missing
-    accesses."""
+    per element [latest arrival, its cause, blocks to come].
+
+    The `count` results pending (`route_results`' rows, on their way to the AFU or there) are
+    written in the same time order (`_result_events`): the AFU takes each at its arrival (those
+    there by `now` before the step's gathers, the later ones after, as the message path's AFU
+    handles them), and each write (through the lane's bank when copied, `via_lane`) books its
+    bank accesses when ready, interleaved with the gathers' (a result arriving after `now` no
+    longer waits behind gathers that are ready after it, nor takes a port before gathers
+    ready before it). At equal cycles a result goes first (its step is earlier). Capacity
+    misses go to `misses` as `write_results`' do. `heap` then needs ``accesses + count``
+    entries and `order` ``count``. Returns (missing accesses, results that missed)."""
     _clear_records(records, slots.shape[0], lanes)
     missing = 0
-    size = 0
+    results = count
+    # the pending results by arrival, then sending order (the AFU's arbitration order)
+    for row in range(results):
+        k = row
+        while k > 0 and pending[order[k - 1], 0] > pending[row, 0]:
+            order[k] = order[k - 1]
+            k -= 1
+        order[k] = row
+    first_late = 0  # the results there by `now` take their AGU before the step's gathers
+    while first_late < results and pending[order[first_late], 0] <= now:
+        first_late += 1
+    size, missed = _result_events(
+        agu_free, counts, pending, order, 0, first_late, heap, 0, 0, resident, banks, lanes,
+        reach, wires, agu_cycles, misses,
+    )  # fmt: skip
     for i in range(slots.shape[0]):
         slot = slots[i]
         latest[i, 0] = -1
@@ -617,12 +646,29 @@ def price_gathers_in_order(
             counts[R_HITS] += 1
             waits[access] = 0
             at_buffer = ready + wires[W_AFU_TO_BUFFER]
-            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (access << 2))
+            size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | ((access + results) << 2))
+    size, missed = _result_events(
+        agu_free, counts, pending, order, first_late, results, heap, size, missed, resident,
+        banks, lanes, reach, wires, agu_cycles, misses,
+    )  # fmt: skip
     while size:
         key = _heap_pop(heap, size)
         size -= 1
         cycle = key >> CYCLE_SHIFT
-        access, stage = (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
+        event, stage = (key >> 2) & ((1 << (CYCLE_SHIFT - 2)) - 1), key & 3
+        if event < results:  # a result's write: stage 1 into the lane's bank, 2 out, 3 home
+            row = order[event]
+            lane = pending[row, 2]
+            if stage == 3:
+                book_bank(ports, counts, result_buffer, bank_of_block(pending[row, 1], 0, banks,
+                          ONE_BANK), cycle, result_occupancy, recovery)  # fmt: skip
+            else:
+                end, _w = book_bank(
+                    ports, counts, result_buffer, lane, cycle, result_occupancy, recovery
+                )
+                size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (event << 2) | (stage + 1))
+            continue
+        access = event - results
         i = access // blocks
         lane = i % lanes
         bank = bank_of_block(slots[i], access % blocks, banks, layout)
@@ -647,13 +693,60 @@ def price_gathers_in_order(
         waits[access] += wait
         if stage == 0 and copied:
             counts[R_COPIES] += 1
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 1)
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (event << 2) | 1)
         elif stage == 1:
-            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (access << 2) | 2)
+            size = _heap_push(heap, size, (end << CYCLE_SHIFT) | (event << 2) | 2)
         else:
             at_mux = end + wires[W_BANK_TO_INTERCONNECT]
-            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (access << 2) | 3)
-    return missing
+            size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | (event << 2) | 3)
+    return missing, missed
+
+
+@njit(cache=True, inline="always")
+def _result_events(
+    agu_free: Any,
+    counts: Any,
+    pending: Any,
+    order: Any,
+    begin: int,
+    end: int,
+    heap: Any,
+    size: int,
+    missed: int,
+    resident: int,
+    banks: int,
+    lanes: int,
+    reach: int,
+    wires: Any,
+    agu_cycles: int,
+    misses: Any,
+) -> tuple[int, int]:
+    """`price_gathers_in_order`'s results ``order[begin:end]`` (rows of `pending`, in the
+    AFU's order): each takes its AGU at its arrival (the lane's own when it is copied through
+    the lane's bank, `via_lane`, else the bank's home, as `write_results`), then its first
+    bank access goes on the heap as event ``k`` (its index in `order`): stage 1 (into the
+    lane's bank) when copied, else 3 (its own bank). A capacity miss goes to `misses` (row
+    `missed` on). Returns (heap size, misses)."""
+    for k in range(begin, end):
+        row = order[k]
+        arrived, slot, lane = pending[row, 0], pending[row, 1], pending[row, 2]
+        bank = bank_of_block(slot, 0, banks, ONE_BANK)  # a result is one block (`eager`)
+        copied = via_lane(bank % lanes, lane, reach) >= 0
+        ready = reserve_agu(agu_free, lane if copied else bank % lanes, arrived, agu_cycles)
+        counts[A_COMPUTED] += 1
+        counts[A_BANK_REQUESTS] += 1
+        if slot >= resident:
+            for column in range(5):
+                misses[missed, column] = pending[row, column]
+            misses[missed, 0] = ready
+            missed += 1
+            continue
+        counts[R_HITS] += 1
+        if copied:
+            counts[R_COPIES] += 1
+        at = ready + wires[W_AFU_TO_BUFFER]
+        size = _heap_push(heap, size, (at << CYCLE_SHIFT) | (k << 2) | (1 if copied else 3))
+    return size, missed
 
 
 # =============================================================================== glue
@@ -807,7 +900,7 @@ class GroupPricer:
         for the lanes' addresses (filter engine); tell kernel control the arrivals."""
         self._tell_compute(step, slots, data_bytes)
         groups = -(-len(slots) // self.lanes)
-        if not self.ray_engine or self.copies:
+        if not self.ray_engine:
             self.take_results(now)
         self.afu.counts["groups"] += groups
         if not self.ray_engine:
@@ -823,18 +916,22 @@ class GroupPricer:
             return
         occupancy = self.ray_buffer.schedule.occupancy(data_bytes)
         if self.copies:
-            if len(self._heap) < len(slots):
-                self._heap = np.empty(2 * len(slots), dtype=np.int64)
-                self._waits = np.empty(2 * len(slots), dtype=np.int64)
+            self._room_in_order(len(slots))
             if len(self._latest) < len(slots):
                 self._latest = np.empty((2 * len(slots), 3), dtype=np.int64)
-            missing = price_gathers_in_order(
+            active = self.afu.active_buffer
+            missing, missed = price_gathers_in_order(
                 self.agu_free, self.ports, self.booked, self.counts,
                 self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
                 self.resident,
                 self.banks, self.lanes, self.reach, self.delay, self.wires, self.agu_cycles,
                 records, miss_ready, self._heap, self._waits, 1, ONE_BANK, self._latest,
+                self.pending, self.pending_count, active,
+                self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses, self._taking,
             )  # fmt: skip
+            self.pending_count = 0
+            if missed:
+                self._send_write_misses(active, missed)
         else:  # the results that reached the AFU by now first (`take_results`)
             self._room_for_misses()
             active = self.afu.active_buffer
@@ -861,13 +958,10 @@ class GroupPricer:
         self, step: int, slots: Any, buffer: int, data_bytes: int, blocks: int, now: int
     ) -> None:
         """`take_gathers` of a step whose records lie across banks (`price_gathers_in_order`):
-        the results that reached the AFU by `now` first, then every block of every gather in
-        time order; missing blocks go on as the message path's requests."""
-        self.take_results(now)
+        every block of every gather and the pending results in time order; missing blocks go
+        on as the message path's requests."""
         accesses = len(slots) * blocks
-        if len(self._heap) < accesses:
-            self._heap = np.empty(2 * accesses, dtype=np.int64)
-            self._waits = np.empty(2 * accesses, dtype=np.int64)
+        self._room_in_order(accesses)
         if len(self._miss_ready) < accesses:
             self._miss_ready = np.empty(2 * accesses, dtype=np.int64)
         if len(self._latest) < len(slots):
@@ -878,13 +972,18 @@ class GroupPricer:
         routes, lengths = self.operand_routes
         width = self.bank_width
         occupancy = self.ray_buffer.schedule.occupancy(min(width, data_bytes))
-        missing = price_gathers_in_order(
+        active = self.afu.active_buffer
+        missing, missed = price_gathers_in_order(
             self.agu_free, self.ports, self.booked, self.counts,
             self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
             self.resident, self.banks, self.lanes, self.reach, self.delay, self.wires,
             self.agu_cycles, records, miss_ready, self._heap, self._waits, blocks, self.layout,
-            self._latest,
+            self._latest, self.pending, self.pending_count, active,
+            self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses, self._taking,
         )  # fmt: skip
+        self.pending_count = 0
+        if missed:
+            self._send_write_misses(active, missed)
         if missing:
             lanes = self.lanes
             for access in np.flatnonzero(miss_ready[:accesses] >= 0).tolist():
@@ -1075,6 +1174,16 @@ class GroupPricer:
             grown = np.empty((2 * needed, 5), dtype=np.int64)
             grown[: self.pending_count] = self.pending[: self.pending_count]
             self.pending = grown
+
+    def _room_in_order(self, accesses: int) -> None:
+        """`price_gathers_in_order`'s scratch for `accesses` gathered accesses and every
+        pending result: heap entries for both, waits, `misses` rows and `_taking` entries."""
+        self._room_for_misses()
+        events = accesses + self.pending_count
+        if len(self._heap) < events:
+            self._heap = np.empty(2 * events, dtype=np.int64)
+        if len(self._waits) < accesses:
+            self._waits = np.empty(2 * accesses, dtype=np.int64)
 
     def _room_for_misses(self) -> None:
         """Rows in `misses` for every pending result (`write_results` may miss them all), and
