@@ -235,12 +235,14 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
     records = np.full((2, 4), 99, dtype=np.int64)
     miss = np.zeros(3, dtype=np.int64)
     heap, waits = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
-    missing = fp.price_gathers_in_order(
+    missing, missed = fp.price_gathers_in_order(
         agu_free, ring, booked, counts, lane_operands, routes, lengths,
         np.array([1, 3, 0], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, 0, 1, WIRES, 1, records,
         miss, heap, waits, 1, ONE_BANK, np.zeros((3, 3), dtype=np.int64),
+        np.zeros((0, 5), dtype=np.int64), 0, 0, 2, np.zeros((0, 5), dtype=np.int64),
+        np.zeros(0, dtype=np.int64),
     )  # fmt: skip
-    assert missing == 0
+    assert (missing, missed) == (0, 0)
     assert records.tolist() == [[2, 11, 0, ic.CAUSE_NONE], [1, 7, 0, ic.CAUSE_NONE]]
     bank0 = [c for c in range(64) if ring[0, 0, c] == c + 1]
     bank1 = [c for c in range(64) if ring[0, 1, c] == c + 1]
@@ -248,6 +250,36 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
     assert counts[rc.R_COPIES] == 1 and counts[rc.R_HITS] == 3
     assert counts[rc.R_BANK_ACCESSES] == 5 and counts[rc.R_CONFLICT] == 1
     assert lane_operands.tolist() == [2, 1]
+
+
+def test_gathers_in_order_book_a_later_result_when_it_is_ready() -> None:
+    """N = B = 2, simple; the step's gather of slot 1 to lane 0 accepted at 0 and a result for
+    slot 0 from lane 0 reaching the AFU at 1 (after the gathers were accepted).
+
+    Gather: AGU 1 ready 1, at the buffer 2: bank 1 [2,4), copy into bank 0 ready 4. Result:
+    AGU 0 [1,2), at the buffer 3: bank 0 [3,5), so the copy waits to [5,7), its read out
+    [7,9), interconnect at 10, lane at 12 (bank conflict). The message path books the same
+    (the buffer takes each request when it arrives); booking the result after the whole
+    gather chain (when the AFU next takes results) had it wait to [8,10) and the operand
+    arrive at 11."""
+    agu_free, _bank, booked, counts = _state(2, 2)
+    ring = np.zeros((2, 2, 64), dtype=np.int64)
+    (routes, lengths), _ = _routes(2, 2, "simple")
+    records = np.zeros((1, 4), dtype=np.int64)
+    pending = np.array([[1, 0, 0, 6, 0]], dtype=np.int64)  # [at the AFU, slot, lane, step, group]
+    missing, missed = fp.price_gathers_in_order(
+        agu_free, ring, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
+        np.array([1], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, 0, 1, WIRES, 1, records,
+        np.zeros(1, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(1, dtype=np.int64),
+        1, ONE_BANK, np.zeros((1, 3), dtype=np.int64), pending, 1, 0, 2,
+        np.zeros((1, 5), dtype=np.int64), np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
+    assert (missing, missed) == (0, 0)
+    assert records[0].tolist() == [1, 12, 0, ic.CAUSE_BANK]
+    bank0 = [c for c in range(64) if ring[0, 0, c] == c + 1]
+    assert bank0 == [3, 4, 5, 6, 7, 8]
+    assert agu_free.tolist() == [2, 1]
+    assert counts[rc.R_BANK_ACCESSES] == 4 and counts[rc.R_CONFLICT] == 1
 
 
 def test_results_wait_for_the_afu_then_write_in_arrival_order() -> None:
