@@ -125,6 +125,32 @@ def test_fast_and_detailed_agree_under_aligned_stream_assembly(
     assert fast.op_counts == in_place.op_counts  # the same work, only moved differently
 
 
+@pytest.mark.parametrize(
+    ("simd", "buffer_kb"), [(8, 4), pytest.param(12, 512, marks=pytest.mark.slow)]
+)
+def test_aligned_fast_mode_is_monotonic_in_the_interconnect_delay(simd: int, buffer_kb: int) -> None:
+    """Under aligned stream assembly a longer hop delay makes results reach the AFU after the
+    next step's gathers. The fast AFU once booked those results only after the step's whole
+    gather chain, so bank copies never waited for them: N = 8, 4 KB, fast ran 48,722 cycles
+    at delay 1 and 48,473 at delay 2 (detailed 48,563 and 49,377). Now each pending result is
+    booked in time order with the gathers (`price_gathers_in_order`): 48,744 and 49,665."""
+    options = (
+        f"simd_width={simd}", f"buffer_kb={buffer_kb}", "interconnect=neighbours",
+        "afu.stream_assembly=aligned",
+    )  # fmt: skip
+    one = both("cornell", *options, "interconnect_delay_cycles=1")
+    two = both("cornell", *options, "interconnect_delay_cycles=2")
+    for fast, detailed in (one, two):
+        assert_agree(fast, detailed)
+        assert_stalls_agree(fast, detailed)
+    (fast_one, detailed_one), (fast_two, detailed_two) = one, two
+    assert detailed_two.cycles > detailed_one.cycles
+    assert fast_two.cycles > fast_one.cycles
+    assert fast_two.cycles - fast_one.cycles == pytest.approx(
+        detailed_two.cycles - detailed_one.cycles, rel=0.25
+    )
+
+
 #: Every link of `LinkConfig` longer than its default, each by a different amount.
 LONG_LINKS = (
     "links.control_to_afu=2",
