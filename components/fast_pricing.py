@@ -31,7 +31,12 @@ which also serves its own direct reads, so booking a chain at once would take th
 bank before reads that are ready earlier. A step's gathers are therefore booked access by
 access in (cycle, element) order (`price_gathers_in_order`, the ray buffer's batch order),
 and a bank's calendar lets a gap left by a booking made for a later cycle still be used (in
-ready order, the calendar is busy-until). Lane-sent addresses with
+ready order, the calendar is busy-until). The results pending then (a previous step's, some
+still on their way to the AFU) are booked in the same time order: each takes its AGU at its
+arrival and its write's bank accesses (through the lane's bank too when copied) when they are
+ready, so a result arriving after the gathers were accepted neither waits behind copies ready
+after it nor goes before gathers ready earlier (booked after the whole chain, a longer hop
+delay, which makes more results late, made aligned runs faster). Lane-sent addresses with
 bank copies (``filter_engine`` with ``simple`` or ``aligned``) stay on the message path.
 
 Records across banks (``record_layout = "across_banks"``: block ``j`` of slot ``s`` in bank

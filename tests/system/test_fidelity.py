@@ -174,21 +174,7 @@ LONG_LINKS = (
     [
         ("neighbours", "ray_engine"),
         pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
-        pytest.param(
-            "simple",
-            "ray_engine",
-            marks=[
-                pytest.mark.slow,
-                pytest.mark.xfail(
-                    strict=True,
-                    reason="known: the fast AFU takes a step's results when it next accepts "
-                    "gathers, not when they arrive; with the result links longer "
-                    "(lane_to_interconnect=3, interconnect_to_afu=2) a result arrives after "
-                    "the next gathers, books its AGU and bank behind them, and fast runs "
-                    "3-4% short of detailed (components/README.md)",
-                ),
-            ],
-        ),
+        pytest.param("simple", "ray_engine", marks=pytest.mark.slow),
         pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
     ],
 )
@@ -267,29 +253,17 @@ RATIOS = {
     ),
     "table8 speedup": ((), lambda base, other: 1.5 * base / other),
 }
-#: (scene, N, ratio): where the two modes' ratios differ by more than 0.5%, measured on
-#: one 8x8 stream: simple/neighbours, fast over detailed, +0.78% (N 8), +0.68% (12), +0.53%
-#: (16) on cornell (the fast path's route booking order, `components.fast_pricing`).
-OVER_HALF_A_PERCENT = {
-    ("cornell", 8, "simple/neighbours"): 0.78,
-    ("cornell", 12, "simple/neighbours"): 0.68,
-    ("cornell", 16, "simple/neighbours"): 0.53,
-}
-
-
 def ratio_cases() -> list:
     """Every ratio on cornell at N = 8, 12, 16 (a stream of the larger scenes costs minutes
     in detailed mode; measured once on conf N = 8 and rtrt N = 8, 12, 16: every ratio within
-    0.36%, simple/neighbours the widest)."""
-    cases = []
-    for simd, name in itertools.product([8, 12, 16], RATIOS):
-        marks = [pytest.mark.slow]
-        over = OVER_HALF_A_PERCENT.get(("cornell", simd, name))
-        if over is not None:
-            reason = f"measured: fast and detailed differ by {over}%"
-            marks.append(pytest.mark.xfail(strict=True, reason=reason))
-        cases.append(pytest.param("cornell", simd, name, marks=marks, id=f"cornell-{simd}-{name}"))
-    return cases
+    0.36%, simple/neighbours the widest). simple/neighbours on cornell, fast over detailed:
+    +0.15% (N 8), +0.28% (12), +0.24% (16), since the fast AFU books pending results in time
+    order with the gathers under bank copies (`price_gathers_in_order`; +0.78%, +0.68%,
+    +0.53% before, strict xfails)."""
+    return [
+        pytest.param("cornell", simd, name, marks=pytest.mark.slow, id=f"cornell-{simd}-{name}")
+        for simd, name in itertools.product([8, 12, 16], RATIOS)
+    ]
 
 
 @pytest.mark.parametrize(("scene", "simd", "ratio"), ratio_cases())
