@@ -128,7 +128,9 @@ def test_fast_and_detailed_agree_under_aligned_stream_assembly(
 @pytest.mark.parametrize(
     ("simd", "buffer_kb"), [(8, 4), pytest.param(12, 512, marks=pytest.mark.slow)]
 )
-def test_aligned_fast_mode_is_monotonic_in_the_interconnect_delay(simd: int, buffer_kb: int) -> None:
+def test_aligned_fast_mode_is_monotonic_in_the_interconnect_delay(
+    simd: int, buffer_kb: int
+) -> None:
     """Under aligned stream assembly a longer hop delay makes results reach the AFU after the
     next step's gathers. The fast AFU once booked those results only after the step's whole
     gather chain, so bank copies never waited for them: N = 8, 4 KB, fast ran 48,722 cycles
@@ -253,6 +255,8 @@ RATIOS = {
     ),
     "table8 speedup": ((), lambda base, other: 1.5 * base / other),
 }
+
+
 def ratio_cases() -> list:
     """Every ratio on cornell at N = 8, 12, 16 (a stream of the larger scenes costs minutes
     in detailed mode; measured once on conf N = 8 and rtrt N = 8, 12, 16: every ratio within
