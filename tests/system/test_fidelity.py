@@ -125,6 +125,34 @@ def test_fast_and_detailed_agree_under_aligned_stream_assembly(
     assert fast.op_counts == in_place.op_counts  # the same work, only moved differently
 
 
+@pytest.mark.parametrize(
+    ("simd", "buffer_kb"), [(8, 4), pytest.param(12, 512, marks=pytest.mark.slow)]
+)
+def test_aligned_fast_mode_is_monotonic_in_the_interconnect_delay(
+    simd: int, buffer_kb: int
+) -> None:
+    """Under aligned stream assembly a longer hop delay makes results reach the AFU after the
+    next step's gathers. The fast AFU once booked those results only after the step's whole
+    gather chain, so bank copies never waited for them: N = 8, 4 KB, fast ran 48,722 cycles
+    at delay 1 and 48,473 at delay 2 (detailed 48,563 and 49,377). Now each pending result is
+    booked in time order with the gathers (`price_gathers_in_order`): 48,744 and 49,665."""
+    options = (
+        f"simd_width={simd}", f"buffer_kb={buffer_kb}", "interconnect=neighbours",
+        "afu.stream_assembly=aligned",
+    )  # fmt: skip
+    one = both("cornell", *options, "interconnect_delay_cycles=1")
+    two = both("cornell", *options, "interconnect_delay_cycles=2")
+    for fast, detailed in (one, two):
+        assert_agree(fast, detailed)
+        assert_stalls_agree(fast, detailed)
+    (fast_one, detailed_one), (fast_two, detailed_two) = one, two
+    assert detailed_two.cycles > detailed_one.cycles
+    assert fast_two.cycles > fast_one.cycles
+    assert fast_two.cycles - fast_one.cycles == pytest.approx(
+        detailed_two.cycles - detailed_one.cycles, rel=0.25
+    )
+
+
 #: Every link of `LinkConfig` longer than its default, each by a different amount.
 LONG_LINKS = (
     "links.control_to_afu=2",
@@ -148,21 +176,7 @@ LONG_LINKS = (
     [
         ("neighbours", "ray_engine"),
         pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
-        pytest.param(
-            "simple",
-            "ray_engine",
-            marks=[
-                pytest.mark.slow,
-                pytest.mark.xfail(
-                    strict=True,
-                    reason="known: the fast AFU takes a step's results when it next accepts "
-                    "gathers, not when they arrive; with the result links longer "
-                    "(lane_to_interconnect=3, interconnect_to_afu=2) a result arrives after "
-                    "the next gathers, books its AGU and bank behind them, and fast runs "
-                    "3-4% short of detailed (components/README.md)",
-                ),
-            ],
-        ),
+        pytest.param("simple", "ray_engine", marks=pytest.mark.slow),
         pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
     ],
 )
@@ -273,29 +287,19 @@ RATIOS = {
     ),
     "table8 speedup": ((), lambda base, other: 1.5 * base / other),
 }
-#: (scene, N, ratio): where the two modes' ratios differ by more than 0.5%, measured on
-#: one 8x8 stream: simple/neighbours, fast over detailed, +0.78% (N 8), +0.68% (12), +0.53%
-#: (16) on cornell (the fast path's route booking order, `components.fast_pricing`).
-OVER_HALF_A_PERCENT = {
-    ("cornell", 8, "simple/neighbours"): 0.78,
-    ("cornell", 12, "simple/neighbours"): 0.68,
-    ("cornell", 16, "simple/neighbours"): 0.53,
-}
 
 
 def ratio_cases() -> list:
     """Every ratio on cornell at N = 8, 12, 16 (a stream of the larger scenes costs minutes
     in detailed mode; measured once on conf N = 8 and rtrt N = 8, 12, 16: every ratio within
-    0.36%, simple/neighbours the widest)."""
-    cases = []
-    for simd, name in itertools.product([8, 12, 16], RATIOS):
-        marks = [pytest.mark.slow]
-        over = OVER_HALF_A_PERCENT.get(("cornell", simd, name))
-        if over is not None:
-            reason = f"measured: fast and detailed differ by {over}%"
-            marks.append(pytest.mark.xfail(strict=True, reason=reason))
-        cases.append(pytest.param("cornell", simd, name, marks=marks, id=f"cornell-{simd}-{name}"))
-    return cases
+    0.36%, simple/neighbours the widest). simple/neighbours on cornell, fast over detailed:
+    +0.15% (N 8), +0.28% (12), +0.24% (16), since the fast AFU books pending results in time
+    order with the gathers under bank copies (`price_gathers_in_order`; +0.78%, +0.68%,
+    +0.53% before, strict xfails)."""
+    return [
+        pytest.param("cornell", simd, name, marks=pytest.mark.slow, id=f"cornell-{simd}-{name}")
+        for simd, name in itertools.product([8, 12, 16], RATIOS)
+    ]
 
 
 @pytest.mark.parametrize(("scene", "simd", "ratio"), ratio_cases())
