@@ -5,39 +5,33 @@ lane -> mux route -> AGU -> bank port for a result. Every hop books its resource
 blocks' own rules (`components.afu.reserve_agu`: busy-until;
 `components.ray_buffer.book_bank_port`, the bank-port rule itself, called here on the ray
 buffer's own port calendar; `components.interconnect.book_route`: each hop the first free slot
-of its mux at or after the cycle the transfer is ready), inlined.
-Here the whole chain of an element is booked at once, when its first hop is booked (the AFU
-accepting a gather, a lane issuing its result or address), on numpy arrays the fast path's
-logics share (`AguSchedule.free_at`, `BankSchedule.ports`, `MuxCalendar`), by the numba
-functions below. Every link's latency comes from the builder (the config's `links`): the
-memory side's and the lanes' as the `wires` array (`wires_of`), the ack and DRAM links' as
-the pricer's attributes.
+of its mux at or after the cycle the transfer is ready), inlined, on numpy arrays the fast
+path's logics share (`AguSchedule.free_at`, `BankSchedule.ports`,
+`MuxCalendar`), by the numba functions below. Every link's latency comes from the builder
+(the config's `links`): the memory side's and the lanes' as the `wires` array (`wires_of`),
+the ack and DRAM links' as the pricer's attributes.
 
-Exactness: bank ``b``'s requests all come from AGU ``b mod N`` (ray-engine placement, no bank
-copies), which issues them one at a time in order, so booking the port when the AGU books
-the address gives the same port cycles as booking it when the request arrives. A mux slot
-is the first free one, and the chain books it before transfers that are ready earlier but are
-booked later (a result of an earlier group, a broadcast): those then take the next free slot
-instead of it. That, and bank copies (``simple``, ``aligned``) and lane-sent addresses
-(``filter_engine``) whose order at a port may differ, are where the fast path's cycles can
-differ from detailed (`tests/system/test_fidelity.py` bounds it). A capacity miss is left to
-the message path (the AFU sends its `BankRequest` at the cycle the AGU has it ready): the
+A step's gathers (ray-engine placement, every interconnect) are booked access by access in
+cycle order, a cycle's in the ray buffer's same-cycle order (`price_gathers_in_order`): the
+AGU when the AFU accepts the step, each bank access when its request reaches the buffer, and
+the route when the data reaches the interconnect. So a gather that waited for its bank books
+its muxes after later elements that reached the interconnect first, as the SimPy interconnect
+does (under ``neighbours`` a route of several hops then finds their slots taken), and a read
+copied through the lane's bank (``simple``; ``neighbours`` with ``aligned`` stream assembly:
+the rule is `components.ray_buffer.via_lane`) does not take that bank before the direct reads
+ready earlier. A bank's calendar lets a gap left by a booking made for a later cycle still be
+used (in ready order, the calendar is busy-until). The results pending then (a previous
+step's, some still on their way to the AFU) are booked in the same time order: each takes its
+AGU at its arrival and its write's bank accesses (through the lane's bank too when copied)
+when they are ready.
+
+Exactness: what is booked at other moments is where the fast path's cycles can differ from
+detailed (`tests/system/test_fidelity.py` bounds it): a result's route is booked when its lane
+sends it, and fills and broadcasts when they are issued, so a transfer ready earlier but
+booked later takes the next free slot; lane-sent addresses (``filter_engine``) are booked in
+the lanes' order, and with bank copies they stay on the message path. A capacity miss is left
+to the message path (the AFU sends its `BankRequest` at the cycle the AGU has it ready): the
 DRAM's timing is the DRAM block's.
-
-With bank copies (``simple``; ``neighbours`` with ``aligned`` stream assembly: the rule is
-`components.ray_buffer.via_lane`) a read the interconnect cannot carry directly is copied
-through the lane's bank,
-which also serves its own direct reads, so booking a chain at once would take the lane's
-bank before reads that are ready earlier. A step's gathers are therefore booked access by
-access in cycle order, a cycle's in the ray buffer's same-cycle order (`price_gathers_in_order`),
-and a bank's calendar lets a gap left by a booking made for a later cycle still be used (in
-ready order, the calendar is busy-until). The results pending then (a previous step's, some
-still on their way to the AFU) are booked in the same time order: each takes its AGU at its
-arrival and its write's bank accesses (through the lane's bank too when copied) when they are
-ready, so a result arriving after the gathers were accepted neither waits behind copies ready
-after it nor goes before gathers ready earlier (booked after the whole chain, a longer hop
-delay, which makes more results late, made aligned runs faster). Lane-sent addresses with
-bank copies (``filter_engine`` with ``simple`` or ``aligned``) stay on the message path.
 
 Records across banks (``record_layout = "across_banks"``: block ``j`` of slot ``s`` in bank
 ``(s + j) mod B``, the rule `components.ray_buffer.bank_of_block`): with the ray engine and
@@ -71,7 +65,6 @@ from components.interconnect import (
 )
 from components.ray_buffer import (
     ACROSS_BANKS,
-    NO_COPY_REACH,
     ONE_BANK,
     PORT_CALENDAR_CYCLES,
     READ,
@@ -131,8 +124,8 @@ def wires_of(links: Any) -> Any:
 # =============================================================================== rules
 # Helpers are inlined into their callers (``inline="always"``): a call between compiled
 # functions increments and decrements every array argument's reference count, which cost
-# more than a mux or bank booking (price_gathers took 18.6 us a step of the conf slice with
-# calls, 11.5 us inlined).
+# more than a mux or bank booking (a step's gather pricing took 18.6 us on the conf slice
+# with calls, 11.5 us inlined).
 @njit(cache=True, inline="always")
 def book_bank(
     ports: Any, counts: Any, buffer: int, bank: int, ready: int, occupancy: int, recovery: int
@@ -168,8 +161,8 @@ def _read_chain(
 ) -> tuple[int, int]:
     """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause).
     One access of the whole element, in the bank of its record's block 0 (`bank_of_block`:
-    the eager chains serve the ``one_bank`` layout; ``across_banks`` is
-    `price_gathers_in_order`')."""
+    lane-sent addresses, `price_addresses`, serve the ``one_bank`` layout), the chain booked
+    at once."""
     bank = bank_of_block(slot, 0, banks, ONE_BANK)
     counts[R_HITS] += 1
     end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy, recovery)
@@ -232,57 +225,6 @@ def _gather_address(
         return -1
     miss_ready[access] = -1
     return ready
-
-
-@njit(cache=True, inline="always")
-def price_gathers(
-    agu_free: Any,
-    ports: Any,
-    booked: Any,
-    counts: Any,
-    lane_operands: Any,
-    routes: Any,
-    lengths: Any,
-    slots: Any,
-    now: int,
-    buffer: int,
-    occupancy: int,
-    recovery: int,
-    resident: int,
-    banks: int,
-    lanes: int,
-    reach: int,
-    delay: int,
-    wires: Any,
-    agu_cycles: int,
-    records: Any,
-    miss_ready: Any,
-) -> int:
-    """A step's gathers accepted by the AFU at `now` (ray-engine placement), element by element
-    in (group, lane) order: AGU of the slot's bank, bank port, route to the lane.
-
-    records[g] = [arrived, latest arrival at the lane, its lowest lane, cause code] per group
-    (rows set here); miss_ready[i] = the cycle a missing element's address is ready (-1:
-    resident). Returns the number of missing elements.
-    """
-    _clear_records(records, slots.shape[0], lanes)
-    missing = 0
-    for i in range(slots.shape[0]):
-        slot = slots[i]
-        lane = i % lanes
-        bank = bank_of_block(slot, 0, banks, ONE_BANK)
-        ready = _gather_address(agu_free, counts, miss_ready, i, slot, bank, now, lanes,
-                                agu_cycles, resident)  # fmt: skip
-        if ready < 0:
-            missing += 1
-            continue
-        arrival, cause = _read_chain(
-            ports, booked, counts, routes, lengths, slot, lane, ready + wires[W_AFU_TO_BUFFER],
-            buffer, occupancy, recovery, banks, lanes, reach, delay, wires,
-        )  # fmt: skip
-        lane_operands[lane] += 1
-        _note(records, i // lanes, arrival, lane, cause)
-    return missing
 
 
 @njit(cache=True, inline="always")
@@ -390,7 +332,8 @@ def price_addresses(
 
     The (lane, access, offset) triples come in the order the interconnect books them
     (send cycle, then lane, then access). record: one row, the group's [arrived, latest,
-    lane, cause]; miss_ready[lane]: as in `price_gathers`.
+    lane, cause]; miss_ready[lane]: the cycle a missing element's address is ready (-1:
+    resident).
     """
     for k in range(order_lane.shape[0]):
         lane = order_lane[k]
@@ -536,52 +479,6 @@ def write_results(
 
 
 @njit(cache=True)
-def take_results_then_price_gathers(
-    agu_free: Any,
-    ports: Any,
-    booked: Any,
-    counts: Any,
-    lane_operands: Any,
-    routes: Any,
-    lengths: Any,
-    slots: Any,
-    now: int,
-    buffer: int,
-    occupancy: int,
-    recovery: int,
-    resident: int,
-    banks: int,
-    lanes: int,
-    delay: int,
-    wires: Any,
-    agu_cycles: int,
-    records: Any,
-    miss_ready: Any,
-    pending: Any,
-    count: int,
-    result_buffer: int,
-    result_occupancy: int,
-    misses: Any,
-    order: Any,
-) -> tuple[int, int, int]:
-    """`write_results` of the results that reached the AFU by `now` (into `result_buffer`, the
-    active one; ray engine, no bank copies), then `price_gathers` of a step accepted at `now`
-    (from `buffer`), in one call. Returns (rows still pending, write misses, missing
-    gathers)."""
-    count, missed = write_results(
-        agu_free, ports, counts, pending, count, now, result_buffer, result_occupancy, recovery,
-        resident, banks, lanes, NO_COPY_REACH, wires, agu_cycles, True, misses, order,
-    )  # fmt: skip
-    missing = price_gathers(
-        agu_free, ports, booked, counts, lane_operands, routes, lengths, slots, now,
-        buffer, occupancy, recovery, resident, banks, lanes, NO_COPY_REACH, delay, wires,
-        agu_cycles,
-        records, miss_ready,
-    )  # fmt: skip
-    return count, missed, missing
-
-
-@njit(cache=True)
 def price_gathers_in_order(
     agu_free: Any,
     ports: Any,
@@ -615,8 +512,11 @@ def price_gathers_in_order(
     result_occupancy: int,
     misses: Any,
     order: Any,
+    rank: Any,
+    entry_at: Any,
 ) -> tuple[int, int]:
-    """`price_gathers` with bank copies, or with records across banks: each element reads
+    """A step's gathers accepted by the AFU at `now` (ray-engine placement), in every variant and
+    record layout: each element reads
     `blocks` blocks of its record, block ``j`` of slot ``s`` in bank ``bank_of_block(s, j)``
     (one block under ``one_bank``): ``elements * blocks`` accesses, as the AFU issues them
     (element, then block order), each on its bank's AGU, its bank port and its route to the
@@ -644,9 +544,9 @@ def price_gathers_in_order(
     ready before it). At equal cycles a result goes first (its step is earlier: the key's
     middle field is the result's index in `order`, then `count` + the access's rank). Capacity
     misses go to `misses` as `write_results`' do. `heap` then needs ``accesses + count``
-    entries and `order` ``count``. Returns (missing accesses, results that missed)."""
+    entries and `order` ``count``. `rank` and `entry_at`: `same_cycle_rank` of the step's
+    accesses (`GroupPricer.ranks`). Returns (missing accesses, results that missed)."""
     _clear_records(records, slots.shape[0], lanes)
-    rank, entry_at = same_cycle_rank(slots.shape[0], blocks, lanes)
     missing = 0
     results = count
     # the pending results by arrival, then sending order (the AFU's arbitration order)
@@ -889,12 +789,12 @@ class GroupPricer:
         self.layout = ray_buffer.config.layout
         self.bank_width = ray_buffer.config.bank_width_bytes
         result_blocks = int(_record_blocks(result_bytes, self.bank_width, self.layout))
-        #: whole chains booked at once; with bank copies (``simple``, or ``aligned`` stream
-        #: assembly: copies share the lane's own bank with its direct reads) a step's gathers
-        #: in time order, on a bank calendar, and not at all with lane-sent addresses
-        #: (``filter_engine``): the message path. Records across banks: gathers of several
-        #: blocks in time order (`price_gathers_in_order`), with the ray engine and results of
-        #: one block (results are routed and written as block 0); otherwise the message path
+        #: whether the pricer books the step's accesses (else the message path does): a
+        #: step's gathers in time order (`price_gathers_in_order`) with the ray engine; with
+        #: lane-sent addresses (``filter_engine``) only without bank copies (``simple``, or
+        #: ``aligned`` stream assembly: copies share the lane's own bank with its direct
+        #: reads). Records across banks: with the ray engine and results of one block
+        #: (results are routed and written as block 0)
         self.eager = (not self.copies or self.ray_engine) and (
             self.layout == ONE_BANK or (self.ray_engine and result_blocks == 1)
         )
@@ -904,6 +804,7 @@ class GroupPricer:
         self.lane_results = np.zeros(lanes, dtype=np.int64)
         self.lane_addresses = np.zeros(lanes, dtype=np.int64)
         self._orders: dict[tuple[tuple[int, ...], int], tuple[Any, Any, Any]] = {}
+        self._ranks: dict[int, tuple[Any, Any, int]] = {}  # `ranks`' tables, by blocks
         self._no_slots = np.zeros(0, dtype=np.int64)
         self.result_bytes = result_bytes
         self.record_bytes = ray_buffer.config.record_bytes
@@ -951,36 +852,23 @@ class GroupPricer:
             self._block_gathers(step, slots, buffer, data_bytes, blocks, now)
             return
         occupancy = self.ray_buffer.schedule.occupancy(data_bytes)
-        if self.copies:
-            self._room_in_order(len(slots))
-            if len(self._latest) < len(slots):
-                self._latest = np.empty((2 * len(slots), 3), dtype=np.int64)
-            active = self.afu.active_buffer
-            missing, missed = price_gathers_in_order(
-                self.agu_free, self.ports, self.booked, self.counts,
-                self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
-                self.resident,
-                self.banks, self.lanes, self.reach, self.delay, self.wires, self.agu_cycles,
-                records, miss_ready, self._heap, self._waits, 1, ONE_BANK, self._latest,
-                self.pending, self.pending_count, active,
-                self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses, self._taking,
-            )  # fmt: skip
-            self.pending_count = 0
-            if missed:
-                self._send_write_misses(active, missed)
-        else:  # the results that reached the AFU by now first (`take_results`)
-            self._room_for_misses()
-            active = self.afu.active_buffer
-            self.pending_count, missed, missing = take_results_then_price_gathers(
-                self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
-                routes, lengths, slots, now, buffer, occupancy, self.recovery, self.resident,
-                self.banks, self.lanes, self.delay, self.wires, self.agu_cycles, records,
-                miss_ready, self.pending, self.pending_count, active,
-                self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses,
-                self._taking,
-            )  # fmt: skip
-            if missed:
-                self._send_write_misses(active, missed)
+        self._room_in_order(len(slots))
+        if len(self._latest) < len(slots):
+            self._latest = np.empty((2 * len(slots), 3), dtype=np.int64)
+        active = self.afu.active_buffer
+        missing, missed = price_gathers_in_order(
+            self.agu_free, self.ports, self.booked, self.counts,
+            self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
+            self.resident,
+            self.banks, self.lanes, self.reach, self.delay, self.wires, self.agu_cycles,
+            records, miss_ready, self._heap, self._waits, 1, ONE_BANK, self._latest,
+            self.pending, self.pending_count, active,
+            self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses, self._taking,
+            *self.ranks(len(slots), 1),
+        )  # fmt: skip
+        self.pending_count = 0
+        if missed:
+            self._send_write_misses(active, missed)
         if missing:
             lanes = self.lanes
             for i in np.flatnonzero(miss_ready[: len(slots)] >= 0).tolist():
@@ -1016,6 +904,7 @@ class GroupPricer:
             self.agu_cycles, records, miss_ready, self._heap, self._waits, blocks, self.layout,
             self._latest, self.pending, self.pending_count, active,
             self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses, self._taking,
+            *self.ranks(len(slots), blocks),
         )  # fmt: skip
         self.pending_count = 0
         if missed:
@@ -1211,6 +1100,22 @@ class GroupPricer:
             grown[: self.pending_count] = self.pending[: self.pending_count]
             self.pending = grown
 
+    def ranks(self, elements: int, blocks: int) -> tuple[Any, Any]:
+        """`same_cycle_rank` for a step of `elements` elements of `blocks` blocks each: one
+        table per `blocks`, for the most elements seen (doubled as steps grow). A step of
+        fewer elements uses its first entries: the order ranks all of an element's accesses
+        before the next element's, which is checked when a table is built (else the step
+        gets its own table)."""
+        table = self._ranks.get(blocks)
+        if table is not None and table[2] >= elements:
+            return table[0], table[1]
+        size = max(elements, 2 * table[2] if table is not None else 64)
+        rank, entry_at = same_cycle_rank(size, blocks, self.lanes)
+        if not np.all(np.diff((entry_at >> 1) // blocks) >= 0):
+            return same_cycle_rank(elements, blocks, self.lanes)
+        self._ranks[blocks] = (rank, entry_at, size)
+        return rank, entry_at
+
     def _room_in_order(self, accesses: int) -> None:
         """`price_gathers_in_order`'s scratch for `accesses` gathered accesses and every
         pending result: heap entries for both, waits, `misses` rows and `_taking` entries."""
@@ -1272,9 +1177,7 @@ __all__ = [
     "GroupPricer",
     "book_bank",
     "price_addresses",
-    "price_gathers",
     "route_results",
-    "take_results_then_price_gathers",
     "wires_of",
     "write_results",
 ]

@@ -30,6 +30,39 @@ def busy_until(ports: np.ndarray, buffer: int) -> list[int]:
     return ports[buffer].max(axis=1).tolist()
 
 
+def gathers(
+    agu_free: np.ndarray,
+    ports: np.ndarray,
+    booked: np.ndarray,
+    counts: np.ndarray,
+    lane_operands: np.ndarray,
+    routes: np.ndarray,
+    lengths: np.ndarray,
+    slots: np.ndarray,
+    now: int,
+    occupancy: int,
+    resident: int,
+    lanes: int,
+    reach: int,
+    wires: np.ndarray,
+    records: np.ndarray,
+    miss_ready: np.ndarray,
+) -> int:
+    """`price_gathers_in_order` of a one-block step from buffer 0 on `lanes` banks, with no
+    results pending, no port recovery, 1-cycle muxes and AGUs: the missing elements."""
+    n = len(slots)
+    missing, missed = fp.price_gathers_in_order(
+        agu_free, ports, booked, counts, lane_operands, routes, lengths, slots, now, 0,
+        occupancy, 0, resident, lanes, lanes, reach, 1, wires, 1, records, miss_ready,
+        np.zeros(2 * n, dtype=np.int64), np.zeros(n, dtype=np.int64), 1, ONE_BANK,
+        np.zeros((n, 3), dtype=np.int64), np.zeros((0, 5), dtype=np.int64), 0, 0, occupancy,
+        np.zeros((0, 5), dtype=np.int64), np.zeros(0, dtype=np.int64),
+        *fp.same_cycle_rank(n, 1, lanes),
+    )  # fmt: skip
+    assert missed == 0
+    return int(missing)
+
+
 def _routes(lanes: int, banks: int, variant: str = "neighbours") -> tuple:
     logic = InterconnectLogic()
     logic._init_logic(
@@ -98,7 +131,7 @@ def test_book_route_two_hops_waits_for_a_taken_slot() -> None:
     assert counts[rc.I_MUX] == 2 and counts[rc.I_CONFLICT] == 1 and counts[rc.I_MULTI_HOP] == 1
 
 
-def test_price_gathers_two_elements_in_one_bank() -> None:
+def test_gathers_two_elements_in_one_bank() -> None:
     """N = B = 2, slots 0 and 2 (both bank 0, AGU 0), 2-cycle port, 1-cycle links and muxes.
 
     element 0 (lane 0): AGU [0,1), buffer at 2, port [2,4), mux 0 at 5 -> 6, lane at 7.
@@ -111,9 +144,9 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     records = np.full((1, 4), 99, dtype=np.int64)  # rows are set by the call
     miss = np.zeros(2, dtype=np.int64)
     slots = np.array([0, 2], dtype=np.int64)
-    missing = fp.price_gathers(
-        agu_free, ports, booked, counts, lane_operands, routes, lengths, slots,
-        0, 0, 2, 0, 1000, 2, 2, NO_COPY, 1, WIRES, 1, records, miss,
+    missing = gathers(
+        agu_free, ports, booked, counts, lane_operands, routes, lengths, slots, 0, 2, 1000, 2,
+        NO_COPY, WIRES, records, miss,
     )  # fmt: skip
     assert missing == 0
     assert records.tolist() == [[2, 9, 1, ic.CAUSE_BANK]]
@@ -125,7 +158,7 @@ def test_price_gathers_two_elements_in_one_bank() -> None:
     assert counts[rc.A_COMPUTED] == 2 and counts[rc.I_OPERANDS] == 2
 
 
-def test_price_gathers_crosses_each_link_with_its_own_latency() -> None:
+def test_gathers_crosses_each_link_with_its_own_latency() -> None:
     """The case above with links AFU -> buffer 3, bank -> interconnect 2, interconnect -> lane 4.
 
     element 0: AGU [0,1), buffer at 4, port [4,6), mux 0 at 8 -> 9, lane at 13.
@@ -136,9 +169,9 @@ def test_price_gathers_crosses_each_link_with_its_own_latency() -> None:
     (routes, lengths), _ = _routes(2, 2)
     records = np.full((1, 4), 99, dtype=np.int64)
     wires = fp.wires_of(LinkConfig(afu_to_buffer=3, bank_to_interconnect=2, interconnect_to_lane=4))
-    fp.price_gathers(
+    gathers(
         agu_free, ports, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
-        np.array([0, 2], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, NO_COPY, 1, wires, 1, records,
+        np.array([0, 2], dtype=np.int64), 0, 2, 1000, 2, NO_COPY, wires, records,
         np.zeros(2, dtype=np.int64),
     )  # fmt: skip
     assert records.tolist() == [[2, 15, 1, ic.CAUSE_BANK]]
@@ -159,15 +192,14 @@ def test_results_cross_each_link_with_its_own_latency() -> None:
     assert pending[:2, 0].tolist() == [16, 16]
 
 
-def test_price_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
+def test_gathers_leaves_a_capacity_miss_to_the_message_path() -> None:
     agu_free, ports, booked, counts = _state(2, 2)
     (routes, lengths), _ = _routes(2, 2)
     records = np.array([[0, -1, 0, 0]], dtype=np.int64)
     miss = np.zeros(2, dtype=np.int64)
-    missing = fp.price_gathers(
+    missing = gathers(
         agu_free, ports, booked, counts, np.zeros(2, dtype=np.int64), routes, lengths,
-        np.array([0, 5], dtype=np.int64), 0, 0, 2, 0, 4, 2, 2, NO_COPY, 1, WIRES, 1, records,
-        miss,
+        np.array([0, 5], dtype=np.int64), 0, 2, 4, 2, NO_COPY, WIRES, records, miss,
     )  # fmt: skip
     assert missing == 1
     # slot 5 >= 4 resident slots: its address is ready at 1 (AGU 1), nothing else booked
@@ -240,7 +272,7 @@ def test_simple_gathers_book_each_access_when_it_is_ready() -> None:
         np.array([1, 3, 0], dtype=np.int64), 0, 0, 2, 0, 1000, 2, 2, 0, 1, WIRES, 1, records,
         miss, heap, waits, 1, ONE_BANK, np.zeros((3, 3), dtype=np.int64),
         np.zeros((0, 5), dtype=np.int64), 0, 0, 2, np.zeros((0, 5), dtype=np.int64),
-        np.zeros(0, dtype=np.int64),
+        np.zeros(0, dtype=np.int64), *fp.same_cycle_rank(3, 1, 2),
     )  # fmt: skip
     assert (missing, missed) == (0, 0)
     assert records.tolist() == [[2, 11, 0, ic.CAUSE_NONE], [1, 7, 0, ic.CAUSE_NONE]]
@@ -273,6 +305,7 @@ def test_gathers_in_order_book_a_later_result_when_it_is_ready() -> None:
         np.zeros(1, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(1, dtype=np.int64),
         1, ONE_BANK, np.zeros((1, 3), dtype=np.int64), pending, 1, 0, 2,
         np.zeros((1, 5), dtype=np.int64), np.zeros(1, dtype=np.int64),
+        *fp.same_cycle_rank(1, 1, 2),
     )  # fmt: skip
     assert (missing, missed) == (0, 0)
     assert records[0].tolist() == [1, 12, 0, ic.CAUSE_BANK]

@@ -373,12 +373,7 @@ def test_aligned_assembly_delivers_each_operand_once_within_one_hop_in_both_fide
     stats = sim.stats.to_dict()
     assert stats["interconnect.mux_transfers"] == len(step)
     assert stats["interconnect.multi_hop_transfers"] == 0
-    expected = last_arrivals(detailed, -(-len(step) // LANES))
-    if len(step) <= LANES:
-        assert fast == expected
-    else:  # as under neighbours in place: groups booked in stream order (test below)
-        assert [n for n, _c, _cause in fast] == [n for n, _c, _cause in expected]
-        assert abs(max(f[1] for f in fast) - max(e[1] for e in expected)) <= 2
+    assert fast == last_arrivals(detailed, -(-len(step) // LANES))
 
 
 #: A step's slots: distinct ray ids, in stream order (groups of N but the last)
@@ -391,58 +386,57 @@ def test_fast_path_agrees_with_the_detailed_chain(
     step: list[int], variant: str, delay: int
 ) -> None:
     """Per group, the production fast path gets the last operand to its lane when the SimPy
-    chain does, with the same cause: exactly for one-group steps and under full and simple.
-    Under neighbours a multi-group step's groups keep their operand counts; their cycles can
-    differ (`test_neighbours_routes_are_booked_in_stream_order_not_entry_order`), by how much
-    `test_neighbours_multi_group_steps_differ_by_a_few_cycles_at_most` measures."""
+    chain does, with the same cause, in every variant (it books each access when it is
+    ready, a route when its data reaches the interconnect)."""
     detailed, fast, _sim = chain(variant, step, delay)
     assert sum(len(log) for log in detailed) == len(step)  # every element exactly once
-    expected = last_arrivals(detailed, -(-len(step) // LANES))
-    if variant != "neighbours" or len(step) <= LANES:
-        assert fast == expected
-        return
-    assert [n for n, _c, _cause in fast] == [n for n, _c, _cause in expected]
+    assert fast == last_arrivals(detailed, -(-len(step) // LANES))
 
 
 @pytest.mark.parametrize("delay", [1, 2])
-def test_neighbours_multi_group_steps_differ_by_a_few_cycles_at_most(delay: int) -> None:
-    """The size of the known difference under neighbours (routes booked in stream order, not
-    in the order elements enter the interconnect), on 300 seeded random steps of 5..16
-    elements: most groups exact, none more than 5 cycles apart, the step's last operand
-    within 3. Measured on 10,000 such steps (5,000 per delay, seed 7): 87% of groups exact,
-    per group -3..+5 cycles, last operand -3..+3; this seed's 300 stay inside those."""
+def test_multi_group_steps_agree_exactly_on_seeded_random_steps(delay: int) -> None:
+    """300 seeded random steps of 5..16 elements in each variant: every group's last arrival
+    and cause, fast as detailed. (Measured on 3,000 random steps of 1..16 elements, seed 7,
+    and 1,500 under aligned assembly: no difference.)"""
     rng = random.Random(20261224 + delay)
-    groups = exact = 0
-    worst_group = worst_last = 0
     for _ in range(300):
         step = rng.sample(range(32), rng.randint(LANES + 1, 4 * LANES))
-        detailed, fast, _sim = chain("neighbours", step, delay)
-        expected = last_arrivals(detailed, -(-len(step) // LANES))
-        for f, e in zip(fast, expected, strict=True):
-            groups += 1
-            exact += f[1] == e[1]
-            worst_group = max(worst_group, abs(f[1] - e[1]))
-        worst_last = max(worst_last, abs(max(f[1] for f in fast) - max(e[1] for e in expected)))
-    assert exact >= 0.8 * groups
-    assert worst_group <= 5
-    assert worst_last <= 3
+        variant = rng.choice(["neighbours", "full", "simple"])
+        detailed, fast, _sim = chain(variant, step, delay)
+        assert fast == last_arrivals(detailed, -(-len(step) // LANES)), (variant, step)
 
 
-@pytest.mark.xfail(strict=True, reason="the pricer books routes in stream order, the SimPy "
-                   "interconnect in the order elements enter it")  # fmt: skip
-def test_neighbours_routes_are_booked_in_stream_order_not_entry_order() -> None:
+def test_a_gather_that_waited_for_its_bank_books_its_route_after_later_lanes() -> None:
+    # Group 1, 10, 2, 0 (banks 1, 2, 2, 0; AFU 1, AGUs [1,2) and bank 2's second [2,3)).
+    # Lanes 0, 1 and 3 read banks [3,5) and reach the interconnect at 6; lane 2's read of
+    # bank 2 waits for lane 1's: [5,7), interconnect at 8. Lane 0 (bank 1) mux 0 at 6 and
+    # lane 1 (bank 2) mux 1 at 6: lane at 8. Lane 3 (bank 0: muxes 1, 2, 3) entered at 6:
+    # mux 1 at 7, mux 2 at 8, mux 3 at 9, lane at 11. Lane 2 then finds mux 2 taken at 8:
+    # 9, lane at 11 (a bank wait and a mux wait: bank conflict). Booked in lane order,
+    # lane 2 would take mux 2 at 8 and push lane 3 to 12.
+    detailed, fast, _sim = chain("neighbours", [1, 10, 2, 0])
+    assert [log[0][0] for log in detailed] == [8, 8, 11, 11]
+    assert [log[0][1].cause for log in detailed] == [
+        "",
+        "",
+        "bank_conflict",
+        "interconnect_conflict",
+    ]
+    assert fast == [(4, 11, "bank_conflict")]
+
+
+def test_neighbours_routes_are_booked_in_the_order_elements_enter_the_interconnect() -> None:
     # Step 0, 4, 1, 2, 3 (groups 0, 4, 1, 2 and 3), 2-cycle banks. Slot 4 waits for bank 0
     # (held by slot 0 in [3, 5)) and enters the interconnect at 8, bound for lane 1 (mux 1).
-    # Group 1's slot 3 (bank 3 -> lane 0: muxes 2, 1, 0) entered at 6 and, in the SimPy
-    # interconnect, booked mux 2 at 7, mux 1 at 8, mux 0 at 9 then: slot 4 gets mux 1 at 9,
-    # its lane at 11; slot 3 reaches lane 0 at 11. The pricer books group 0 first: slot 4
-    # mux 1 at 8 (lane 10), slot 3 mux 1 at 9, mux 0 at 10 (lane 12).
+    # Group 1's slot 3 (bank 3 -> lane 0: muxes 2, 1, 0) entered at 6 and booked mux 2 at 7,
+    # mux 1 at 8, mux 0 at 9: slot 4 gets mux 1 at 9, its lane at 11; slot 3 reaches lane 0
+    # at 11. Both fidelities.
     detailed, fast, _sim = chain("neighbours", [0, 4, 1, 2, 3])
     assert last_arrivals(detailed, 2) == [
         (4, 11, "bank_conflict"),
         (1, 11, "interconnect_conflict"),
     ]
-    assert fast == last_arrivals(detailed, 2)  # fast: [(4, 10, ...), (1, 12, ...)]
+    assert fast == last_arrivals(detailed, 2)
 
 
 @settings(max_examples=50, deadline=None)

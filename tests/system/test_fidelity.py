@@ -51,8 +51,9 @@ def fast_summary(scene: str, *overrides: str) -> Any:
 
 
 #: Stall cycles by cause may differ by this fraction of the run's cycles: the fast path books
-#: a gather's whole chain when the AFU accepts it, so a mux slot two transfers want goes to the
-#: one booked first rather than the one ready first (components.fast_pricing; SYSTEM.md).
+#: a result's route when its lane sends it, so a mux slot a result and a later-booked operand
+#: want goes to the one booked first rather than the one ready first, and lane-sent addresses
+#: reach a bank in lane order (components.fast_pricing; SYSTEM.md).
 STALL_TOLERANCE = 0.01
 
 
@@ -291,11 +292,9 @@ RATIOS = {
 
 def ratio_cases() -> list:
     """Every ratio on cornell at N = 8, 12, 16 (a stream of the larger scenes costs minutes
-    in detailed mode; measured once on conf N = 8 and rtrt N = 8, 12, 16: every ratio within
-    0.36%, simple/neighbours the widest). simple/neighbours on cornell, fast over detailed:
-    +0.15% (N 8), +0.28% (12), +0.24% (16), since the fast AFU books pending results in time
-    order with the gathers under bank copies (`price_gathers_in_order`; +0.78%, +0.68%,
-    +0.53% before, strict xfails)."""
+    in detailed mode). Fast over detailed, measured: full/neighbours, simple/neighbours and
+    Table 8's speedup within 0.01% at each N, Table 7's filter-engine/ray-engine -0.16%,
+    -0.16%, -0.07% (lane-sent addresses reach a bank in lane order in fast mode)."""
     return [
         pytest.param("cornell", simd, name, marks=pytest.mark.slow, id=f"cornell-{simd}-{name}")
         for simd, name in itertools.product([8, 12, 16], RATIOS)
