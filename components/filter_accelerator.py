@@ -128,7 +128,8 @@ class FilterAcceleratorConfig(Config):
     bank_port_bytes: int = param(
         32,
         "bytes per bank access",
-        "paper silent; one record slice per access of the lane's own bank port (LaneOperand size)",
+        "RayBufferConfig.bank_width_bytes: one record slice per access of the lane's own bank "
+        "port",
         min=1,
     )
     forwarding_slack_cycles: int = param(

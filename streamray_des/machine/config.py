@@ -163,6 +163,7 @@ MIRRORS: dict[tuple[str, str], str] = {
     ("interconnect", "record_layout"): "ray_buffer.record_layout",
     ("afu", "bank_width_bytes"): "ray_buffer.bank_width_bytes",
     ("interconnect", "bank_width_bytes"): "ray_buffer.bank_width_bytes",
+    ("filter_accelerator", "bank_port_bytes"): "ray_buffer.bank_width_bytes",
 }
 
 

@@ -95,6 +95,16 @@ def test_stream_assembly_is_the_afus_and_the_interconnect_follows_it():
         load_config(overrides=["afu.stream_assembly=partitioned"])
 
 
+def test_the_bank_width_is_the_ray_buffers_and_the_spill_pass_follows_it():
+    """One bank width: the AFU's and interconnect's block split and the spill pass's accesses
+    per record (`filter_accelerator.bank_port_bytes`) all take `ray_buffer.bank_width_bytes`."""
+    config = load_config(overrides=["ray_buffer.bank_width_bytes=16"])
+    assert config.filter_accelerator.bank_port_bytes == 16
+    assert config.afu.bank_width_bytes == config.interconnect.bank_width_bytes == 16
+    with pytest.raises(ConfigError, match=r"is set by ray_buffer.bank_width_bytes"):
+        load_config(overrides=["filter_accelerator.bank_port_bytes=16"])
+
+
 def test_banks_follow_simd_width_unless_set():
     assert load_config(overrides=["simd_width=8"]).ray_buffer.banks == 8
     assert load_config(overrides=["simd_width=8", "banks=64"]).ray_buffer.banks == 64
