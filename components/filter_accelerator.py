@@ -128,8 +128,7 @@ class FilterAcceleratorConfig(Config):
     bank_port_bytes: int = param(
         32,
         "bytes per bank access",
-        "RayBufferConfig.bank_width_bytes: one record slice per access of the lane's own bank "
-        "port",
+        "RayBufferConfig.bank_width_bytes: one record slice per access of the lane's own bank port",
         min=1,
     )
     forwarding_slack_cycles: int = param(
