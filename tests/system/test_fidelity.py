@@ -292,7 +292,8 @@ RATIOS = {
 
 def ratio_cases() -> list:
     """Every ratio on cornell at N = 8, 12, 16 (a stream of the larger scenes costs minutes
-    in detailed mode). Fast over detailed, measured: full/neighbours, simple/neighbours and
+    in detailed mode). Fast over detailed, measured (`benchmarks/fidelity_ratios.py`):
+    full/neighbours, simple/neighbours and
     Table 8's speedup within 0.01% at each N, Table 7's filter-engine/ray-engine -0.16%,
     -0.16%, -0.07% (lane-sent addresses reach a bank in lane order in fast mode)."""
     return [
