@@ -64,7 +64,6 @@ from components.interconnect import (
     operand_cause,
 )
 from components.ray_buffer import (
-    ACROSS_BANKS,
     ONE_BANK,
     PORT_CALENDAR_CYCLES,
     READ,
@@ -154,28 +153,19 @@ def _read_chain(
     occupancy: int,
     recovery: int,
     banks: int,
-    lanes: int,
-    reach: int,
     delay: int,
     wires: Any,
 ) -> tuple[int, int]:
     """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause).
     One access of the whole element, in the bank of its record's block 0 (`bank_of_block`:
     lane-sent addresses, `price_addresses`, serve the ``one_bank`` layout), the chain booked
-    at once."""
+    at once. No bank copy: with copies, lane-sent addresses stay on the message path
+    (`GroupPricer.eager`)."""
     bank = bank_of_block(slot, 0, banks, ONE_BANK)
     counts[R_HITS] += 1
     end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy, recovery)
-    source = bank
-    if via_lane(bank % lanes, lane, reach) >= 0:  # copy into the lane's own bank, read it there
-        counts[R_COPIES] += 1
-        end, more = book_bank(ports, counts, buffer, lane, end, occupancy, recovery)
-        wait += more
-        end, more = book_bank(ports, counts, buffer, lane, end, occupancy, recovery)
-        wait += more
-        source = lane
     at_mux = end + wires[W_BANK_TO_INTERCONNECT]
-    arrival, mux_wait = book_route(booked, counts, routes, lengths, source, lane, at_mux, delay)
+    arrival, mux_wait = book_route(booked, counts, routes, lengths, bank, lane, at_mux, delay)
     counts[I_OPERANDS] += 1
     return arrival + wires[W_INTERCONNECT_TO_LANE], operand_cause(wait, mux_wait, 0)
 
@@ -318,8 +308,6 @@ def price_addresses(
     recovery: int,
     resident: int,
     banks: int,
-    lanes: int,
-    reach: int,
     delay: int,
     wires: Any,
     agu_cycles: int,
@@ -353,7 +341,7 @@ def price_addresses(
             continue
         arrival, cause = _read_chain(
             ports, booked, counts, routes, lengths, slot, lane, ready + wires[W_AFU_TO_BUFFER],
-            buffer, occupancy, recovery, banks, lanes, reach, delay, wires,
+            buffer, occupancy, recovery, banks, delay, wires,
         )  # fmt: skip
         lane_operands[lane] += 1
         _note(record, 0, arrival, lane, cause)
@@ -842,48 +830,14 @@ class GroupPricer:
         self.afu.counts["groups"] += groups
         if not self.ray_engine:
             return
-        if len(slots) > len(self._miss_ready):
-            self._miss_ready = np.empty(2 * len(slots), dtype=np.int64)
-            self._records = np.empty((2 * groups, 4), dtype=np.int64)
-        records, miss_ready = self._records, self._miss_ready
-        routes, lengths = self.operand_routes
-        blocks = int(_record_blocks(data_bytes, self.bank_width, self.layout))
-        if self.layout == ACROSS_BANKS:
-            self._block_gathers(step, slots, buffer, data_bytes, blocks, now)
-            return
-        occupancy = self.ray_buffer.schedule.occupancy(data_bytes)
-        self._room_in_order(len(slots))
-        if len(self._latest) < len(slots):
-            self._latest = np.empty((2 * len(slots), 3), dtype=np.int64)
-        active = self.afu.active_buffer
-        missing, missed = price_gathers_in_order(
-            self.agu_free, self.ports, self.booked, self.counts,
-            self.lane_operands, routes, lengths, slots, now, buffer, occupancy, self.recovery,
-            self.resident,
-            self.banks, self.lanes, self.reach, self.delay, self.wires, self.agu_cycles,
-            records, miss_ready, self._heap, self._waits, 1, ONE_BANK, self._latest,
-            self.pending, self.pending_count, active,
-            self.ray_buffer.schedule.occupancy(self.result_bytes), self.misses, self._taking,
-            *self.ranks(len(slots), 1),
-        )  # fmt: skip
-        self.pending_count = 0
-        if missed:
-            self._send_write_misses(active, missed)
-        if missing:
-            lanes = self.lanes
-            for i in np.flatnonzero(miss_ready[: len(slots)] >= 0).tolist():
-                self._send_miss(
-                    step, i // lanes, i % lanes, buffer, int(slots[i]),
-                    "read", data_bytes, int(miss_ready[i]),
-                )  # fmt: skip
-        self.compute.eager_operands(step, records[:groups])
+        self._price_gathers(step, slots, buffer, data_bytes, now)
 
-    def _block_gathers(
-        self, step: int, slots: Any, buffer: int, data_bytes: int, blocks: int, now: int
-    ) -> None:
-        """`take_gathers` of a step whose records lie across banks (`price_gathers_in_order`):
-        every block of every gather and the pending results in time order; missing blocks go
-        on as the message path's requests."""
+    def _price_gathers(self, step: int, slots: Any, buffer: int, data_bytes: int, now: int) -> None:
+        """`take_gathers` with the ray engine (`price_gathers_in_order`): every block of every
+        gather (one per element under ``one_bank``) and the pending results in time order;
+        missing blocks go on as the message path's requests."""
+        width = self.bank_width
+        blocks = int(_record_blocks(data_bytes, width, self.layout))
         accesses = len(slots) * blocks
         self._room_in_order(accesses)
         if len(self._miss_ready) < accesses:
@@ -894,8 +848,10 @@ class GroupPricer:
             self._records = np.empty((2 * len(slots), 4), dtype=np.int64)
         records, miss_ready = self._records, self._miss_ready
         routes, lengths = self.operand_routes
-        width = self.bank_width
-        occupancy = self.ray_buffer.schedule.occupancy(min(width, data_bytes))
+        # one block's access (a whole record's under ``one_bank``)
+        occupancy = self.ray_buffer.schedule.occupancy(
+            int(_block_bytes(data_bytes, width, self.layout, 0))
+        )
         active = self.afu.active_buffer
         missing, missed = price_gathers_in_order(
             self.agu_free, self.ports, self.booked, self.counts,
@@ -1058,8 +1014,8 @@ class GroupPricer:
             self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
             self.lane_addresses, routes, lengths, order_lane, order_access, order_offset,
             slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes), self.recovery,
-            self.resident, self.banks, lanes, self.reach, self.delay, self.wires,
-            self.agu_cycles, record, miss_ready,
+            self.resident, self.banks, self.delay, self.wires, self.agu_cycles, record,
+            miss_ready,
         )  # fmt: skip
         for lane in np.flatnonzero(miss_ready >= 0).tolist():
             self._send_miss(
