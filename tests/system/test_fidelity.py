@@ -172,15 +172,16 @@ LONG_LINKS = (
 )
 
 
-@pytest.mark.parametrize(
-    ("interconnect", "placement"),
-    [
-        ("neighbours", "ray_engine"),
-        pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
-        pytest.param("simple", "ray_engine", marks=pytest.mark.slow),
-        pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
-    ],
-)
+#: Each interconnect with each placement; all but the default machine's pair are slow.
+VARIANTS_AND_PLACEMENTS = [
+    ("neighbours", "ray_engine"),
+    pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
+    pytest.param("simple", "ray_engine", marks=pytest.mark.slow),
+    pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize(("interconnect", "placement"), VARIANTS_AND_PLACEMENTS)
 def test_fast_and_detailed_agree_with_every_link_longer(interconnect: str, placement: str) -> None:
     """Both fidelities read every link latency from the config's `links` section (the fast
     path's compiled pricing included): longer links move both, and they still agree."""
@@ -214,15 +215,7 @@ SPILLS = ("simd_width=8", "filter_accelerator.register_file_kb=1",
           "filter_accelerator.record_bytes=256")  # fmt: skip
 
 
-@pytest.mark.parametrize(
-    ("interconnect", "placement"),
-    [
-        ("neighbours", "ray_engine"),
-        pytest.param("neighbours", "filter_engine", marks=pytest.mark.slow),
-        pytest.param("simple", "ray_engine", marks=pytest.mark.slow),
-        pytest.param("simple", "filter_engine", marks=pytest.mark.slow),
-    ],
-)
+@pytest.mark.parametrize(("interconnect", "placement"), VARIANTS_AND_PLACEMENTS)
 def test_fast_and_detailed_agree_when_register_files_spill(
     interconnect: str, placement: str
 ) -> None:
