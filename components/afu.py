@@ -39,7 +39,8 @@ through its lane's own bank (`BankRequest.via_bank`, an explicit bank-to-bank co
 interconnect cannot carry it in the hops it allows: under ``simple`` every element whose bank is
 not its lane's own; under ``neighbours`` with ``stream_assembly = "aligned"`` every element
 whose bank is two or more lanes away (its operand then reaches the lane from its own bank, a
-result leaves through it). ``in_place`` (the default) copies nothing on ``neighbours``.
+result leaves through it; the default, Section 3's stream assembly). ``in_place`` copies
+nothing on ``neighbours`` (an operand then takes as many hops as its bank is lanes away).
 Energy activity: ``address_computations`` (affine-unit operations), ``addresses_received``.
 """
 
@@ -162,11 +163,12 @@ class AfuConfig(Config):
         1, "cycles", "Section 3: an integer affine unit, one address per cycle", min=1
     )
     stream_assembly: Literal["in_place", "aligned"] = param(
-        "in_place",
+        "aligned",
         "policy",
-        "paper silent on where a step's operands sit; in_place: read where the ray lives "
-        "(multi-hop on neighbours); aligned: Section 3's AGUs 'fetch data to one bank' so "
-        "that no operand travels beyond a neighbour (components/README.md)",
+        "Section 3: the AFU supports 'stream assembly', its AGUs 'fetch data to one bank' and "
+        "neighbours transmit 'in a single cycle', so aligned: no operand travels beyond a "
+        "neighbour's bank; in_place (for comparison): read where the ray lives, multi-hop on "
+        "neighbours (components/README.md)",
     )
     record_layout: Literal["one_bank", "across_banks"] = param(
         "one_bank", "layout", "RayBufferConfig.record_layout: which banks a record's blocks use"

@@ -101,7 +101,7 @@ class InterconnectConfig(Config):
         "ray_engine", "placement", "Section 3: addresses from the AGUs (Table 7 baseline: FE)"
     )
     stream_assembly: Literal["in_place", "aligned"] = param(
-        "in_place", "policy", "AfuConfig.stream_assembly: which transfers the AFU copies"
+        "aligned", "policy", "AfuConfig.stream_assembly: which transfers the AFU copies"
     )
     record_layout: Literal["one_bank", "across_banks"] = param(
         "one_bank", "layout", "RayBufferConfig.record_layout: which banks a record's blocks use"

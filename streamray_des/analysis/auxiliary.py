@@ -27,7 +27,9 @@ rays in, rays active) steps and how many of each. A machine's `CostModel` gives,
 
 Auxiliary figures of one stream (`auxiliary`, all at the machine's SIMD width N):
 
-- ``work``: Σ (issue cycles + `overhead`) over every step (cycles);
+- ``work``: Σ (issue cycles + `overhead`) over every step (cycles). It leaves out operand
+  delivery (hops, bank copies), which the ratio estimate carries: on a cornell 16x16 stream
+  at N = 8 it is 1.7% below the steady cycles in place and 8.5% below with aligned assembly;
 - ``issue``: Σ issue cycles over every step (cycles); ``steps``: the stream's steps;
 - ``useful.<stage>``: Σ useful lane-cycles over the stage's secondary-ray steps (exact);
 - ``offered.<stage>``: N × Σ (issue cycles + `overhead`) over the stage's secondary-ray

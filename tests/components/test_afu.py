@@ -136,10 +136,13 @@ def test_stream_assembly_copies_into_the_lanes_bank_what_its_mux_cannot_reach(
 def configs(
     placement: str, access_cycles: int = 1
 ) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
+    """In place: the hand-worked chains below read each operand where its ray lives (the
+    production pricer prices filter-engine steps eagerly only where no bank copy can occur)."""
+    kw: dict[str, Any] = {"simd_width": LANES, "banks": LANES, "integer_units": placement}
     return (
-        AfuConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
+        AfuConfig(**kw, stream_assembly="in_place"),
         RayBufferConfig(simd_width=LANES, banks=LANES, buffer_access_cycles=access_cycles),
-        InterconnectConfig(simd_width=LANES, banks=LANES, integer_units=placement),  # type: ignore[arg-type]
+        InterconnectConfig(**kw, stream_assembly="in_place"),
     )
 
 

@@ -40,6 +40,9 @@ LANES = 4
 
 
 def config(variant: str = "neighbours", delay: int = 1, **kw: Any) -> InterconnectConfig:
+    """A 4-lane interconnect; in place unless `stream_assembly` is given (these tests follow
+    operands over every hop; aligned assembly copies the far ones instead)."""
+    kw.setdefault("stream_assembly", "in_place")
     return InterconnectConfig(
         simd_width=LANES,
         banks=LANES,
@@ -452,7 +455,7 @@ def test_route_booking_agrees_with_the_block(pairs: list[tuple[int, int]], varia
     sim.run(max_cycles=1000)
     # the production fast path's route booking (`book_route` on the pricer's calendar)
     pricer, _compute = pricer_side(
-        AfuConfig(simd_width=LANES, banks=LANES, interconnect=variant),  # type: ignore[arg-type]
+        AfuConfig(simd_width=LANES, banks=LANES, interconnect=variant, stream_assembly="in_place"),  # type: ignore[arg-type]
         RayBufferConfig(simd_width=LANES, banks=LANES),
         config(variant),
     )

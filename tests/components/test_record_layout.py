@@ -55,12 +55,15 @@ def test_the_rule_of_each_layout() -> None:
 
 
 def configs(variant: str, layout: str) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
-    """The memory side's configs at N = B = 4 with that interconnect and record layout."""
+    """The memory side's configs at N = B = 4 with that interconnect and record layout;
+    `variant` ``"neighbours+aligned"`` names the stream assembly too (in place otherwise)."""
+    variant, _, assembly = variant.partition("+")
     afu = AfuConfig(
         simd_width=LANES,
         banks=LANES,
         interconnect=variant,  # type: ignore[arg-type]
         record_layout=layout,  # type: ignore[arg-type]
+        stream_assembly=assembly or "in_place",  # type: ignore[arg-type]
     )
     ray_buffer = RayBufferConfig(
         simd_width=LANES,
@@ -72,6 +75,7 @@ def configs(variant: str, layout: str) -> tuple[AfuConfig, RayBufferConfig, Inte
         banks=LANES,
         interconnect=variant,  # type: ignore[arg-type]
         record_layout=layout,  # type: ignore[arg-type]
+        stream_assembly=afu.stream_assembly,
     )
     return afu, ray_buffer, interconnect
 
@@ -152,6 +156,11 @@ def last_arrivals(logs: list[list[tuple[int, Any]]], groups: int) -> list[tuple[
         # at 8, lane 10. across_banks: block 0 in bank 1 (mux 0 at 6), block 1 in bank 2, two
         # lanes away: mux 1 at 6, mux 0 at 7; lane 9.
         ("neighbours", 1, 10, 9),
+        # The same, aligned assembly: one_bank as in place (bank 1 is a neighbour's).
+        # across_banks: block 0 direct from bank 1 (mux 0 at 6); block 1 in bank 2, two lanes
+        # away, copied through bank 0: read bank 2 [3,5), write bank 0 [5,7), read bank 0
+        # [7,9); interconnect 10, mux 0 at 10, lane 12.
+        ("neighbours+aligned", 1, 10, 12),
         # simple, one_bank: the whole record copied: bank 1 [3,7), bank 0 [7,11), [11,15);
         # interconnect 16, lane 18. across_banks: both blocks copied into bank 0: block 0
         # bank 1 [3,5), block 1 bank 2 [3,5); bank 0: block 0 in [5,7), block 1 in [7,9),

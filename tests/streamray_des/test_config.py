@@ -86,9 +86,9 @@ def test_short_names_reach_their_fields():
 
 
 def test_stream_assembly_is_the_afus_and_the_interconnect_follows_it():
-    assert load_config().afu.stream_assembly == "in_place"  # the default: today's behaviour
-    config = load_config(overrides=["afu.stream_assembly=aligned"])
-    assert config.afu.stream_assembly == config.interconnect.stream_assembly == "aligned"
+    assert load_config().afu.stream_assembly == "aligned"  # the default: Section 3's assembly
+    config = load_config(overrides=["afu.stream_assembly=in_place"])
+    assert config.afu.stream_assembly == config.interconnect.stream_assembly == "in_place"
     with pytest.raises(ConfigError, match=r"is set by afu.stream_assembly"):
         load_config(overrides=["interconnect.stream_assembly=aligned"])
     with pytest.raises(ConfigError, match=r"afu.stream_assembly"):

@@ -102,8 +102,12 @@ def test_profile_keeps_every_step_once() -> None:
     assert int(profile.count @ profile.n_active) == int(steps.n_active.sum())
 
 
-def test_auxiliary_useful_equals_the_simulated_streams_useful() -> None:
-    arch = load_config(overrides=["cores=1", "stream_size=16x16", "simd_width=8"])
+@pytest.mark.parametrize(("assembly", "work_bound"), [("in_place", 0.05), ("aligned", 0.10)])
+def test_auxiliary_useful_equals_the_simulated_streams_useful(
+    assembly: str, work_bound: float
+) -> None:
+    overrides = ["cores=1", "stream_size=16x16", "simd_width=8", f"afu.stream_assembly={assembly}"]
+    arch = load_config(overrides=overrides)
     source = traced_workload("cornell", (16, 16), width=16, height=16, spp=1, seed=0)
     steps = next(iter(source.streams))
     job = stream_job(steps, source.address_map, 0)
@@ -112,12 +116,14 @@ def test_auxiliary_useful_equals_the_simulated_streams_useful() -> None:
     for stage in STAGES:
         assert aux[f"useful.{stage}"] == measured.useful[stage]
     assert aux["rays"] == measured.rays and aux["primary_rays"] == measured.primary_rays
-    # The work model (issue cycles + a round 40 a step) is within 5% of the steady cycles
-    # (measured: -1.5%). The offered model (N x the same a step; shading: its span) leaves
-    # out stalls and puts the same overhead on every step, so it moves lane-cycles between
-    # traversal (measured +23%) and intersection (-34%): their sum is within 5% (+3.2%),
-    # shading within 20% (+16.5%).
-    assert aux["work"] == pytest.approx(measured.steady_cycles, rel=0.05)
+    # The work model (issue cycles + a round 40 a step) leaves out operand delivery: it is
+    # within 5% of the steady cycles in place (measured: -1.7%) and 10% aligned (-8.5%: 8,298
+    # of the stream's 14,551 elements are copied through their lane's bank). The offered
+    # model (N x the same a step; shading: its span) leaves out stalls and puts the same
+    # overhead on every step, so it moves lane-cycles between traversal (measured in place
+    # +23%) and intersection (-34%): their sum is within 5% (+3.2%), shading within 20%
+    # (+16.5%).
+    assert aux["work"] == pytest.approx(measured.steady_cycles, rel=work_bound)
     offered = {stage: (aux[f"offered.{stage}"], measured.offered[stage]) for stage in STAGES}
     assert offered["shading"][0] == pytest.approx(offered["shading"][1], rel=0.20)
     model_ti = offered["traversal"][0] + offered["intersection"][0]

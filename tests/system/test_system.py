@@ -275,7 +275,9 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
     (`DramDoor.take`), the read's answer and then its broadcast from the DRAM's batch
     (`FastScratchpad.take_answer`). The same cycles and counts as with every message through
     the engine, on one core, on two sharing the DRAM, with misses to DRAM and with the filter
-    engine's addresses; and each hand-off is taken."""
+    engine's addresses; and each hand-off is taken (with the filter engine's addresses in
+    place: aligned assembly's bank copies keep its lane-sent addresses on the message path,
+    where the AFU, kernel control and DRAM hand-offs need not arise)."""
     from streamray_des.kernel.fast_engine import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
@@ -288,8 +290,15 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
             taken.add(logic.fast_name.rsplit(".", 1)[-1])
         return claimed
 
-    extras = ((), ("cores=2",), ("buffer_kb=2", "simd_width=16"), ("integer_units=filter_engine",))
-    for extra in extras:
+    every = {"afu", "kernel_control", "scratchpad", "interconnect", "dram"}
+    extras = (
+        ((), every),
+        (("cores=2",), every),
+        (("buffer_kb=2", "simd_width=16"), every),
+        (("integer_units=filter_engine", "afu.stream_assembly=in_place"), every),
+        (("integer_units=filter_engine",), {"scratchpad", "interconnect"}),
+    )
+    for extra, expected in extras:
         monkeypatch.setattr(FastEngine, "claim_next", noted)
         direct = run_machine(arch(*extra), jobs, "fast")
         monkeypatch.setattr(FastEngine, "claim_next", lambda engine, cycle, logic: False)
@@ -299,5 +308,5 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
         assert [list(c.kernel_causes.items()) for c in direct.cores] == [
             list(c.kernel_causes.items()) for c in plain.cores
         ], extra
-        assert taken == {"afu", "kernel_control", "scratchpad", "interconnect", "dram"}, extra
+        assert taken == expected, extra
         taken.clear()
