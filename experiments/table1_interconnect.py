@@ -4,10 +4,12 @@ neighbours, simple 1:1) at N = 12 and 64×64 streams, beside the paper."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
 from components.energy import mux_inputs
+from experiments.cycle_account import change, change_text, mean_shares, pct, shares_text
 from experiments.output import (
     ExperimentResult,
     ci_text,
@@ -37,7 +39,7 @@ def relative_performance(runner: Runner, base: Point, variant: Point) -> Interva
 def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = experiment_points(scenes)
-    runner.run(list(points.values()), figures=())  # the table's figures are ratios
+    estimates = runner.run(list(points.values()), figures=())  # the table's figures are ratios
     paper = paper_lookup(paper_table("table1_interconnect"), "interconnect")
     rows = []
     for variant in VARIANTS:
@@ -65,6 +67,8 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         "Area model = multiplexer inputs per lane relative to neighbours (4): full has N, "
         "simple 2 (own bank + scratchpad); wiring is not modelled beyond that count.",
     ]
+    by_variant = {v: [estimates[points[(s, v)]] for s in scenes] for v in VARIANTS}
+    result.notes += _why(rows, by_variant)
     for row in rows:
         result.headline.append((
             f"{row['interconnect']} interconnect, relative performance (Table 1)",
@@ -72,6 +76,31 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
             f"{row['perf paper']:.2f}",
         ))  # fmt: skip
     return result
+
+
+def _why(rows: list[dict[str, Any]], estimates: dict[str, list[Any]]) -> list[str]:
+    """Why the variants move so little, in the estimates' own core-cycles (`cycle_account`;
+    `estimates`: per variant, one estimate per scene)."""
+    base = estimates[BASE]
+    share = mean_shares(base)
+    notes = [
+        f"A core's cycles with {BASE} (mean over the scenes): {shares_text(share)}. An "
+        "interconnect changes only the operand waits (and the copies' bank time): "
+        f"removing them all would give at most {1 / (1 - share['operand']):.3f}.",
+    ]
+    for row in rows:
+        variant = row["interconnect"]
+        if variant == BASE:
+            continue
+        moved = [change(b, v) for b, v in zip(base, estimates[variant], strict=True)]
+        mean = {g: sum(m[g] for m in moved) / len(moved) for g in moved[0]}
+        notes.append(
+            f"{variant}: {row['mean perf model']:.3f} (paper {row['perf paper']:.2f}, which "
+            f"needs core-cycles {1 / row['perf paper'] - 1:+.0%} against {BASE}); the "
+            f"model's change, mean over the scenes: {pct(sum(mean.values()))}, by group "
+            f"{change_text(mean)}."
+        )
+    return notes
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-from experiments.grid import fps_rows, grid_points, plot_fps, trend_counts
+from experiments.cycle_account import change, change_text
+from experiments.grid import Grid, fps_rows, grid_points, plot_fps, trend_counts
 from experiments.output import ExperimentResult, experiment_main
 from experiments.runner import Point, Runner
 
@@ -36,6 +38,8 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         "a pipeline drain at every phase barrier and the stream-control round trip, and most "
         "secondary steps hold one or two SIMD groups (see Table 4's stalls).",
     ]
+    paper = table.set_index(["scene", "N", "stream"])["fps paper"].to_dict()
+    result.notes += trend_why(grid, paper, 8, 12)
     for scene in dict.fromkeys(table["scene"]):
         row = table[(table["scene"] == scene) & (table["N"] == 16) & (table["stream"] == "64x64")]
         if len(row):
@@ -46,6 +50,25 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
                 "–" if paper is None or paper != paper else f"{paper:.2f}",
             ))  # fmt: skip
     return result
+
+
+def trend_why(grid: Grid, paper: dict[Any, Any], low: int, high: int) -> list[str]:
+    """Per (scene, stream) row: fps(high) / fps(low), the paper's, and where the core-cycles
+    went between the two widths, by group (`cycle_account`: fractions of N = `low`'s)."""
+    notes = []
+    for (scene, n, stream), (_, est) in grid.items():
+        if n != low or (scene, high, stream) not in grid:
+            continue
+        wide = grid[(scene, high, stream)][1]
+        ratio = f"fps({high}) / fps({low}) {wide.fps.value / est.fps.value:.3f}"
+        ref_low, ref_high = paper.get((scene, low, stream)), paper.get((scene, high, stream))
+        if ref_low and ref_high and ref_low == ref_low and ref_high == ref_high:
+            ratio += f" (paper {ref_high / ref_low:.2f}: core-cycles {ref_low / ref_high - 1:+.1%})"
+        notes.append(
+            f"{scene} {stream}: {ratio}; the model's core-cycles from N = {low} to {high}, by "
+            f"group: {change_text(change(est, wide))}."
+        )
+    return notes
 
 
 if __name__ == "__main__":

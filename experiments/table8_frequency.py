@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from experiments.cycle_account import GROUPS, change, change_text
 from experiments.grid import fps_rows, grid_points, plot_fps, sort_grid
 from experiments.output import ExperimentResult, ci_text, experiment_main
 from experiments.runner import Point, Runner, steady_cycles
@@ -69,6 +70,20 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         "The speedup falls short of the clock ratio (1.5) by the cycles the doubled delay adds "
         "and by DRAM, whose latency in ns does not scale with the core clock.",
     ]
+    moved = [change(slow_grid[key][1], e750) for key, (_, e750) in fast_grid.items()]
+    mean = {g: sum(m[g] for m in moved) / len(moved) for g in GROUPS}
+    first = next(iter(fast_grid))
+    clock = fast_grid[first][0].arch().core.clock_mhz / slow_grid[first][0].arch().core.clock_mhz
+    result.notes.append(
+        f"Why the model's speedup differs from the paper's: "
+        f"the paper's {paper:.3f} means the faster clock takes {clock / paper:.3f}x the "
+        f"cycles of the slower; the model's mean is {table['cycles 750 / 500'].mean():.3f}x, "
+        f"by group (mean over the grid, fractions of the slower clock's core-cycles): "
+        f"{change_text(mean)}."
+        if paper == paper
+        else f"Cycles at the faster clock over the slower, by group (mean over the grid, "
+        f"fractions of the slower clock's core-cycles): {change_text(mean)}."
+    )
     result.headline.append(("750 MHz speedup, grid mean (Table 8)", f"{model:.3f}", f"{paper:.3f}"))
     return result
 

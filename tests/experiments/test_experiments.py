@@ -525,13 +525,19 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
         for path in result.figures:
             assert path.exists() and path.stat().st_size > 0
     # model figures against what the machine must show (not against the paper): the full
-    # crossbar is faster than neighbours, the simple interconnect slower (measured 1.104,
-    # 0.941); at 750 MHz with the delay doubled a stream takes more cycles (the DRAM's ns
-    # do not scale), so the speedup lies between 1 and the clock ratio 1.5 (measured
-    # 1.39-1.46); address separation speeds the machine up (measured 1.65-1.68)
+    # crossbar is faster than neighbours, the simple interconnect slower (measured 1.154,
+    # 0.983: with aligned assembly neighbours copies what lies beyond a neighbour, as simple
+    # copies every other bank's); at 750 MHz with the delay doubled a stream takes more
+    # cycles (the DRAM's ns do not scale), so the speedup lies between 1 and the clock ratio
+    # 1.5 (measured 1.48-1.49); address separation speeds the machine up (measured 1.46-1.50)
     one = pd.read_csv(tmp_path / "table1_interconnect.csv").set_index("interconnect")
     assert one.loc["full", "mean perf model"] > 1.02
-    assert one.loc["simple", "mean perf model"] < 0.98
+    assert one.loc["simple", "mean perf model"] < 1.0
+    report = (tmp_path / "report.md").read_text()
+    # the notes that say why, from the run's own core-cycles (experiments/cycle_account.py)
+    assert "A core's cycles with neighbours (mean over the scenes): busy " in report
+    assert "cornell 64x64: fps(12) / fps(8) " in report
+    assert "Cycles at the faster clock over the slower, by group" in report
     eight = pd.read_csv(tmp_path / "table8_frequency.csv")
     assert (eight["cycles 750 / 500"] > 1.0).all()
     assert ((eight["speedup model"] > 1.2) & (eight["speedup model"] < 1.5)).all()
@@ -539,7 +545,7 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     assert (seven["speedup model"] > 1.2).all()
     # utilisation: stall-adjusted below the oracle's (stalls, partition and barriers only
     # lower it), and both it and the paper's metric falling with N at each stream size
-    # (measured: stall-adjusted T 13.9, 10.0, 8.2%; paper's T 21.6, 16.1, 13.8% at N = 8,
+    # (measured: stall-adjusted T 12.0, 9.6, 8.0%; paper's T 17.3, 15.1, 13.3% at N = 8,
     # 12, 16)
     four = pd.read_csv(tmp_path / "table4_utilization.csv")
     for letter in "TIS":
