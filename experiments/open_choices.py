@@ -76,7 +76,7 @@ class Choice:
 #: The choices the paper leaves open (issue 27, item 8). A field this build lacks is reported
 #: as "not in this build"; when it lands, its entry here is all it needs.
 CHOICES: tuple[Choice, ...] = (
-    Choice("assembly", "afu.stream_assembly", ("in_place", "aligned"), quick=True),
+    Choice("assembly", "afu.stream_assembly", ("aligned", "in_place"), quick=True),
     Choice("record layout", "ray_buffer.record_layout", ("one_bank", "across_banks")),
     Choice("step overlap", "kernel_control.step_overlap", ("none", "independent")),
     Choice(

@@ -31,6 +31,7 @@ Auxiliary figures of one stream (`auxiliary`, all at the machine's SIMD width N)
   delivery (hops, bank copies), which the ratio estimate carries: on a cornell 16x16 stream
   at N = 8 it is 1.7% below the steady cycles in place and 8.5% below with aligned assembly;
 - ``issue``: Σ issue cycles over every step (cycles); ``steps``: the stream's steps;
+  ``elements``: Σ rays in over every step (each one a lane's operand gathers; exact);
 - ``useful.<stage>``: Σ useful lane-cycles over the stage's secondary-ray steps (exact);
 - ``offered.<stage>``: N × Σ (issue cycles + `overhead`) over the stage's secondary-ray
   steps, for shading N × Σ (span + `STEP_GAP`) (below),
@@ -185,6 +186,7 @@ def auxiliary(
         "work": float(count @ work),
         "issue": float(count @ issue),
         "steps": float(count.sum()),
+        "elements": float(count @ profile.n_in),
         "rays": float(profile.rays),
         "primary_rays": float(profile.primary_rays),
     }

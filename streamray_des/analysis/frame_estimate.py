@@ -1348,7 +1348,11 @@ class FirstPhase:
 #: The auxiliary figures (`streamray_des.analysis.auxiliary`; the first is the unit's size) each
 #: measured figure is regressed on; any other figure: ``DEFAULT_AUXILIARY``.
 AUXILIARY_OF: dict[str, tuple[str, ...]] = {
-    "steady_energy_pj": ("issue",),  # its part that is not time-driven (`_steady_energy`)
+    # Its part that is not time-driven (`_steady_energy`): per operation (the issue cycles)
+    # and per gathered element (bank accesses, copies, mux transfers). On a cornell 128x128
+    # census (64 32x32 streams, N = 12) it varied 1.6% per stream around the fit on both
+    # where 16% around the issue cycles alone (aligned assembly; in place 1.5% and 16%).
+    "steady_energy_pj": ("issue", "elements"),
     "rays": ("rays",),
     "primary_rays": ("primary_rays",),
     **{f"useful.{s}": (f"useful.{s}",) for s in STAGES},
