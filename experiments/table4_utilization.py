@@ -71,6 +71,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         "left out; stall-adjusted % counts every cycle kernel control held the step"
     )
     result.notes += _errors(table)
+    result.notes += _above_the_oracle(table)
     result.notes += _trends(table)
     result.notes.append(
         "Stall-adjusted below the paper's metric: kernel control drains its pipeline at every "
@@ -89,9 +90,14 @@ def _errors(table: pd.DataFrame) -> list[str]:
         [table[f"{letter} model−paper"] for letter in STAGE_LETTERS.values()]
     ).dropna()
     if len(errors):
+        oracle = pd.concat(
+            [table[f"{letter} oracle %"] - table[f"{letter} paper %"]
+             for letter in STAGE_LETTERS.values()]
+        ).dropna()  # fmt: skip
         notes.append(
             f"mean absolute cell error against the paper: {errors.abs().mean():.1f} points "
-            f"over {len(errors)} cells (target: at most 10)"
+            f"over {len(errors)} cells (target: at most 10); the no-stall oracle's own: "
+            f"{oracle.abs().mean():.1f} points"
         )
     for stage, letter in STAGE_LETTERS.items():
         gap = table[f"{letter} oracle %"] - table[f"{letter} model %"]
@@ -102,6 +108,24 @@ def _errors(table: pd.DataFrame) -> list[str]:
             f"{gap.mean():.1f}; paper {low:g}–{high:g}), in the paper's band in {inside} of "
             f"{len(gap)} cells"
         )
+    return notes
+
+
+def _above_the_oracle(table: pd.DataFrame) -> list[str]:
+    """Cells whose paper figure exceeds the model's no-stall oracle: there no machine the
+    model could build reaches the paper, since the traced streams' packing of rays into SIMD
+    groups alone (Σn / ΣN⌈n/N⌉) bounds any utilisation of them."""
+    notes = []
+    for letter in STAGE_LETTERS.values():
+        excess = (table[f"{letter} paper %"] - table[f"{letter} oracle %"]).dropna()
+        above = excess[excess > 0]
+        if len(above):
+            notes.append(
+                f"{letter}: the paper's figure is above the model's no-stall oracle in "
+                f"{len(above)} of {len(excess)} cells (by {above.min():.1f} to "
+                f"{above.max():.1f} points): the traced workload's rays per step, not the "
+                "machine, keep the model below the paper there"
+            )
     return notes
 
 
