@@ -52,6 +52,12 @@ def change(before: Any, after: Any) -> dict[str, float]:
     return {g: (new[g] - old[g]) / total if total else 0.0 for g in GROUPS}
 
 
+def mean_change(pairs: list[tuple[Any, Any]]) -> dict[str, float]:
+    """`change` averaged over (before, after) pairs (one per scene or grid cell)."""
+    each = [change(before, after) for before, after in pairs]
+    return {g: sum(c[g] for c in each) / len(each) for g in GROUPS}
+
+
 def mean_shares(estimates: list[Any]) -> dict[str, float]:
     """`shares` averaged over `estimates` (one per scene)."""
     each = [shares(e) for e in estimates]
@@ -79,6 +85,7 @@ __all__ = [
     "change",
     "change_text",
     "group_cycles",
+    "mean_change",
     "mean_shares",
     "pct",
     "shares",

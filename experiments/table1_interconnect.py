@@ -9,7 +9,7 @@ from typing import Any
 import pandas as pd
 
 from components.energy import mux_inputs
-from experiments.cycle_account import change, change_text, mean_shares, pct, shares_text
+from experiments.cycle_account import change_text, mean_change, mean_shares, pct, shares_text
 from experiments.output import (
     ExperimentResult,
     ci_text,
@@ -92,8 +92,7 @@ def _why(rows: list[dict[str, Any]], estimates: dict[str, list[Any]]) -> list[st
         variant = row["interconnect"]
         if variant == BASE:
             continue
-        moved = [change(b, v) for b, v in zip(base, estimates[variant], strict=True)]
-        mean = {g: sum(m[g] for m in moved) / len(moved) for g in moved[0]}
+        mean = mean_change(list(zip(base, estimates[variant], strict=True)))
         notes.append(
             f"{variant}: {row['mean perf model']:.3f} (paper {row['perf paper']:.2f}, which "
             f"needs core-cycles {1 / row['perf paper'] - 1:+.0%} against {BASE}); the "

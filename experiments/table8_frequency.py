@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from experiments.cycle_account import GROUPS, change, change_text
+from experiments.cycle_account import change_text, mean_change
 from experiments.grid import fps_rows, grid_points, plot_fps, sort_grid
 from experiments.output import ExperimentResult, ci_text, experiment_main
 from experiments.runner import Point, Runner, steady_cycles
@@ -70,8 +70,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
         "The speedup falls short of the clock ratio (1.5) by the cycles the doubled delay adds "
         "and by DRAM, whose latency in ns does not scale with the core clock.",
     ]
-    moved = [change(slow_grid[key][1], e750) for key, (_, e750) in fast_grid.items()]
-    mean = {g: sum(m[g] for m in moved) / len(moved) for g in GROUPS}
+    mean = mean_change([(slow_grid[key][1], e750) for key, (_, e750) in fast_grid.items()])
     first = next(iter(fast_grid))
     clock = fast_grid[first][0].arch().core.clock_mhz / slow_grid[first][0].arch().core.clock_mhz
     result.notes.append(

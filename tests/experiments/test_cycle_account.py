@@ -11,6 +11,7 @@ from experiments.cycle_account import (
     change,
     change_text,
     group_cycles,
+    mean_change,
     mean_shares,
     shares,
     shares_text,
@@ -48,4 +49,7 @@ def test_shares_and_changes_by_hand() -> None:
     both = mean_shares([before, estimate(100, idle=100)])
     assert both == pytest.approx(
         {"busy": 0.45, "drains": 0.15, "partition": 0.05, "operand": 0.1, "idle": 0.25}
+    )
+    assert mean_change([(before, after), (after, after)]) == pytest.approx(
+        {g: v / 2 for g, v in moved.items()}
     )
