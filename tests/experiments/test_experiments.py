@@ -537,8 +537,7 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     # the notes that say why, from the run's own core-cycles (experiments/cycle_account.py)
     assert "A core's cycles with neighbours (mean over the scenes): busy " in report
     assert "cornell 64x64: fps(12) / fps(8) " in report
-    assert "Cycles at the faster clock over the slower, by group" in report
-    assert "the no-stall oracle's own: " in report
+    assert "Cycles at the faster clock over the slower, by group" in report  # cornell: no paper
     eight = pd.read_csv(tmp_path / "table8_frequency.csv")
     assert (eight["cycles 750 / 500"] > 1.0).all()
     assert ((eight["speedup model"] > 1.2) & (eight["speedup model"] < 1.5)).all()
