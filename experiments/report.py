@@ -259,6 +259,8 @@ def headline_json(results: Sequence[ExperimentResult], settings: Settings) -> di
                 entry[f"stall_adjusted_{stage}"] = float(row[f"{letter} stall-adjusted %"]) / 100
             for stage, letter in _STAGE_COLUMNS.items():
                 entry[f"oracle_{stage}"] = float(row[f"{letter} oracle %"]) / 100
+            for stage, letter in _STAGE_COLUMNS.items():
+                entry[f"no_stall_{stage}"] = float(row[f"{letter} no-stall %"]) / 100
             rows.append(entry)
         out["table4"] = rows
     if (five := tables.get("table5_fps")) is not None:

@@ -34,6 +34,14 @@ PAPER_GAPS: dict[str, tuple[float, float]] = {
     "intersection": (10.0, 21.0),
     "shading": (2.0, 5.0),
 }
+#: The paper's partition overhead against "an oracle scheme assuming no overhead for
+#: partitioning" (Section 4.3: the filter engine "suffers by 2-4% for traversal, 7-12% for
+#: intersection, and 1-2% for shading"), in utilisation points, low and high.
+PAPER_PARTITION: dict[str, tuple[float, float]] = {
+    "traversal": (2.0, 4.0),
+    "intersection": (7.0, 12.0),
+    "shading": (1.0, 2.0),
+}
 
 
 def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, int, str], Point]:
@@ -46,6 +54,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     grid = run_grid(runner, figures=("utilization.*", "utilization_paper.*"))
     paper = paper_lookup(paper_table("table4_utilization_secondary"), "scene", "simd", "stream")
     rows = []
+    parts: list[dict[str, object]] = []  # per cell and stage: the utilisation stall by stall
     for (scene, n, stream), (p, est) in grid.items():
         oracle = runner.oracle(p)
         row: dict[str, object] = {"scene": scene, "N": n, "stream": stream}
@@ -56,6 +65,14 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
             row[f"{letter} ±"] = 100 * (u.high - u.low) / 2
             row[f"{letter} stall-adjusted %"] = 100 * est.utilization[stage].value
             row[f"{letter} oracle %"] = 100 * oracle[stage]
+            row[f"{letter} no-stall %"] = 100 * est.utilization_no_stall[stage].value
+            parts.append({
+                "stage": stage,
+                "oracle": 100 * oracle[stage],
+                "no stall": 100 * est.utilization_no_stall[stage].value,
+                "partition in": 100 * est.utilization_no_operand_stall[stage].value,
+                "model": 100 * u.value,
+            })  # fmt: skip
             row[f"{letter} paper %"] = float(ref[f"{stage}_pct"]) if ref else None
             row[f"{letter} model−paper"] = (
                 100 * u.value - float(ref[f"{stage}_pct"]) if ref else None
@@ -72,6 +89,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     )
     result.notes += _errors(table)
     result.notes += _above_the_oracle(table)
+    result.notes += _stall_by_stall(pd.DataFrame(parts))
     result.notes += _trends(table)
     result.notes.append(
         "Stall-adjusted below the paper's metric: kernel control drains its pipeline at every "
@@ -126,6 +144,37 @@ def _above_the_oracle(table: pd.DataFrame) -> list[str]:
                 f"{above.max():.1f} points): the traced workload's rays per step, not the "
                 "machine, keep the model below the paper there"
             )
+    return notes
+
+
+def _stall_by_stall(parts: pd.DataFrame) -> list[str]:
+    """Per stage, mean over the cells: the workload's oracle, then this machine with no
+    stall, with its partition slots, and with its operand stalls (the model's figure); and
+    the gap the paper's "oracle system with no stalls" names, read as this machine's."""
+    notes = []
+    for stage, letter in STAGE_LETTERS.items():
+        rows = parts[parts["stage"] == stage]
+        if not len(rows):
+            continue
+        o, free, part, model = (
+            float(rows[c].mean()) for c in ("oracle", "no stall", "partition in", "model")
+        )
+        p_low, p_high = PAPER_PARTITION[stage]
+        notes.append(
+            f"{letter}, mean over the cells, stall by stall: workload oracle {o:.1f}; this "
+            f"machine with no stall {free:.1f} ({free - o:+.1f}: phases on fewer rays than "
+            f"the step took in, step-wide groups); partition in {part:.1f} "
+            f"({part - free:+.1f}; paper {p_low:g}–{p_high:g}); operand stalls in, the "
+            f"model's figure {model:.1f} ({model - part:+.1f})"
+        )
+        gap = rows["no stall"] - rows["model"]
+        low, high = PAPER_GAPS[stage]
+        inside = int(((gap >= low) & (gap <= high)).sum())
+        notes.append(
+            f"{letter}: no stall − model {gap.min():.1f} to {gap.max():.1f} points (mean "
+            f"{gap.mean():.1f}; paper {low:g}–{high:g} against its oracle system with no "
+            f"stalls), in the paper's band in {inside} of {len(gap)} cells"
+        )
     return notes
 
 

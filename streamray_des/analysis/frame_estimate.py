@@ -556,6 +556,12 @@ class StreamMeasure:
     #: secondary-ray lane-cycles of issued work and operand stalls per stage (the paper
     #: utilisation's denominator, `streamray_des.analysis.results`)
     paper_offered: dict[str, float] = field(default_factory=dict)
+    #: secondary-ray lane-cycles per stage of the issued work alone (N × issue cycles,
+    #: partition and spill included) and of the kernels' own issue slots (N × (issue −
+    #: partition) cycles): the paper utilisation's denominator without its operand stalls,
+    #: and without its partition too (the machine with no stalls)
+    issue_offered: dict[str, float] = field(default_factory=dict)
+    kernel_offered: dict[str, float] = field(default_factory=dict)
     #: the whole run's energy per block (pJ; fill included, the DRAM as "dram")
     block_energy_pj: dict[str, float] = field(default_factory=dict)
     #: the whole run's counters by name (one core: no core prefix), and their (unit,
@@ -634,6 +640,8 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
     secondary = {s: stages.get((s, "secondary"), {}) for s in STAGES}
     offered = {s: row.get("offered_lane_cycles", 0.0) for s, row in secondary.items()}
     paper_offered = {s: row.get("paper_offered_lane_cycles", 0.0) for s, row in secondary.items()}
+    issue_offered = {s: row.get("issue_offered_lane_cycles", 0.0) for s, row in secondary.items()}
+    kernel_offered = {s: row.get("kernel_offered_lane_cycles", 0.0) for s, row in secondary.items()}
     kinds = (*COMPUTE_KINDS, "load", "store", "scatter_gather")
     ops = {k: _counter(run, f".ops_{k}") for k in kinds}
     ops["partition"] = _counter(run, ".ops_partition")
@@ -659,6 +667,8 @@ def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasu
         useful=secondary_useful(job.steps, one),
         offered=offered,
         paper_offered=paper_offered,
+        issue_offered=issue_offered,
+        kernel_offered=kernel_offered,
         op_counts=ops,
         buffer_hits=hits,
         buffer_accesses=hits + misses,
@@ -1100,6 +1110,12 @@ class FrameEstimate:
     oracle_utilization: dict[str, float] = field(default_factory=dict)  # no-stall bound
     #: Table 4's figure (`streamray_des.analysis.results`: drains and barriers left out)
     utilization_paper: dict[str, Interval] = field(default_factory=dict)
+    #: Table 4's figure with no stall at all: the useful lane-cycles over the kernels' own
+    #: issue slots (neither operand waits nor partition slots: the paper's "oracle system
+    #: with no stalls" on this machine's kernels), and over the issued work with the
+    #: partition in (no operand wait); diagnostics, not targets (`headline`)
+    utilization_no_stall: dict[str, Interval] = field(default_factory=dict)
+    utilization_no_operand_stall: dict[str, Interval] = field(default_factory=dict)
     block_energy_pj: dict[str, float] = field(default_factory=dict)  # the frame's, per block
     counters: dict[str, float] = field(default_factory=dict)  # the frame's estimated totals
     frame: tuple[int, int, int] = (0, 0, 0)  # width, height (px), spp the fps is for
@@ -1303,6 +1319,10 @@ class FrameEstimate:
             "utilization": {k: v.value for k, v in self.utilization.items()},
             "utilization_paper": {k: v.value for k, v in self.utilization_paper.items()},
             "oracle_utilization": dict(self.oracle_utilization),
+            "utilization_no_stall": {k: v.value for k, v in self.utilization_no_stall.items()},
+            "utilization_no_operand_stall": {
+                k: v.value for k, v in self.utilization_no_operand_stall.items()
+            },
             "op_mix": {k: (v / total_ops if total_ops else 0.0) for k, v in mix.items()},
             "buffer_hit_rate": self.buffer_hit_rate,
             "energy_pj": self.energy_pj.value,
@@ -1366,6 +1386,9 @@ AUXILIARY_OF: dict[str, tuple[str, ...]] = {
     # The paper's denominator is the issue cycles and the operand stalls: the issue cycles
     # carry most of it (`auxiliary`'s ``issue.<stage>``), the useful lane-cycles the rest.
     **{f"paper_offered.{s}": (f"issue.{s}", f"useful.{s}") for s in STAGES},
+    # Its parts without the operand stalls (and without the partition): the same figures.
+    **{f"issue_offered.{s}": (f"issue.{s}", f"useful.{s}") for s in STAGES},
+    **{f"kernel_offered.{s}": (f"issue.{s}", f"useful.{s}") for s in STAGES},
 }
 DEFAULT_AUXILIARY: tuple[str, ...] = ("work",)
 
@@ -1457,6 +1480,17 @@ def estimate(
         ).within(0.0, 1.0)
 
     utilization_paper = {s: paper_utilization_of(s) for s in STAGES}
+
+    def useful_over(stage: str, offered: str) -> Interval:
+        return two_phase_ratio(
+            columns(lambda m: m.useful[stage], f"useful.{stage}"),
+            columns(lambda m: getattr(m, offered).get(stage, 0.0), f"{offered}.{stage}"),
+            sizes,
+            fpc,
+        ).within(0.0, 1.0)
+
+    utilization_no_stall = {s: useful_over(s, "kernel_offered") for s in STAGES}
+    utilization_no_operand_stall = {s: useful_over(s, "issue_offered") for s in STAGES}
     oracle = {}
     for stage in STAGES:
         possible = tot(functools.partial(_lanes_of, table="oracle_offered", stage=stage))
@@ -1514,6 +1548,8 @@ def estimate(
         first_phase_streams=first_phase.units if first_phase is not None else len(flat),
         oracle_utilization=oracle,
         utilization_paper=utilization_paper,
+        utilization_no_stall=utilization_no_stall,
+        utilization_no_operand_stall=utilization_no_operand_stall,
         block_energy_pj=block_energy,
         counters=counters,
         frame=(arch.frame.width_px, arch.frame.height_px, arch.frame.samples_per_pixel),

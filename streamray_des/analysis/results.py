@@ -38,6 +38,13 @@ Definitions (see also `streamray_des/machine/SYSTEM.md`):
   under that drain; the core's operand stalls not accounted for by the excesses are then
   shared among such steps in proportion to those cycles (`stage_cycles`), so every core's
   total is kernel control's own count. 0 <= stall-adjusted <= paper <= 1.
+- **no-stall SIMD utilisation** (`utilization_no_stall`): the same useful lane-cycles / N ×
+  the kernels' own issue slots (the issue cycles less partition and spill): the machine
+  with no stalls, the paper's "oracle system with no stalls" on this machine's kernels. It
+  differs from the workload's oracle Σ n_in / Σ N·⌈n_in/N⌉ where a phase runs on fewer
+  rays than the step took in (the active rays of a shader) or a step-wide group holds
+  fewer than N. ``utilization_no_operand_stall``: over the issue cycles, partition in.
+  paper <= no operand stall <= no stall <= 1.
 - **op mix** (Table 6): the lanes' executed ops: load, store, scatter_gather, partition and
   compute (+/−, ×, 1/x, √x, bit masking, compares); address arithmetic is not an op here
   ("subsumed by load and store operations").
@@ -129,6 +136,9 @@ class SimulationResult:
     fps: float
     rays_per_second: float
     seconds: float
+    #: Table 4's figure with no stall, and with no operand stall (module docstring)
+    utilization_no_stall: dict[str, float] = field(default_factory=dict)
+    utilization_no_operand_stall: dict[str, float] = field(default_factory=dict)
     op_counts: dict[str, int] = field(default_factory=dict)
     frames: dict[str, pd.DataFrame] = field(default_factory=dict)
     simulated: str = ""  # what was simulated (the traced or recorded frame and its streams)
@@ -151,6 +161,8 @@ class SimulationResult:
             "utilization": self.utilization,
             "utilization_paper": self.utilization_paper,
             "oracle_utilization": self.oracle_utilization,
+            "utilization_no_stall": self.utilization_no_stall,
+            "utilization_no_operand_stall": self.utilization_no_operand_stall,
             "op_mix": self.op_mix,
             "buffer_hit_rate": self.buffer_hit_rate,
             "energy_pj": self.energy_pj,
@@ -223,6 +235,8 @@ STAGE_SUMS: tuple[str, ...] = (
     "partition_cycles",
     "operand_stall_cycles",
     "paper_offered_lane_cycles",
+    "issue_offered_lane_cycles",
+    "kernel_offered_lane_cycles",
 )
 _step_end = python_of(step_end)
 _group_span = python_of(group_span)
@@ -363,6 +377,8 @@ def stage_cycles(
             row["partition_cycles"] += plan.partition_cycles
             row["operand_stall_cycles"] += stall
             row["paper_offered_lane_cycles"] += lanes * (plan.issue_cycles + stall)
+            row["issue_offered_lane_cycles"] += lanes * plan.issue_cycles
+            row["kernel_offered_lane_cycles"] += lanes * (plan.issue_cycles - plan.partition_cycles)
     return out
 
 
@@ -372,6 +388,17 @@ def utilization_of(row: dict[str, float]) -> tuple[float, float]:
     offered = row.get("offered_lane_cycles", 0.0)
     paper = row.get("paper_offered_lane_cycles", 0.0)
     return (useful / offered if offered else 1.0, useful / paper if paper else 1.0)
+
+
+def no_stall_utilizations(row: dict[str, float]) -> tuple[float, float]:
+    """(no stall, no operand stall) utilisation of a stage's `STAGE_SUMS`: the useful
+    lane-cycles over the kernels' own issue slots (the machine with no stalls: neither
+    operand waits nor partition), and over the issued work (partition in); 1.0 with no
+    steps."""
+    useful = row.get("useful_lane_cycles", 0.0)
+    kernel = row.get("kernel_offered_lane_cycles", 0.0)
+    issued = row.get("issue_offered_lane_cycles", 0.0)
+    return (useful / kernel if kernel else 1.0, useful / issued if issued else 1.0)
 
 
 def stage_lane_cycles(run: MachineRun) -> pd.DataFrame:
@@ -388,10 +415,20 @@ def stage_lane_cycles(run: MachineRun) -> pd.DataFrame:
         for stage in STAGES:
             row = totals.get((stage, rays), dict.fromkeys(STAGE_SUMS, 0.0))
             adjusted, paper = utilization_of(row)
+            no_stall, no_operand_stall = no_stall_utilizations(row)
             sums = [row[name] for name in STAGE_SUMS]
-            table.append((stage, rays, *sums, adjusted, paper))
+            table.append((stage, rays, *sums, adjusted, paper, no_stall, no_operand_stall))
     frame = pd.DataFrame(
-        table, columns=["stage", "rays", *STAGE_SUMS, "utilization", "utilization_paper"]
+        table,
+        columns=[
+            "stage",
+            "rays",
+            *STAGE_SUMS,
+            "utilization",
+            "utilization_paper",
+            "utilization_no_stall",
+            "utilization_no_operand_stall",
+        ],
     )
     for name in STAGE_SUMS:
         if name != "operand_stall_cycles":
@@ -458,6 +495,8 @@ def summarize(
     secondary = stages[stages.rays == "secondary"].set_index("stage")
     utilization = {s: float(secondary["utilization"][s]) for s in STAGES}
     utilization_paper = {s: float(secondary["utilization_paper"][s]) for s in STAGES}
+    no_stall = {s: float(secondary["utilization_no_stall"][s]) for s in STAGES}
+    no_operand_stall = {s: float(secondary["utilization_no_operand_stall"][s]) for s in STAGES}
     oracle_util = oracle.utilization(lanes, "secondary") if oracle is not None else {}
     if oracle is not None:
         stages["oracle_utilization"] = [
@@ -581,6 +620,8 @@ def summarize(
         utilization=utilization,
         utilization_paper=utilization_paper,
         oracle_utilization=oracle_util,
+        utilization_no_stall=no_stall,
+        utilization_no_operand_stall=no_operand_stall,
         op_mix=op_mix,
         buffer_hit_rate=hit_rate,
         energy_pj=energy_pj,

@@ -315,6 +315,7 @@ def test_headline_json_is_the_tables_in_designs_shape() -> None:
             | {f"{x} model %": 50.0 + i for i, x in enumerate("TIS")}
             | {f"{x} stall-adjusted %": 20.0 + i for i, x in enumerate("TIS")}
             | {f"{x} oracle %": 90.0 + i for i, x in enumerate("TIS")}
+            | {f"{x} no-stall %": 70.0 + i for i, x in enumerate("TIS")}
         ]
     )
     one = pd.DataFrame({"interconnect": ["full", "simple"], "mean perf model": [1.05, 0.9]})
@@ -345,12 +346,19 @@ def test_headline_json_is_the_tables_in_designs_shape() -> None:
                 "oracle_traversal": 0.90,
                 "oracle_intersection": 0.91,
                 "oracle_shading": 0.92,
+                "no_stall_traversal": 0.70,
+                "no_stall_intersection": 0.71,
+                "no_stall_shading": 0.72,
             }
         ],
         "table5": [{"scene": "conf", "simd": 16, "stream": "32x32", "fps": 2.5}],
         "table8": {"speedup_mean": pytest.approx(1.25)},
         "buffer": [{"scene": "kala", "buffer_kb": 256, "hit_rate": 0.625}],
     }
+
+
+#: Table 4's figures in ``headline.json``, by key prefix ("": the paper's metric)
+HEADLINE_TABLE4_KINDS = ("", "stall_adjusted_", "oracle_", "no_stall_")
 
 
 def assert_headline_shape(figures: dict[str, Any], out: Path) -> None:
@@ -366,12 +374,12 @@ def assert_headline_shape(figures: dict[str, Any], out: Path) -> None:
     assert len(figures["table4"]) == len(four)
     for row in figures["table4"]:
         assert set(row) == {"scene", "simd", "stream"} | {
-            f"{kind}{s}" for kind in ("", "stall_adjusted_", "oracle_") for s in stages
+            f"{kind}{s}" for kind in HEADLINE_TABLE4_KINDS for s in stages
         }
         for stage in stages:
-            for kind in ("", "stall_adjusted_", "oracle_"):
+            for kind in HEADLINE_TABLE4_KINDS:
                 assert 0 <= row[f"{kind}{stage}"] <= 1, (row, kind, stage)
-            assert row[stage] >= row[f"stall_adjusted_{stage}"]
+            assert row[f"no_stall_{stage}"] >= row[stage] >= row[f"stall_adjusted_{stage}"]
     assert {(r["scene"], r["simd"], r["stream"]) for r in figures["table4"]} == set(
         zip(four["scene"], four["N"], four["stream"], strict=True)
     )

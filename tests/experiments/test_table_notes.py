@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from experiments.table4_utilization import _above_the_oracle, _errors
+from experiments.table4_utilization import _above_the_oracle, _errors, _stall_by_stall
 
 
 def table() -> pd.DataFrame:
@@ -39,3 +39,24 @@ def test_the_errors_beside_the_oracles_own() -> None:
         "mean absolute cell error against the paper: 25.3 points over 6 cells (target: at "
         "most 10); the no-stall oracle's own: 4.8 points"
     )
+
+
+def test_the_utilisation_stall_by_stall() -> None:
+    # shading in two cells: oracle 98 / 96 (mean 97), no stall 80 / 70 (75), partition in
+    # 70 / 64 (67), model 50 / 46 (48); no stall - model 30 and 24, outside the paper's 2-5
+    parts = pd.DataFrame(
+        [
+            {"stage": "shading", "oracle": 98.0, "no stall": 80.0, "partition in": 70.0,
+             "model": 50.0},
+            {"stage": "shading", "oracle": 96.0, "no stall": 70.0, "partition in": 64.0,
+             "model": 46.0},
+        ]
+    )  # fmt: skip
+    assert _stall_by_stall(parts) == [
+        "S, mean over the cells, stall by stall: workload oracle 97.0; this machine with no "
+        "stall 75.0 (-22.0: phases on fewer rays than the step took in, step-wide groups); "
+        "partition in 67.0 (-8.0; paper 1–2); operand stalls in, the model's figure 48.0 "
+        "(-19.0)",
+        "S: no stall − model 24.0 to 30.0 points (mean 27.0; paper 2–5 against its oracle "
+        "system with no stalls), in the paper's band in 0 of 2 cells",
+    ]

@@ -239,3 +239,33 @@ def test_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> None:
 
 #: Streams the validation samples (of 16); see the module's report for the error at each n.
 SAMPLED_STREAMS = 12
+
+
+def test_every_stream_sampled_gives_the_full_runs_no_stall_utilisations() -> None:
+    """The no-stall figures are sums of kernel control's plans (issue, partition, useful
+    lane-cycles: no timing), so with every stream of a frame sampled the estimate's ratio
+    is the full run's: cornell 32x32 px, 16x16 streams (4), one core, N = 12."""
+    from streamray_des.analysis.results import summarize
+    from streamray_des.machine.replay import stream_job, traced_workload
+    from streamray_des.machine.system import run_machine
+
+    arch = apply_overrides(load_config(None), ["core.stream_size=16x16", "core.cores=1"])
+    frame = {"width": 32, "height": 32, "spp": 1}
+    source = traced_workload("cornell", (16, 16), simd_width=arch.core.simd_width, **frame)
+    jobs, base = [], 0
+    for steps in source.streams:
+        job = stream_job(steps, source.address_map, base)
+        base += len(job.steps)
+        jobs.append(job)
+    full = summarize(run_machine(arch, jobs, "fast"), scene="cornell", streams_total=len(jobs))
+    population = traced_population(
+        "cornell", (16, 16), simd_width=arch.core.simd_width, seed=0, **frame
+    )
+    result = estimate_frame(population, arch, streams=len(jobs), seed=0)
+    assert result.streams_simulated == result.streams_total == len(jobs) == 4
+    for stage in STAGES:
+        free = result.utilization_no_stall[stage].value
+        partition_in = result.utilization_no_operand_stall[stage].value
+        assert free == pytest.approx(full.utilization_no_stall[stage], rel=1e-9), stage
+        assert partition_in == pytest.approx(full.utilization_no_operand_stall[stage], rel=1e-9)
+        assert result.utilization_paper[stage].value <= partition_in <= free <= 1, stage

@@ -14,6 +14,7 @@ from components.kernel_control import ComputeParams, PhasePlan
 from streamray_des.analysis.results import (
     STAGE_SUMS,
     StepPlanCycles,
+    no_stall_utilizations,
     plan_cycles,
     stage_cycles,
     stage_lane_cycles,
@@ -119,10 +120,15 @@ def test_the_paper_figure_by_hand() -> None:
         "partition_cycles": 4,
         "operand_stall_cycles": 3,
         "paper_offered_lane_cycles": 8 * (12 + 3),
+        "issue_offered_lane_cycles": 8 * 12,
+        "kernel_offered_lane_cycles": 8 * (12 - 4),
     }
     adjusted, paper = utilization_of(row)
     assert paper == pytest.approx(52 / 120)  # 43.3%
     assert adjusted == pytest.approx(52 / 200)  # 26%, drains in
+    # with no stall: 52 / 8 x 8 = 81.25% (the test's 4 lanes of 8 idle in its second
+    # group: 52 of 64); with the partition slots but no operand wait 52 / 96 = 54.2%
+    assert no_stall_utilizations(row) == pytest.approx((52 / 64, 52 / 96))
     primary = stage_cycles([_log(arch, _step("intersection", 0), 25)], causes, arch,
                            plans=lambda _: plan)  # fmt: skip
     assert set(primary) == {("intersection", "all")}  # a camera ray is not secondary
@@ -226,6 +232,11 @@ def test_the_json_keeps_utilization_and_adds_the_papers() -> None:
     for stage in STAGE_NAMES:
         adjusted, paper = data["utilization"][stage], data["utilization_paper"][stage]
         assert 0 < adjusted < paper <= 1, stage
+        free, partition_in = (
+            data["utilization_no_stall"][stage],
+            data["utilization_no_operand_stall"][stage],
+        )
+        assert paper <= partition_in <= free <= 1, stage
         assert paper == stages.loc[(stage, "secondary"), "utilization_paper"]
         row = stages.loc[(stage, "secondary")]
         assert paper == pytest.approx(
