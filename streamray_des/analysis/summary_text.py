@@ -106,10 +106,16 @@ def format_summary(d: dict[str, Any]) -> str:
             + _interval(d, ("utilization", stage), lambda v: _pct(v).strip())
         )
     if d.get("utilization_paper"):
-        lines.append("  Table 4's utilisation (issue + operand and partition stalls; no drains)")
+        lines.append(
+            "  Table 4's utilisation (issue + operand and partition stalls; no drains;"
+            " no stall: neither)"
+        )
+        free = d.get("utilization_no_stall", {})
         for stage, value in d["utilization_paper"].items():
+            bound = free.get(stage)
+            bound_text = f"   no stall {_pct(bound)}" if bound is not None else ""
             lines.append(
-                _row(f"  {stage}", f"{_pct(value):>16}")
+                _row(f"  {stage}", f"{_pct(value):>16}{bound_text}")
                 + _interval(d, ("utilization_paper", stage), lambda v: _pct(v).strip())
             )
     mix = "  ".join(f"{k} {_pct(v).strip()}" for k, v in d["op_mix"].items())
