@@ -76,22 +76,32 @@ from streamray_des.kernel.limits import DEFAULT_FRAME
 from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.kernel_loop import (
+    ADDRESSES,
     CAUSE_STALL,
+    DONE,
     E_ELEMENTS,
     E_GROUP,
     E_MASK,
     K_BANKS,
     K_CAUSES,
     K_DELAY,
+    K_EAGER,
+    K_ENTRY,
     K_FIRSTS,
     K_LANES,
     K_OVERLAP,
+    K_PHASE,
+    K_PHASE_END,
     K_RESIDENT,
+    K_RESULT_END,
+    K_SPILL_CYCLES,
     K_SYNC,
     K_WAIT_ELEMENTS,
     K_WAIT_GROUP,
     N_CAUSES,
     N_STATE,
+    RESULTS,
+    SPILL,
     WAITING,
     plan_arrays,
     run_groups,
@@ -591,7 +601,7 @@ class _CompiledPlan:
     the compiled issues whose counts a run adds. A phase's spill pass is None or (records
     per lane as an int64 array, its issue slots: `filter_accelerator.spill_cycles`)."""
 
-    __slots__ = ("issues", "loop", "phases")
+    __slots__ = ("entries", "issues", "loop", "phases", "spills")
 
     def __init__(self, phases: list[Any], cache: _PlanCache) -> None:
         self.issues: list[_CompiledIssue] = []
@@ -608,16 +618,17 @@ class _CompiledPlan:
                 records = np.asarray(phase.spill.spill, dtype=np.int64)
                 spill = (records, phase.spill.initiation_interval)
             self.phases.append((entries, spill))
+        #: the group entries in the loop's order (its `entries` rows) and each phase's spill
+        #: pass, for the parts the loop leaves to `FastCompute`
+        self.entries = [entry for groups, _spill in self.phases for entry in groups]
+        self.spills = [spill for _groups, spill in self.phases]
         #: `streamray_des.machine.kernel_loop`'s arrays, with the groups its records cover and the
-        #: results its groups send (elements, groups); None: the plan runs in Python
-        self.loop: tuple[Any, Any, int, int, int] | None = None
-        arrays = plan_arrays(self.phases)
-        if arrays is not None:
-            entries_array, phase_array = arrays
-            masked = entries_array[entries_array[:, E_MASK] > 0]
-            groups = int(entries_array[:, E_GROUP].max()) + 1 if len(entries_array) else 1
-            result_elements = int(masked[:, E_ELEMENTS].sum())
-            self.loop = (entries_array, phase_array, groups, result_elements, len(masked))
+        #: results its groups send (elements, groups)
+        entries_array, phase_array = plan_arrays(self.phases)
+        masked = entries_array[entries_array[:, E_MASK] > 0]
+        groups = int(entries_array[:, E_GROUP].max()) + 1 if len(entries_array) else 1
+        result_elements = int(masked[:, E_ELEMENTS].sum())
+        self.loop = (entries_array, phase_array, groups, result_elements, len(masked))
 
 
 class _PlanCache:
@@ -729,16 +740,13 @@ class FastCompute:
         lanes = self.lanes = params.simd_width
         self.queue: deque[MaskedKernelRequest] = deque()
         self.request: MaskedKernelRequest | None = None
-        self.phase = 0
-        self.group = 0
-        self.t = 0
+        self.t = 0  # the cycle the request's first group may issue (decoded)
         #: step -> per group [operands arrived, latest arrival, lowest lane arriving then, its
         #: cause code (`CAUSE_NAMES`)], recorded when the memory side books the routes (ahead
         #: of the arrivals); a row of 0 operands is no record
         self.records: dict[int, Any] = {}
         self.waiting: tuple[int, int, int] | None = None  # (step, group, elements) incomplete
-        #: (step, group) -> lanes whose ray ids the group's operands brought (results use them)
-        self.recorded: dict[tuple[int, int], int] = {}
+        self.spill_pending = False  # the phase's groups are issued: its spill pass is next
         #: step -> its slots in stream order and bytes per operand (told by the AFU)
         self.step_slots: dict[int, Any] = {}
         self.operand_bytes: dict[int, int] = {}
@@ -747,7 +755,6 @@ class FastCompute:
         #: id(plan) -> [plan, runs since the counts were last settled]
         self._runs: dict[int, list[Any]] = {}
         self.plans: Any = None
-        self.phase_end = -1
         self.overlap = False  # the request's last phase may overlap the next step
         self.sync_cycles = params.control.barrier_sync_cycles
         self.operand_wait_cause = params.accelerator.operand_wait_cause
@@ -785,7 +792,6 @@ class FastCompute:
         self._loop_misses = np.zeros((0, 3), dtype=np.int64)
         self._no_slots = np.zeros(0, dtype=np.int64)
         self._no_records = np.zeros((0, 4), dtype=np.int64)
-        self.looping = False  # the current request runs in the compiled loop
         self._loop_start = -1  # the step of a request the loop has not started yet
         #: the lanes' own bank ports the spill pass books (`use_pricer` gives the ray
         #: buffer's); without a memory side, ports of its own (no other traffic)
@@ -793,9 +799,6 @@ class FastCompute:
             lanes, params.buffer_access_cycles, params.port_recovery_cycles
         )
 
-    #: run the requests the compiled loop serves in it (False: every request in Python, the
-    #: reference the loop is tested against)
-    compiled_loop = True
     at: Any
     emit: Any
     fast_engine: Any
@@ -876,6 +879,7 @@ class FastCompute:
             pricer.delay,
             pricer.resident,
         )
+        state[K_EAGER] = int(pricer.eager)
 
     def handle(self, batch: list[tuple[Any, Any]]) -> None:
         now = self.fast_engine.now
@@ -905,23 +909,16 @@ class FastCompute:
                 del self.records[old]
         self.step = request.step
         self.plans = self._plan(request)
-        self.phase = self.group = 0
-        self.phase_end = -1
         self.overlap = step_overlaps(self.params.control, getattr(request, "feeds_next", True))
         self.loop_state[K_OVERLAP] = self.overlap
         decode = self.params.control.request_decode_cycles
         if decode:
             self.by_cause[BUSY] = self.by_cause.get(BUSY, 0) + decode
         self.t = now + decode
-        loop = self.plans.loop
-        pricer = self.pricer
-        self.looping = (
-            loop is not None and self.compiled_loop and pricer is not None and pricer.eager
-        )
-        if self.looping:
-            self._loop_start = request.step
-            if len(self._loop_scratch) < self.lanes + loop[2]:
-                self._loop_scratch = np.zeros(self.lanes + 2 * loop[2], dtype=np.int64)
+        self._loop_start = request.step
+        groups = self.plans.loop[2]
+        if len(self._loop_scratch) < self.lanes + groups:
+            self._loop_scratch = np.zeros(self.lanes + 2 * groups, dtype=np.int64)
 
     def _plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
         """The shared cache's plan for `request`, its run counted."""
@@ -988,77 +985,11 @@ class FastCompute:
                 if not self.queue:
                     return
                 self._start_request(now)
-            if self.looping:
-                now = self._run_loop(now)
-                if self.waiting is not None:
-                    return
-                self._finish(now)
-                continue
-            t = self.t
-            if t > now:
-                # nothing reaches kernel control while it runs a request (stream control
-                # waits for its KernelDone; operands are told when booked): move on to t
-                now = t
-            phases = self.plans.phases
-            if self.phase >= len(phases):
-                self._finish(now)
-                continue
-            groups, spill = phases[self.phase]
-            step = self.step
-            g, count = self.group, len(groups)
-            phase_end = self.phase_end
-            while g < count:
-                entry = groups[g]
-                group, elements, needs, ii, span, address_group, address_n, offsets, issue = entry
-                if t > now:
-                    now = t
-                if needs:
-                    rows = self.records.get(step, self._no_records)
-                    arrived = rows[group, 0] if group < len(rows) else 0
-                    if not arrived or arrived < elements:
-                        self.waiting = (step, group, elements)
-                        self.group, self.t, self.phase_end = g, t, phase_end
-                        return
-                    _count, latest, _lane, code = rows[group].tolist()
-                    if latest > now:
-                        now = latest
-                    # the last arrival names the cause (same-cycle arrivals: the lowest lane's)
-                    rows[group] = NO_RECORD
-                    stall = now - t
-                    if stall:
-                        cause = CAUSE_NAMES[code] or self.operand_wait_cause
-                        self.by_cause[cause] = self.by_cause.get(cause, 0) + stall
-                        self.counts["operand_stall_cycles"] += stall
-                    self.recorded[(step, group)] = elements
-                if address_group >= 0:
-                    self._address_issue = issue
-                    record = self.pricer.addresses(step, address_group, address_n, offsets, now)
-                    self._merge_record(step, address_group, record)
-                end = now + span
-                if end > phase_end:
-                    phase_end = end
-                if issue.mask:
-                    self._result_issue = issue
-                    self.pricer.results(step, group, self._group_ray_ids(issue), end)
-                t = now + ii
-                g += 1
-            spill_cycles = 0
-            if spill is not None:
-                if self.fast_engine.now < phase_end - 1:
-                    # book the pass when every other access booked before its first cycle
-                    # is on the ports (the detailed ray buffer's batches up to phase_end - 1)
-                    self.group, self.t, self.phase_end = g, t, phase_end
-                    self._tick(phase_end - 1)
-                    return
-                spill_cycles = self._spill_pass(spill, phase_end)
-            final = self.overlap and self.phase == len(phases) - 1
-            self.t, wait = _step_end(phase_end, t, spill_cycles, self.sync_cycles, final)
-            if wait:
-                by_cause = self.by_cause
-                by_cause[KERNEL_DEPENDENCY] = by_cause.get(KERNEL_DEPENDENCY, 0) + wait
-            self.phase_end = -1
-            self.phase += 1
-            self.group = 0
+            reached = self._run_loop(now)
+            if reached is None:
+                return
+            now = reached
+            self._finish(now)
 
     def _spill_pass(self, spill: tuple[Any, int], start: int) -> int:
         """Book the spill pass `spill` (records per lane, issue slots) of the phase ending at
@@ -1077,35 +1008,68 @@ class FastCompute:
             self.by_cause[BANK_CONFLICT] = self.by_cause.get(BANK_CONFLICT, 0) + cycles - slots
         return cycles
 
-    def _run_loop(self, now: int) -> int:
-        """Run the current request in the compiled loop from `now` until it ends or waits for
-        operands (`waiting` set); returns the cycle reached."""
-        entries, phases, _groups, result_elements, result_groups = self.plans.loop
-        pricer, step, state = self.pricer, self.step, self.loop_state
+    def _run_loop(self, now: int) -> int | None:
+        """Run the current request in the compiled loop from `now`, doing the parts it
+        leaves to its host (`kernel_loop`: lane-sent addresses, results on the message path,
+        spill passes), until it ends (returns the cycle reached) or waits (None): for a
+        group's operands (`waiting` set) or for the ports to hold every access booked before
+        its spill pass (a tick at the pass's first cycle but one)."""
+        plan, pricer, step, state = self.plans, self.pricer, self.step, self.loop_state
+        entries, phases, _groups, result_elements, result_groups = plan.loop
         start, self._loop_start = self._loop_start, -1
         if start >= 0:
             now = self.t  # decoded (the loop starts there)
-        pricer.room_for_results(result_elements)
         if len(self._loop_misses) < result_groups:
             self._loop_misses = np.zeros((2 * result_groups, 3), dtype=np.int64)
-        slots = self.step_slots.get(step)
         routes, lengths = pricer.result_routes
-        status, now, pricer.pending_count, missed, first_seen = run_groups(
-            entries, phases, state, start, now, self.records.get(step, self._no_records),
-            self._loop_scratch, self._no_slots if slots is None else slots, slots is not None,
-            pricer.booked, pricer.counts, pricer.lane_results, routes, lengths, pricer.wires,
-            pricer.pending, pricer.pending_count, self._loop_misses,
-        )  # fmt: skip
-        if first_seen:
-            by_cause, names = self.by_cause, self.loop_cause_names
-            for code in state[K_FIRSTS : K_FIRSTS + first_seen].tolist():
-                by_cause.setdefault(names[code], 0)  # its first cycles came now (`settle` adds)
-        if missed:
-            for group, first, stop in self._loop_misses[:missed].tolist():
-                pricer.write_misses_at(step, group, first, stop)
-        if status == WAITING:
-            self.waiting = (step, int(state[K_WAIT_GROUP]), int(state[K_WAIT_ELEMENTS]))
-        return int(now)
+        while True:
+            if self.spill_pending:
+                phase_end = int(state[K_PHASE_END])
+                if self.fast_engine.now < phase_end - 1:
+                    # book the pass when every other access booked before its first cycle
+                    # is on the ports (the detailed ray buffer's batches up to phase_end - 1)
+                    self._tick(phase_end - 1)
+                    return None
+                self.spill_pending = False
+                spill = plan.spills[int(state[K_PHASE])]
+                state[K_SPILL_CYCLES] = self._spill_pass(spill, phase_end)
+            pricer.room_for_results(result_elements)
+            slots = self.step_slots.get(step)
+            status, now, pricer.pending_count, missed, first_seen = run_groups(
+                entries, phases, state, start, now,
+                self.records.get(step, self._no_records), self._loop_scratch,
+                self._no_slots if slots is None else slots, slots is not None, pricer.booked,
+                pricer.counts, pricer.lane_results, routes, lengths, pricer.wires,
+                pricer.pending, pricer.pending_count, self._loop_misses,
+            )  # fmt: skip
+            start = -1
+            if first_seen:
+                by_cause, names = self.by_cause, self.loop_cause_names
+                for code in state[K_FIRSTS : K_FIRSTS + first_seen].tolist():
+                    by_cause.setdefault(names[code], 0)  # its first cycles came now (`settle`)
+            if missed:
+                for group, first, stop in self._loop_misses[:missed].tolist():
+                    pricer.write_misses_at(step, group, first, stop)
+            if status == DONE:
+                return int(now)
+            if status == WAITING:
+                self.waiting = (step, int(state[K_WAIT_GROUP]), int(state[K_WAIT_ELEMENTS]))
+                return None
+            if status == SPILL:
+                self.spill_pending = True
+                continue
+            entry = plan.entries[int(state[K_ENTRY])]
+            group, elements, issue = entry[0], entry[1], entry[8]
+            if status == ADDRESSES:
+                address_group, address_n, offsets = entry[5], entry[6], entry[7]
+                self._address_issue = issue
+                record = pricer.addresses(step, address_group, address_n, offsets, int(now))
+                self._merge_record(step, address_group, record)
+            else:
+                assert status == RESULTS
+                self._result_issue = issue
+                ids = self._loop_scratch[:elements].copy()
+                pricer.results(step, group, ids, int(state[K_RESULT_END]))
 
     def send_addresses(
         self, step: int, group: int, elements: int, offsets: tuple[int, ...], begin: int
@@ -1131,20 +1095,6 @@ class FastCompute:
         for lane, ray_id in enumerate(ray_ids.tolist()):
             results[lane] += 1
             self.emit("lane_out", sent, LaneResult(step, group, lane, ray_id, mask[lane]))
-
-    def _group_ray_ids(self, issue: Any) -> Any:
-        """The ray ids of `issue`'s lanes: those its operands brought (the gather's slots),
-        else ``group * N + lane`` (as the lanes, which hold no operand then)."""
-        elements, group = issue.elements, issue.group
-        known = self.recorded.pop((self.step, group), 0)
-        slots = self.step_slots.get(self.step)
-        start = group * self.lanes
-        if known >= elements and slots is not None and start + elements <= len(slots):
-            return slots[start : start + elements]
-        ids = np.arange(start, start + elements, dtype=np.int64)
-        if slots is not None and known:
-            ids[:known] = slots[start : start + known]
-        return ids
 
     def _finish(self, now: int) -> None:
         request = self.request

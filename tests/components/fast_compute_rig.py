@@ -1,6 +1,6 @@
 """The fast path's kernel control as production runs it: `FastCompute` on a `FastEngine` beside
-the memory side's `GroupPricer` (its compiled loop, or, with ``compiled=False``, its Python
-loop), fed kernel requests and operands at given cycles."""
+the memory side's `GroupPricer` (its compiled loop), fed kernel requests and operands at given
+cycles."""
 
 from __future__ import annotations
 
@@ -36,7 +36,6 @@ def run_fast(
     requests: Sequence[tuple[int, KernelRequest]],
     *,
     operands: Sequence[tuple[int, TimedLaneOperand]] | None = None,
-    compiled: bool = True,
     booked: Sequence[tuple[int, int, int, int]] = (),
     spill_on_memory_side: bool = False,
 ) -> tuple[list[tuple[int, KernelDone]], FastCompute]:
@@ -57,7 +56,6 @@ def run_fast(
     ray_buffer = FastRayBuffer(RayBufferConfig(simd_width=lanes, banks=lanes))
     interconnect = FastInterconnect(InterconnectConfig(simd_width=lanes, banks=lanes))
     compute = FastCompute(params, microcode)
-    compute.compiled_loop = compiled
     for logic, name in ((afu, "afu"), (ray_buffer, "ray_buffer"),
                         (interconnect, "interconnect"), (compute, "kernel_control")):  # fmt: skip
         engine.add(logic, name)

@@ -215,24 +215,20 @@ LATE_WRITE = (0, 1, 170, 16)
 )
 def test_the_spill_pass_books_the_lanes_bank_ports_in_both_fidelities(booked, done, conflict):
     """The spill pass books each lane's own bank port (`book_spill_pass`): writes booked on
-    those ports before it delay it, in detailed mode and in fast mode (its compiled loop and
-    Python loop). Its issue slots stay partition work; the cycles beyond them wait for the
-    ports (``bank_conflict``)."""
+    those ports before it delay it, in detailed mode and in fast mode. Its issue slots stay
+    partition work; the cycles beyond them wait for the ports (``bank_conflict``)."""
     params, microcode, request = _spill_step()
     sim, sink, _ = run_one(params, microcode, request, booked=booked)
     assert sink.log == [(done, KernelDone(0, 80))]
     stats = sim.stats.to_dict()
     assert stats["kernel_control.partition_cycles"] == 50 * 2 + 32
     assert stats["kernel_control.bank_conflict_cycles"] == conflict
-    for compiled in (True, False):
-        got, compute = run_fast(params, microcode, [(0, request)], compiled=compiled, booked=booked)
-        assert got == [(done, KernelDone(0, 80))]
-        assert compute.by_cause["partition"] == 50 * 2 + 32
-        assert compute.by_cause.get("bank_conflict", 0) == conflict
-        totals = compute.lane_totals()
-        assert totals["spill_records"] == [8, 8] and totals["spill_bank_accesses"] == [16, 16]
-        # a plan with a spill pass runs in Python (the pass books the ports between events)
-        assert compute.plan_cache.plan(request).loop is None
+    got, compute = run_fast(params, microcode, [(0, request)], booked=booked)
+    assert got == [(done, KernelDone(0, 80))]
+    assert compute.by_cause["partition"] == 50 * 2 + 32
+    assert compute.by_cause.get("bank_conflict", 0) == conflict
+    totals = compute.lane_totals()
+    assert totals["spill_records"] == [8, 8] and totals["spill_bank_accesses"] == [16, 16]
 
 
 def test_the_fast_spill_pass_waits_for_the_scatters_booked_before_it():
@@ -372,10 +368,9 @@ def test_partition_loses_and_duplicates_no_element(mask, simd_width):
     stats = sim.stats.to_dict()
     moved_active = sum(stats[f"filter_engine.lane{i}.moves_active"] for i in range(simd_width))
     assert moved_active == sum(mask)
-    for compiled in (True, False):
-        done, compute = run_fast(params, microcode, [(0, request)], compiled=compiled)
-        assert done == sink.log
-        assert sum(compute.lane_totals()["moves_active"]) == sum(mask)
+    done, compute = run_fast(params, microcode, [(0, request)])
+    assert done == sink.log
+    assert sum(compute.lane_totals()["moves_active"]) == sum(mask)
 
 
 def test_result_back_pressure_delays_messages_not_the_lanes():

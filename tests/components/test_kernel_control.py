@@ -1,6 +1,6 @@
 """Kernel control: hand-worked dispatch cycles, barriers, operand stalls, guards, errors, and
-agreement of the detailed SimPy path with the fast path production runs (`FastCompute`, its
-compiled loop and its Python loop, beside the `GroupPricer`)."""
+agreement of the detailed SimPy path with the fast path production runs (`FastCompute` and its
+compiled loop, beside the `GroupPricer`)."""
 
 from __future__ import annotations
 
@@ -81,16 +81,14 @@ def run_requests(params, microcode, requests, *, operands=None, max_cycles=10_00
 
 
 def assert_fast_path(params, microcode, requests, done, by_cause, *, operands=None, **counts):
-    """The fast path, in its compiled loop and in its Python loop, sends `done` ((cycle,
-    KernelDone)) and counts `by_cause` (kernel control's cycles by cause) and `counts`."""
-    for compiled in (True, False):
-        sent, compute = run_fast(params, microcode, requests, operands=operands, compiled=compiled)
-        # the compiled loop ran the request, or Python did (lane-sent addresses: Python)
-        assert compute.looping == (compiled and params.integer_units == "ray_engine")
-        assert sent == done, compiled
-        assert {k: v for k, v in compute.by_cause.items() if v} == by_cause, compiled
-        for name, value in counts.items():
-            assert compute.counts[name] == value, (compiled, name)
+    """The fast path (its compiled loop, lane-sent addresses and spill passes done by its
+    host between calls) sends `done` ((cycle, KernelDone)) and counts `by_cause` (kernel
+    control's cycles by cause) and `counts`."""
+    sent, compute = run_fast(params, microcode, requests, operands=operands)
+    assert sent == done
+    assert {k: v for k, v in compute.by_cause.items() if v} == by_cause
+    for name, value in counts.items():
+        assert compute.counts[name] == value, name
 
 
 def test_three_groups_ii2_latency5_then_partition_worked_by_hand():
@@ -257,9 +255,8 @@ def test_incoherent_mask_costs_more_partition_cycles_than_a_coherent_one():
     for request, done in ((coherent, 16), (alternating, 20)):
         _, sink, _, _ = run_requests(params, microcode, [(0, request)])
         assert sink.log == [(done, KernelDone(0, 4))]
-        for compiled in (True, False):
-            sent, _ = run_fast(params, microcode, [(0, request)], compiled=compiled)
-            assert sent == [(done, KernelDone(0, 4))]
+        sent, _ = run_fast(params, microcode, [(0, request)])
+        assert sent == [(done, KernelDone(0, 4))]
 
 
 def operand_messages(step, arrivals, simd_width):
@@ -342,13 +339,11 @@ def test_memory_side_timed_operands_name_the_stall():
     assert stats["filter_engine.lane0.dram_wait_cycles"] == 8
     assert stats["kernel_control.hop_latency_cycles"] == 0
     timed = [(cycle, m) for lane in operands for cycle, m in lane]
-    for compiled in (True, False):
-        _, compute = run_fast(
-            params, microcode, [(0, KernelRequest(0, "k", 4, 4))], operands=timed,
-            compiled=compiled,
-        )  # fmt: skip
-        assert compute.by_cause["dram_wait"] == 8 and compute.counts["operand_stall_cycles"] == 8
-        assert "hop_latency" not in compute.by_cause
+    _, compute = run_fast(
+        params, microcode, [(0, KernelRequest(0, "k", 4, 4))], operands=timed,
+    )  # fmt: skip
+    assert compute.by_cause["dram_wait"] == 8 and compute.counts["operand_stall_cycles"] == 8
+    assert "hop_latency" not in compute.by_cause
 
 
 def test_filter_engine_placement_sends_addresses_one_group_ahead():
@@ -579,25 +574,22 @@ LANE_COUNTERS = ("ops_add_sub", "ops_mul", "ops_compare", "ops_scatter_gather", 
 
 
 def assert_fast_path_agrees(params, microcode, timed, sim, sink, operands=None):
-    """The fast path production runs, in its compiled loop and in its Python loop, sends the
+    """The fast path production runs (`FastCompute`'s compiled loop) sends the
     detailed run's `KernelDone`s at the same cycles, with the same kernel-control cycles by
     cause and the same per-lane op, register-file and move counts."""
     stats = sim.stats.to_dict()
-    for compiled in (True, False):
-        sent, compute = run_fast(params, microcode, timed, operands=operands, compiled=compiled)
-        assert sent == sink.log, compiled
-        for cause in set(compute.by_cause) | {"busy", "partition", "kernel_dependency"}:
-            assert compute.by_cause.get(cause, 0) == stats[f"kernel_control.{cause}_cycles"], (
-                compiled, cause,
-            )  # fmt: skip
-        assert compute.counts["operand_stall_cycles"] == stats.get(
-            "kernel_control.operand_stall_cycles", 0
-        )
-        totals = compute.lane_totals()
-        for name in LANE_COUNTERS:
-            for lane in range(params.simd_width):
-                detailed = stats.get(f"filter_engine.lane{lane}.{name}", 0)
-                assert totals[name][lane] == detailed, (compiled, name, lane)
+    sent, compute = run_fast(params, microcode, timed, operands=operands)
+    assert sent == sink.log
+    for cause in set(compute.by_cause) | {"busy", "partition", "kernel_dependency"}:
+        assert compute.by_cause.get(cause, 0) == stats[f"kernel_control.{cause}_cycles"], cause
+    assert compute.counts["operand_stall_cycles"] == stats.get(
+        "kernel_control.operand_stall_cycles", 0
+    )
+    totals = compute.lane_totals()
+    for name in LANE_COUNTERS:
+        for lane in range(params.simd_width):
+            detailed = stats.get(f"filter_engine.lane{lane}.{name}", 0)
+            assert totals[name][lane] == detailed, (name, lane)
 
 
 @settings(

@@ -1,5 +1,5 @@
 """Step overlap in kernel control (``kernel_control.step_overlap``): hand-worked cycles in the
-detailed SimPy path and in the fast path (its compiled loop and its Python loop), the rule
+detailed SimPy path and in the fast path (its compiled loop), the rule
 itself (`step_end`), and what a step's output is (`feeds_next_step`)."""
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ OVERLAP = "kernel_control.step_overlap=independent"
         ("cornell", 12, "ray_engine"),
         pytest.param("conf", 16, "ray_engine", marks=pytest.mark.slow),
         pytest.param("rtrt", 8, "ray_engine", marks=pytest.mark.slow),
-        # the fast path's Python loop
+        # lane-sent addresses: the compiled loop hands them to its host
         pytest.param("cornell", 12, "filter_engine", marks=pytest.mark.slow),
     ],
 )

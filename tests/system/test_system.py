@@ -213,39 +213,6 @@ def test_driving_the_dram_ahead_to_the_horizon_changes_no_count(monkeypatch) -> 
         assert ahead == step_by_step, extra
 
 
-@pytest.mark.parametrize(
-    "extra",
-    [
-        (),
-        ("cores=2",),
-        ("buffer_kb=2", "simd_width=16"),  # capacity misses: operands and writes via DRAM
-        ("interconnect=full", "kernel_control.partition_schedule=fused"),
-        ("integer_units=filter_engine",),  # lanes send addresses: every request in Python
-    ],
-)
-def test_the_compiled_kernel_loop_gives_the_python_loops_cycles_counts_and_causes(
-    monkeypatch, extra: tuple[str, ...]
-) -> None:
-    """Kernel control runs a request's groups in a compiled loop
-    (`streamray_des.machine.kernel_loop`) when its plan sends no lane addresses; the same rules
-    in Python are the reference: equal cycles, counters, and stall causes in the same order,
-    with misses, waits and two cores."""
-    from streamray_des.machine.replay import FastCompute
-
-    jobs = tiny_jobs("cornell", SIDE, spp=2)
-    runs = []
-    for compiled in (True, False):
-        monkeypatch.setattr(FastCompute, "compiled_loop", compiled)
-        run = run_machine(arch(*extra), jobs, "fast")
-        causes = [list(core.kernel_causes.items()) for core in run.cores]
-        runs.append((run.cycles, run.counter_values(), causes))
-    assert runs[0] == runs[1]
-    counters = runs[0][1]
-    assert sum(v for k, v in counters.items() if k.endswith("operand_stall_cycles")) > 0
-    if "buffer_kb=2" in extra:
-        assert counters["ray_buffer.misses"] > 0
-
-
 def test_staging_the_scene_record_at_once_changes_no_count(monkeypatch) -> None:
     """Stream control's stages reach the fast scratchpad by an eager route (handled at once,
     as of their delivery cycle, as stream control's last act; `FastEngine.route`) and the
