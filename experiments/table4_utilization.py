@@ -119,14 +119,20 @@ def _errors(table: pd.DataFrame) -> list[str]:
         )
     for stage, letter in STAGE_LETTERS.items():
         gap = table[f"{letter} oracle %"] - table[f"{letter} model %"]
-        low, high = PAPER_GAPS[stage]
-        inside = int(((gap >= low) & (gap <= high)).sum())
-        notes.append(
-            f"{letter}: oracle − model {gap.min():.1f} to {gap.max():.1f} points (mean "
-            f"{gap.mean():.1f}; paper {low:g}–{high:g}), in the paper's band in {inside} of "
-            f"{len(gap)} cells"
-        )
+        notes.append(_gap_note(stage, gap, "oracle"))
     return notes
+
+
+def _gap_note(stage: str, gap: pd.Series, reference: str, paper_note: str = "") -> str:
+    """`gap` (utilisation points from `reference` down to the model, per cell) against the
+    paper's oracle gap for `stage`."""
+    low, high = PAPER_GAPS[stage]
+    inside = int(((gap >= low) & (gap <= high)).sum())
+    return (
+        f"{STAGE_LETTERS[stage]}: {reference} − model {gap.min():.1f} to {gap.max():.1f} "
+        f"points (mean {gap.mean():.1f}; paper {low:g}–{high:g}{paper_note}), in the "
+        f"paper's band in {inside} of {len(gap)} cells"
+    )
 
 
 def _above_the_oracle(table: pd.DataFrame) -> list[str]:
@@ -168,13 +174,7 @@ def _stall_by_stall(parts: pd.DataFrame) -> list[str]:
             f"model's figure {model:.1f} ({model - part:+.1f})"
         )
         gap = rows["no stall"] - rows["model"]
-        low, high = PAPER_GAPS[stage]
-        inside = int(((gap >= low) & (gap <= high)).sum())
-        notes.append(
-            f"{letter}: no stall − model {gap.min():.1f} to {gap.max():.1f} points (mean "
-            f"{gap.mean():.1f}; paper {low:g}–{high:g} against its oracle system with no "
-            f"stalls), in the paper's band in {inside} of {len(gap)} cells"
-        )
+        notes.append(_gap_note(stage, gap, "no stall", " against its oracle system with no stalls"))
     return notes
 
 

@@ -208,23 +208,30 @@ def test_simulate_cli_rejects_bad_target(capsys: Any) -> None:
 
 
 # ----------------------------------------------------------------- against a full frame
-@pytest.mark.slow
-def test_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> None:
-    """cornell 64x64 at 4 spp, 32x32 streams: 16 streams (4 tiles x 4 samples), one core."""
+def _full_cornell_run(stream: tuple[int, int], frame: dict[str, int]) -> tuple[Any, Any]:
+    """(the paper machine on one core, its full fast run of every stream of cornell's
+    `frame` in `stream`-sized streams, summarised)."""
     from streamray_des.analysis.results import summarize
     from streamray_des.machine.replay import stream_job, traced_workload
     from streamray_des.machine.system import run_machine
 
-    arch = apply_overrides(load_config(None), ["core.stream_size=32x32", "core.cores=1"])
-    frame = {"width": 64, "height": 64, "spp": 4}
-    source = traced_workload("cornell", (32, 32), simd_width=arch.core.simd_width, **frame)
+    size = f"{stream[0]}x{stream[1]}"
+    arch = apply_overrides(load_config(None), [f"core.stream_size={size}", "core.cores=1"])
+    source = traced_workload("cornell", stream, simd_width=arch.core.simd_width, **frame)
     jobs, base = [], 0
     for steps in source.streams:
         job = stream_job(steps, source.address_map, base)
         base += len(job.steps)
         jobs.append(job)
-    full = summarize(run_machine(arch, jobs, "fast"), scene="cornell", streams_total=len(jobs))
+    run = run_machine(arch, jobs, "fast")
+    return arch, summarize(run, scene="cornell", streams_total=len(jobs))
 
+
+@pytest.mark.slow
+def test_estimate_agrees_with_a_full_simulation_of_a_small_frame() -> None:
+    """cornell 64x64 at 4 spp, 32x32 streams: 16 streams (4 tiles x 4 samples), one core."""
+    frame = {"width": 64, "height": 64, "spp": 4}
+    arch, full = _full_cornell_run((32, 32), frame)
     population = traced_population(
         "cornell", (32, 32), simd_width=arch.core.simd_width, seed=0, **frame
     )
@@ -245,24 +252,13 @@ def test_every_stream_sampled_gives_the_full_runs_no_stall_utilisations() -> Non
     """The no-stall figures are sums of kernel control's plans (issue, partition, useful
     lane-cycles: no timing), so with every stream of a frame sampled the estimate's ratio
     is the full run's: cornell 32x32 px, 16x16 streams (4), one core, N = 12."""
-    from streamray_des.analysis.results import summarize
-    from streamray_des.machine.replay import stream_job, traced_workload
-    from streamray_des.machine.system import run_machine
-
-    arch = apply_overrides(load_config(None), ["core.stream_size=16x16", "core.cores=1"])
     frame = {"width": 32, "height": 32, "spp": 1}
-    source = traced_workload("cornell", (16, 16), simd_width=arch.core.simd_width, **frame)
-    jobs, base = [], 0
-    for steps in source.streams:
-        job = stream_job(steps, source.address_map, base)
-        base += len(job.steps)
-        jobs.append(job)
-    full = summarize(run_machine(arch, jobs, "fast"), scene="cornell", streams_total=len(jobs))
+    arch, full = _full_cornell_run((16, 16), frame)
     population = traced_population(
         "cornell", (16, 16), simd_width=arch.core.simd_width, seed=0, **frame
     )
-    result = estimate_frame(population, arch, streams=len(jobs), seed=0)
-    assert result.streams_simulated == result.streams_total == len(jobs) == 4
+    result = estimate_frame(population, arch, streams=4, seed=0)
+    assert result.streams_simulated == result.streams_total == full.streams_simulated == 4
     for stage in STAGES:
         free = result.utilization_no_stall[stage].value
         partition_in = result.utilization_no_operand_stall[stage].value
