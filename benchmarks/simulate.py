@@ -19,7 +19,7 @@ messages/s. `--profile` prints cProfile's top entries for each mode. A short fas
 the timed ones loads the fast path's numba functions (a one-off per process).
 
 Fast mode runs `--repeat` times: the first on a cold plan cache (kernel control compiles each
-new request's plan, then keeps it for the process: `streamray_des.machine.replay._PlanCache`), the
+new request's plan, then keeps it for the process: `components.fast_compute._PlanCache`), the
 others warm, as every stream after the first of a sampled frame runs; it prints both, the
 warm figure as the median. The issue's targets were set where SimPy did 1.3M timeouts/s.
 The last column is the rate in those terms: group ops per SimPy timeout times 1.3M, each fast

@@ -29,7 +29,7 @@ come from the mask (`components.filter_accelerator.partition_timing`).
 
 `plan_request` builds the sequence of `GroupIssue`s a request needs. The `KernelControl` SimPy
 process runs the plan against the `FilterEngine` (detailed); the fast path
-(`streamray_des.machine.replay.FastCompute` and its compiled loop) runs the same plan, with the
+(`components.fast_compute.FastCompute` and its compiled loop) runs the same plan, with the
 barrier's cycles from `step_end` (`phase_barrier` but for the step overlap) and each group's
 completion from `filter_accelerator.group_span`. Tests check the two against hand-worked cycles
 and each other.

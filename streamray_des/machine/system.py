@@ -23,6 +23,7 @@ import pandas as pd
 
 from components.afu import AddressFetchUnit, AfuConfig, FastAfu
 from components.dram import Dram, DramConfig
+from components.fast_compute import FastCompute
 from components.fast_dram import DramDoor, FastDram
 from components.fast_pricing import GroupPricer
 from components.filter_accelerator import FilterEngine, SpillPorts
@@ -39,7 +40,6 @@ from streamray_des.machine.microcode_cache import stored_microcode
 from streamray_des.machine.replay import (
     LANE_RESULT_BYTES,
     ControlLog,
-    FastCompute,
     FastStreamControl,
     ReplayStreamControl,
     StreamJob,

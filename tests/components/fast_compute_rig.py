@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from components.afu import AfuConfig, FastAfu
+from components.fast_compute import NO_RECORD, FastCompute
 from components.fast_pricing import GroupPricer
 from components.filter_accelerator import SpillPorts
 from components.interconnect import FastInterconnect, InterconnectConfig
@@ -15,7 +16,7 @@ from components.kernel_control import ComputeParams, MicroCodeStore
 from components.messages import KernelDone, KernelRequest, TimedLaneOperand
 from components.ray_buffer import FastRayBuffer, RayBufferConfig
 from streamray_des.kernel.fast_engine import FastEngine
-from streamray_des.machine.replay import LANE_RESULT_BYTES, NO_RECORD, FastCompute
+from streamray_des.machine.replay import LANE_RESULT_BYTES
 from streamray_des.machine.topology import LinkConfig
 
 #: The default links' latencies (the builder passes the config's `links`).

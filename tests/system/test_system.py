@@ -161,14 +161,14 @@ def test_slower_parts_make_the_default_machine_slower() -> None:
 
 def test_a_warm_plan_cache_and_a_shared_one_change_no_count() -> None:
     """Kernel control's compiled plans are shared by every run and core of the process
-    (`replay._PLAN_CACHES`): a run on a cold cache, on a cache another workload warmed, and
+    (`fast_compute._PLAN_CACHES`): a run on a cold cache, on a cache another workload warmed, and
     on one a second core shares give the same cycles and counts for the same streams."""
-    from streamray_des.machine import replay
+    from components import fast_compute
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
     others = tiny_jobs("cornell", SIDE, spp=1, seed=5)
 
-    replay._PLAN_CACHES.clear()
+    fast_compute._PLAN_CACHES.clear()
     cold = run_machine(arch(), jobs, "fast")
     run_machine(arch(), others, "fast")
     warm = run_machine(arch(), jobs, "fast")
