@@ -94,8 +94,6 @@ _group_span = python_of(group_span)
 BUSY = Cause.BUSY.value
 #: An operand record's cause code, by the cause's name (`CAUSE_NAMES`).
 CAUSE_CODES = {name: code for code, name in enumerate(CAUSE_NAMES)}
-#: A record row of no operands.
-NO_RECORD = (0, -1, 0, 0)
 PARTITION_WORK = Cause.PARTITION.value
 BANK_CONFLICT = Cause.BANK_CONFLICT.value
 KERNEL_DEPENDENCY = Cause.KERNEL_DEPENDENCY.value
@@ -321,9 +319,6 @@ class FastCompute:
         #: id(plan) -> [plan, runs since the counts were last settled]
         self._runs: dict[int, list[Any]] = {}
         self.plans: Any = None
-        self.overlap = False  # the request's last phase may overlap the next step
-        self.sync_cycles = params.control.barrier_sync_cycles
-        self.operand_wait_cause = params.accelerator.operand_wait_cause
         self.step = -1  # the request's step (a memoised plan's issues carry another's)
         self.by_cause: dict[str, int] = {}
         self.tick_at = NEVER
@@ -351,9 +346,11 @@ class FastCompute:
         #: the compiled loop's (`components.kernel_loop`): where its request stands and
         #: the cycles it added per cause code (folded into `by_cause` by `settle`)
         self.loop_state = np.zeros(N_STATE, dtype=np.int64)
-        self.loop_state[K_SYNC] = self.sync_cycles
+        self.loop_state[K_SYNC] = params.control.barrier_sync_cycles
         self.loop_state[K_LANES] = lanes
-        self.loop_cause_names = [self.operand_wait_cause, *CAUSE_NAMES[1:], KERNEL_DEPENDENCY, ""]
+        #: cause names by the loop's codes (code 0: the accelerator's own operand wait)
+        wait_cause = params.accelerator.operand_wait_cause
+        self.loop_cause_names = [wait_cause, *CAUSE_NAMES[1:], KERNEL_DEPENDENCY, ""]
         self._loop_scratch = np.zeros(lanes, dtype=np.int64)  # ray ids, then per group
         self._loop_misses = np.zeros((0, 3), dtype=np.int64)
         self._no_slots = np.zeros(0, dtype=np.int64)
@@ -475,8 +472,8 @@ class FastCompute:
                 del self.records[old]
         self.step = request.step
         self.plans = self._plan(request)
-        self.overlap = step_overlaps(self.params.control, getattr(request, "feeds_next", True))
-        self.loop_state[K_OVERLAP] = self.overlap
+        feeds_next = getattr(request, "feeds_next", True)
+        self.loop_state[K_OVERLAP] = step_overlaps(self.params.control, feeds_next)
         decode = self.params.control.request_decode_cycles
         if decode:
             self.by_cause[BUSY] = self.by_cause.get(BUSY, 0) + decode

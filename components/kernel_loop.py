@@ -1,5 +1,5 @@
 """Kernel control's group loop on the fast path, compiled: one call runs a kernel request's
-phases (`streamray_des.machine.replay.FastCompute`'s rules) until the request ends, waits for a
+phases (`components.fast_compute.FastCompute`'s rules) until the request ends, waits for a
 group's operands, or needs its host for what only the host can do, booking each group's results
 on the memory side's arrays as it goes (`components.fast_pricing.route_results`).
 
@@ -104,6 +104,14 @@ def _add_cause(state: Any, n_firsts: int, code: int, cycles: int) -> int:
     return n_firsts
 
 
+@njit(cache=True, inline="always")
+def _hold(state: Any, phase: int, k: int, t: int, phase_end: int, part: int) -> None:
+    """Keep where the request stands in `state` (its phase, entry, next issue cycle, the
+    phase's latest end so far, and how far entry `k` got), for the next call."""
+    state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
+    state[K_PHASE_END], state[K_PART] = phase_end, part
+
+
 @njit(cache=True)
 def run_groups(
     entries: Any,
@@ -160,8 +168,7 @@ def run_groups(
         if t > now:
             now = t
         if phase >= phases.shape[0]:
-            state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
-            state[K_PART] = PART_FRESH
+            _hold(state, phase, k, t, phase_end, PART_FRESH)
             return DONE, now, pending_count, n_misses, n_firsts
         if k < phases[phase, P_START]:
             k = phases[phase, P_START]
@@ -177,8 +184,7 @@ def run_groups(
                         or records[group, 0] == 0
                         or records[group, 0] < elements
                     ):
-                        state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
-                        state[K_PHASE_END], state[K_PART] = phase_end, PART_FRESH
+                        _hold(state, phase, k, t, phase_end, PART_FRESH)
                         state[K_WAIT_GROUP], state[K_WAIT_ELEMENTS] = group, elements
                         return WAITING, now, pending_count, n_misses, n_firsts
                     if records[group, 1] > now:
@@ -192,8 +198,7 @@ def run_groups(
                         state[K_CAUSES + CAUSE_STALL] += stall
                     recorded[group] = elements
                 if entries[k, E_ADDRESS] >= 0:
-                    state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
-                    state[K_PHASE_END], state[K_PART] = phase_end, PART_ADDRESSED
+                    _hold(state, phase, k, t, phase_end, PART_ADDRESSED)
                     return ADDRESSES, now, pending_count, n_misses, n_firsts
             end = now + entries[k, E_SPAN]
             if part != PART_SENT:
@@ -213,8 +218,7 @@ def run_groups(
                             for lane in range(min(known, n_slots - begin)):
                                 ids[lane] = slots[begin + lane]
                     if not eager:
-                        state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
-                        state[K_PHASE_END], state[K_PART] = phase_end, PART_SENT
+                        _hold(state, phase, k, t, phase_end, PART_SENT)
                         state[K_RESULT_END] = end
                         return RESULTS, now, pending_count, n_misses, n_firsts
                     first = pending_count
@@ -233,8 +237,7 @@ def run_groups(
         spill = 0
         if phases[phase, P_SPILL]:
             if part != PART_SPILLED:
-                state[K_PHASE], state[K_ENTRY], state[K_T] = phase, k, t
-                state[K_PHASE_END], state[K_PART] = phase_end, PART_SPILLED
+                _hold(state, phase, k, t, phase_end, PART_SPILLED)
                 return SPILL, now, pending_count, n_misses, n_firsts
             spill = state[K_SPILL_CYCLES]
         part = PART_FRESH

@@ -65,11 +65,12 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
             row[f"{letter} ±"] = 100 * (u.high - u.low) / 2
             row[f"{letter} stall-adjusted %"] = 100 * est.utilization[stage].value
             row[f"{letter} oracle %"] = 100 * oracle[stage]
-            row[f"{letter} no-stall %"] = 100 * est.utilization_no_stall[stage].value
+            free = 100 * est.utilization_no_stall[stage].value
+            row[f"{letter} no-stall %"] = free
             parts.append({
                 "stage": stage,
                 "oracle": 100 * oracle[stage],
-                "no stall": 100 * est.utilization_no_stall[stage].value,
+                "no stall": free,
                 "partition in": 100 * est.utilization_no_operand_stall[stage].value,
                 "model": 100 * u.value,
             })  # fmt: skip

@@ -1471,17 +1471,8 @@ def estimate(
 
     utilization = {s: utilization_of(s) for s in STAGES}
 
-    def paper_utilization_of(stage: str) -> Interval:
-        return two_phase_ratio(
-            columns(lambda m: m.useful[stage], f"useful.{stage}"),
-            columns(lambda m: m.paper_offered.get(stage, 0.0), f"paper_offered.{stage}"),
-            sizes,
-            fpc,
-        ).within(0.0, 1.0)
-
-    utilization_paper = {s: paper_utilization_of(s) for s in STAGES}
-
     def useful_over(stage: str, offered: str) -> Interval:
+        """The stage's useful lane-cycles over the measure's `offered` lane-cycles."""
         return two_phase_ratio(
             columns(lambda m: m.useful[stage], f"useful.{stage}"),
             columns(lambda m: getattr(m, offered).get(stage, 0.0), f"{offered}.{stage}"),
@@ -1489,6 +1480,7 @@ def estimate(
             fpc,
         ).within(0.0, 1.0)
 
+    utilization_paper = {s: useful_over(s, "paper_offered") for s in STAGES}
     utilization_no_stall = {s: useful_over(s, "kernel_offered") for s in STAGES}
     utilization_no_operand_stall = {s: useful_over(s, "issue_offered") for s in STAGES}
     oracle = {}

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from components.afu import AfuConfig, FastAfu
-from components.fast_compute import NO_RECORD, FastCompute
+from components.fast_compute import FastCompute
 from components.fast_pricing import GroupPricer
 from components.filter_accelerator import SpillPorts
 from components.interconnect import FastInterconnect, InterconnectConfig
@@ -21,6 +21,8 @@ from streamray_des.machine.topology import LinkConfig
 
 #: The default links' latencies (the builder passes the config's `links`).
 LINKS = LinkConfig()
+#: An operand record [arrived, latest arrival, its lowest lane, cause code] of no operands.
+NO_RECORD = (0, -1, 0, 0)
 
 
 def operands_at(step: int, arrivals: Sequence[int], lanes: int) -> list[tuple[int, Any]]:
