@@ -28,8 +28,11 @@ when they are ready.
 Exactness: what is booked at other moments is where the fast path's cycles can differ from
 detailed (`tests/system/test_fidelity.py` bounds it): a result's route is booked when its lane
 sends it, and fills and broadcasts when they are issued, so a transfer ready earlier but
-booked later takes the next free slot; lane-sent addresses (``filter_engine``) are booked in
-the lanes' order, and with bank copies they stay on the message path. A capacity miss is left
+booked later takes the next free slot; a group's lane-sent addresses (``filter_engine``) and
+the reads they start are booked when kernel control issues the group, in time order among
+themselves (`price_addresses`), so a later group's or a result's access ready earlier than
+one of them but booked after it waits for it; a result's write is booked at once when the
+AFU takes it (`write_results`, its bank copy included). A capacity miss is left
 to the message path (the AFU sends its `BankRequest` at the cycle the AGU has it ready): the
 DRAM's timing is the DRAM block's.
 
@@ -140,37 +143,6 @@ def book_bank(
 
 
 @njit(cache=True, inline="always")
-def _read_chain(
-    ports: Any,
-    booked: Any,
-    counts: Any,
-    routes: Any,
-    lengths: Any,
-    slot: int,
-    lane: int,
-    at_buffer: int,
-    buffer: int,
-    occupancy: int,
-    recovery: int,
-    banks: int,
-    delay: int,
-    wires: Any,
-) -> tuple[int, int]:
-    """A resident read reaching the buffer at `at_buffer`: (arrival at the lane, cause).
-    One access of the whole element, in the bank of its record's block 0 (`bank_of_block`:
-    lane-sent addresses, `price_addresses`, serve the ``one_bank`` layout), the chain booked
-    at once. No bank copy: with copies, lane-sent addresses stay on the message path
-    (`GroupPricer.eager`)."""
-    bank = bank_of_block(slot, 0, banks, ONE_BANK)
-    counts[R_HITS] += 1
-    end, wait = book_bank(ports, counts, buffer, bank, at_buffer, occupancy, recovery)
-    at_mux = end + wires[W_BANK_TO_INTERCONNECT]
-    arrival, mux_wait = book_route(booked, counts, routes, lengths, bank, lane, at_mux, delay)
-    counts[I_OPERANDS] += 1
-    return arrival + wires[W_INTERCONNECT_TO_LANE], operand_cause(wait, mux_wait, 0)
-
-
-@njit(cache=True, inline="always")
 def _note(records: Any, group: int, arrival: int, lane: int, cause: int) -> None:
     """Fold one lane's arrival into group record ``records[group]`` [count, latest, lowest
     lane there, cause] (indexed, not a row view: a view costs two reference counts)."""
@@ -265,6 +237,8 @@ _block_bytes = python_of(block_bytes)
 #: rank is the access's place in the same-cycle order (`same_cycle_rank`; a step of fewer
 #: than 2**21 accesses).
 CYCLE_SHIFT = 24
+#: `_book_in_time_order`'s bound that takes every event.
+ALL_EVENTS = np.iinfo(np.int64).max
 
 
 @njit(cache=True)
@@ -308,43 +282,72 @@ def price_addresses(
     recovery: int,
     resident: int,
     banks: int,
+    lanes: int,
+    reach: int,
     delay: int,
     wires: Any,
     agu_cycles: int,
     record: Any,
     miss_ready: Any,
+    heap: Any,
+    waits: Any,
+    latest: Any,
+    rank: Any,
+    entry_at: Any,
 ) -> None:
     """A filter-lane group's addresses (filter-engine placement), sent at ``begin + offset``:
     one slot of the lane's mux, the lane's AGU; access 0 of an element of the announced
-    gather (`slots`, empty when none) starts its read (as `AfuLogic._address`).
+    gather (`slots`, empty when none) starts its read of the element's record (one bank,
+    ``one_bank``), as `AfuLogic._address`. The reads are booked in time order with
+    `price_gathers_in_order`'s rule (`_book_in_time_order`: a read more than `reach` hops
+    from its lane is copied through the lane's bank).
 
     The (lane, access, offset) triples come in the order the interconnect books them
     (send cycle, then lane, then access). record: one row, the group's [arrived, latest,
     lane, cause]; miss_ready[lane]: the cycle a missing element's address is ready (-1:
-    resident).
+    resident). `heap`, `waits` and `latest` are scratch of a row per lane; `rank` and
+    `entry_at`: `same_cycle_rank` of a step of `lanes` one-block elements.
     """
+    size = 0
+    no_results, no_order = np.empty((0, 5), dtype=np.int64), np.empty(0, dtype=np.int64)
     for k in range(order_lane.shape[0]):
         lane = order_lane[k]
         access = order_access[k]
         lane_addresses[lane] += 1
         counts[I_ADDRESSES] += 1
         at_mux = begin + order_offset[k] + wires[W_LANE_TO_INTERCONNECT]
+        # first what reaches the ray buffer or the interconnect before this address reaches
+        # its mux: every access of an earlier cycle, and in this cycle the lanes up to this
+        # one (the interconnect's same-cycle order: lane, then data before addresses)
+        before = (at_mux << CYCLE_SHIFT) | ((rank[2 * lane + WRITE] + 1) << 2)
+        if size and heap[0] < before:
+            size = _book_in_time_order(
+                ports, booked, counts, lane_operands, routes, lengths, slots, buffer,
+                occupancy, recovery, banks, lanes, reach, delay, wires, record, heap, size,
+                waits, 1, ONE_BANK, latest, no_results, no_order, 0, buffer, occupancy, rank,
+                entry_at, before,
+            )  # fmt: skip
         at_afu = book_transfer(booked, counts, lane, at_mux, delay) + wires[W_INTERCONNECT_TO_AFU]
         ready = reserve_agu(agu_free, lane, at_afu, agu_cycles)
         counts[A_RECEIVED] += 1
         if access != 0 or lane >= slots.shape[0]:
             continue  # another field block, or no announced element: the AGU cycle only
         counts[A_BANK_REQUESTS] += 1
-        slot = slots[lane]
-        if slot >= resident:
+        if slots[lane] >= resident:
             miss_ready[lane] = ready
             continue
-        arrival, cause = _read_chain(
-            ports, booked, counts, routes, lengths, slot, lane, ready + wires[W_AFU_TO_BUFFER],
-            buffer, occupancy, recovery, banks, delay, wires,
-        )  # fmt: skip
-        lane_operands[lane] += 1
-        _note(record, 0, arrival, lane, cause)
+        counts[R_HITS] += 1
+        waits[lane] = 0
+        latest[lane, 0] = -1
+        latest[lane, 1] = CAUSE_NONE
+        latest[lane, 2] = 1
+        at_buffer = ready + wires[W_AFU_TO_BUFFER]
+        size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (rank[2 * lane + READ] << 2))
+    _book_in_time_order(
+        ports, booked, counts, lane_operands, routes, lengths, slots, buffer, occupancy,
+        recovery, banks, lanes, reach, delay, wires, record, heap, size, waits, 1, ONE_BANK,
+        latest, no_results, no_order, 0, buffer, occupancy, rank, entry_at, ALL_EVENTS,
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -573,7 +576,56 @@ def price_gathers_in_order(
         agu_free, counts, pending, order, first_late, results, heap, size, missed, resident,
         banks, lanes, reach, wires, agu_cycles, misses,
     )  # fmt: skip
-    while size:
+    _book_in_time_order(
+        ports, booked, counts, lane_operands, routes, lengths, slots, buffer, occupancy,
+        recovery, banks, lanes, reach, delay, wires, records, heap, size, waits, blocks, layout,
+        latest, pending, order, results, result_buffer, result_occupancy, rank, entry_at,
+        ALL_EVENTS,
+    )  # fmt: skip
+    return missing, missed
+
+
+@njit(cache=True)
+def _book_in_time_order(
+    ports: Any,
+    booked: Any,
+    counts: Any,
+    lane_operands: Any,
+    routes: Any,
+    lengths: Any,
+    slots: Any,
+    buffer: int,
+    occupancy: int,
+    recovery: int,
+    banks: int,
+    lanes: int,
+    reach: int,
+    delay: int,
+    wires: Any,
+    records: Any,
+    heap: Any,
+    size: int,
+    waits: Any,
+    blocks: int,
+    layout: int,
+    latest: Any,
+    pending: Any,
+    order: Any,
+    results: int,
+    result_buffer: int,
+    result_occupancy: int,
+    rank: Any,
+    entry_at: Any,
+    until: int,
+) -> int:
+    """The gathers' and results' bank accesses and routes on ``heap[:size]`` whose keys are
+    below `until`, booked in cycle order and, within a cycle, by the key's rank
+    (`price_gathers_in_order` gives the keys and stages; `price_addresses` the reads its
+    lane-sent addresses start): the one definition of how a read is copied through its
+    lane's bank (`via_lane`) and when each of its accesses books its port and its route.
+    An element's operand arrives with its latest block (``latest[i]``); each group's record
+    is ``records[i // lanes]``. Returns the heap's size (the events left, at `until` on)."""
+    while size and heap[0] < until:
         key = _heap_pop(heap, size)
         size -= 1
         cycle = key >> CYCLE_SHIFT
@@ -623,7 +675,7 @@ def price_gathers_in_order(
         else:
             at_mux = end + wires[W_BANK_TO_INTERCONNECT]
             size = _heap_push(heap, size, (at_mux << CYCLE_SHIFT) | read | 3)
-    return missing, missed
+    return size
 
 
 @njit(cache=True, inline="always")
@@ -761,9 +813,8 @@ class GroupPricer:
         #: its own bookings count into too (`merge_counts` adds it into the blocks' counts)
         self.counts = interconnect.calendar.counts
         #: hops a transfer may take before the AFU copies it through the lane's own bank
-        #: (`via_lane`); `copies`: whether any transfer is copied
+        #: (`via_lane`)
         self.reach = copy_reach(config.interconnect, config.stream_assembly)
-        self.copies = self.reach < lanes - 1
         afu.pricer = self
         self.agu_free = afu.agus.free_at
         self.ports = ray_buffer.schedule.ports
@@ -778,14 +829,11 @@ class GroupPricer:
         self.bank_width = ray_buffer.config.bank_width_bytes
         result_blocks = int(_record_blocks(result_bytes, self.bank_width, self.layout))
         #: whether the pricer books the step's accesses (else the message path does): a
-        #: step's gathers in time order (`price_gathers_in_order`) with the ray engine; with
-        #: lane-sent addresses (``filter_engine``) only without bank copies (``simple``, or
-        #: ``aligned`` stream assembly: copies share the lane's own bank with its direct
-        #: reads). Records across banks: with the ray engine and results of one block
+        #: step's gathers (ray engine, `price_gathers_in_order`) or a group's lane-sent
+        #: addresses (``filter_engine``, `price_addresses`), each in time order, bank copies
+        #: included. Records across banks: with the ray engine and results of one block
         #: (results are routed and written as block 0)
-        self.eager = (not self.copies or self.ray_engine) and (
-            self.layout == ONE_BANK or (self.ray_engine and result_blocks == 1)
-        )
+        self.eager = self.layout == ONE_BANK or (self.ray_engine and result_blocks == 1)
         self.operand_routes = interconnect.operand_routes
         self.result_routes = interconnect.result_routes
         self.lane_operands = np.zeros(lanes, dtype=np.int64)
@@ -1014,8 +1062,9 @@ class GroupPricer:
             self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
             self.lane_addresses, routes, lengths, order_lane, order_access, order_offset,
             slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes), self.recovery,
-            self.resident, self.banks, self.delay, self.wires, self.agu_cycles, record,
-            miss_ready,
+            self.resident, self.banks, self.lanes, self.reach, self.delay, self.wires,
+            self.agu_cycles, record, miss_ready, self._heap, self._waits, self._latest,
+            *self.ranks(lanes, 1),
         )  # fmt: skip
         for lane in np.flatnonzero(miss_ready >= 0).tolist():
             self._send_miss(

@@ -134,15 +134,15 @@ def test_stream_assembly_copies_into_the_lanes_bank_what_its_mux_cannot_reach(
 
 
 def configs(
-    placement: str, access_cycles: int = 1
+    placement: str, access_cycles: int = 1, assembly: str = "in_place"
 ) -> tuple[AfuConfig, RayBufferConfig, InterconnectConfig]:
-    """In place: the hand-worked chains below read each operand where its ray lives (the
-    production pricer prices filter-engine steps eagerly only where no bank copy can occur)."""
+    """In place by default: the hand-worked chains below read each operand where its ray
+    lives; ``aligned`` copies what lies more than one hop away through the lane's bank."""
     kw: dict[str, Any] = {"simd_width": LANES, "banks": LANES, "integer_units": placement}
     return (
-        AfuConfig(**kw, stream_assembly="in_place"),
+        AfuConfig(**kw, stream_assembly=assembly),  # type: ignore[arg-type]
         RayBufferConfig(simd_width=LANES, banks=LANES, buffer_access_cycles=access_cycles),
-        InterconnectConfig(**kw, stream_assembly="in_place"),
+        InterconnectConfig(**kw, stream_assembly=assembly),  # type: ignore[arg-type]
     )
 
 
@@ -152,13 +152,20 @@ def group_slots(groups: int) -> list[list[int]]:
 
 
 def chain(
-    placement: str, groups: int, access_cycles: int = 1, spacing: int = 0
+    placement: str,
+    groups: int,
+    access_cycles: int = 1,
+    spacing: int = 0,
+    assembly: str = "in_place",
+    slots: list[list[int]] | None = None,
 ) -> tuple[list[list[tuple[int, Any]]], Simulation]:
-    """Stream control's gathers (own banks, all sent at 0) through the SimPy chain under a
-    placement; under filter_engine the lanes (Sources) send group g's addresses at
-    ``spacing * g``. Returns each lane's (cycle, operand) log and the simulation."""
-    afu_cfg, rb_cfg, ic_cfg = configs(placement, access_cycles)
-    requests = [(0, gather(g, slots, group=g)) for g, slots in enumerate(group_slots(groups))]
+    """Stream control's gathers (own banks unless `slots` gives each group's, all sent at 0)
+    through the SimPy chain under a placement; under filter_engine the lanes (Sources) send
+    group g's addresses at ``spacing * g``. Returns each lane's (cycle, operand) log and the
+    simulation."""
+    afu_cfg, rb_cfg, ic_cfg = configs(placement, access_cycles, assembly)
+    slot_groups = group_slots(groups) if slots is None else slots
+    requests = [(0, gather(g, group, group=g)) for g, group in enumerate(slot_groups)]
     sim = Simulation()
     control = Source(sim, "control", requests)
     afu, _rb, ic = build_memory_side(sim, afu_cfg, rb_cfg, ic_cfg)
@@ -178,12 +185,18 @@ def chain(
 
 
 def priced(
-    placement: str, groups: int, access_cycles: int = 1, spacing: int = 0
+    placement: str,
+    groups: int,
+    access_cycles: int = 1,
+    spacing: int = 0,
+    assembly: str = "in_place",
+    slots: list[list[int]] | None = None,
 ) -> list[tuple[int, int, str]]:
     """The same gathers priced by the production fast path (`GroupPricer`): per group
     (operands, the cycle the last reaches its lane, its cause)."""
-    pricer, compute = pricer_side(*configs(placement, access_cycles))
-    slots = [slot for group in group_slots(groups) for slot in group]
+    pricer, compute = pricer_side(*configs(placement, access_cycles, assembly))
+    slot_groups = group_slots(groups) if slots is None else slots
+    slots = [slot for group in slot_groups for slot in group]
     sends = [spacing * g for g in range(groups)] if placement == "filter_engine" else None
     return gather_records(pricer, compute, slots, 1, sends)
 
@@ -227,6 +240,26 @@ def test_one_group_latency_under_each_placement() -> None:
     assert [log[0][0] for log in chain("filter_engine", 1, access_cycles=2)[0]] == [10] * LANES
     assert priced("ray_engine", 1, access_cycles=2) == [(LANES, 8, "")]
     assert priced("filter_engine", 1, access_cycles=2) == [(LANES, 10, "")]
+
+
+def test_lane_sent_addresses_copy_through_the_lanes_bank_in_time_order() -> None:
+    """N = B = 4, neighbours with aligned stream assembly (one hop at most), 2-cycle banks;
+    one group, lanes 0..3 reading slots 3, 0, 4, 2 (banks 3, 0, 0, 2): lane 0's (3 hops)
+    and lane 2's (2 hops) are copied through their own banks, lanes 1 and 3 read directly.
+
+    Each address: mux slot 1, AFU at 3, its lane's AGU [3,4), the ray buffer at 5. Bank 0 at
+    5: lane 1's read [5,7), lane 2's [7,9) (the buffer's same-cycle order: lane). Lane 0's
+    read of bank 3 [5,7) then copies into bank 0 when it is ready, at 7: [9,11), read back
+    [11,13), at the interconnect at 14, its lane at 16 (bank conflict). Lane 2's copy into
+    bank 2 (free since lane 3's read [5,7)) [9,11), back [11,13), its lane at 16 too; lanes
+    1 and 3 at 10 (mux at 8). Booking lane 0's chain at once (lane order) would have taken
+    bank 0 for [7,11) before lane 2's read, which then waited to [11,13) (its lane at 20)."""
+    slots = [[3, 0, 4, 2]]
+    logs, _sim = chain("filter_engine", 1, 2, assembly="aligned", slots=slots)
+    assert [log[0][0] for log in logs] == [16, 10, 16, 10]
+    assert priced("filter_engine", 1, 2, assembly="aligned", slots=slots) == [
+        (LANES, 16, "bank_conflict")
+    ]
 
 
 @pytest.mark.xfail(strict=True, reason="the pricer books a group's data before later groups' "

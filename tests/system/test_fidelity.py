@@ -52,8 +52,8 @@ def fast_summary(scene: str, *overrides: str) -> Any:
 
 #: Stall cycles by cause may differ by this fraction of the run's cycles: the fast path books
 #: a result's route when its lane sends it, so a mux slot a result and a later-booked operand
-#: want goes to the one booked first rather than the one ready first, and lane-sent addresses
-#: reach a bank in lane order (components.fast_pricing; SYSTEM.md).
+#: want goes to the one booked first rather than the one ready first, and a group's lane-sent
+#: addresses and their reads are booked when the group issues (components.fast_pricing).
 STALL_TOLERANCE = 0.01
 
 
@@ -93,10 +93,6 @@ def test_fast_and_detailed_agree_on_the_suite(
     )
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
-    if interconnect == "simple" and placement == "filter_engine":
-        # lane-sent addresses with bank copies: the message path, exactly detailed's order
-        assert fast.cycles == detailed.cycles
-        assert fast.stall_cycles == detailed.stall_cycles
 
 
 #: Aligned stream assembly (`afu.stream_assembly`): bank copies on neighbours, one hop at most.
@@ -120,8 +116,6 @@ def test_fast_and_detailed_agree_under_aligned_stream_assembly(
     fast, detailed = both(scene, *options, "afu.stream_assembly=aligned")
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
-    if placement == "filter_engine":  # lane-sent addresses with bank copies: the message path
-        assert fast.cycles == detailed.cycles
     in_place = fast_summary(scene, *options)
     assert fast.op_counts == in_place.op_counts  # the same work, only moved differently
 
@@ -228,9 +222,6 @@ def test_fast_and_detailed_agree_when_register_files_spill(
     fast, detailed = both("cornell", *options)
     assert_agree(fast, detailed)
     assert_stalls_agree(fast, detailed)
-    if interconnect == "simple" and placement == "filter_engine":  # the message path
-        assert fast.cycles == detailed.cycles
-        assert fast.stall_cycles == detailed.stall_cycles
 
 
 @pytest.mark.slow

@@ -242,9 +242,7 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
     (`DramDoor.take`), the read's answer and then its broadcast from the DRAM's batch
     (`FastScratchpad.take_answer`). The same cycles and counts as with every message through
     the engine, on one core, on two sharing the DRAM, with misses to DRAM and with the filter
-    engine's addresses; and each hand-off is taken (with the filter engine's addresses in
-    place: aligned assembly's bank copies keep its lane-sent addresses on the message path,
-    where the AFU, kernel control and DRAM hand-offs need not arise)."""
+    engine's addresses (in place and aligned); and each hand-off is taken."""
     from streamray_des.kernel.fast_engine import FastEngine
 
     jobs = tiny_jobs("cornell", SIDE, spp=2)
@@ -263,7 +261,7 @@ def test_handing_batches_on_at_once_changes_no_count(monkeypatch) -> None:
         (("cores=2",), every),
         (("buffer_kb=2", "simd_width=16"), every),
         (("integer_units=filter_engine", "afu.stream_assembly=in_place"), every),
-        (("integer_units=filter_engine",), {"scratchpad", "interconnect"}),
+        (("integer_units=filter_engine",), every),
     )
     for extra, expected in extras:
         monkeypatch.setattr(FastEngine, "claim_next", noted)
