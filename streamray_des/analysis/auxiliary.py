@@ -49,7 +49,8 @@ from typing import Any
 import numpy as np
 
 from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
-from streamray_des.machine.replay import StepJob, kernel_request, stream_ray_counts
+from components.stream_control import kernel_request
+from streamray_des.machine.replay import StepJob, stream_ray_counts
 from streamray_des.machine.system import microcode_for
 from workloads.recorder import KERNEL_NAMES
 from workloads.recorder import STAGE_NAMES as STAGES

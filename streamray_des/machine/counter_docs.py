@@ -15,8 +15,8 @@ from components import (
     kernel_control,
     ray_buffer,
     scratchpad,
+    stream_control,
 )
-from streamray_des.machine import replay
 
 #: block -> {count name: (unit, description)}: each block's own `COUNT_DOCS`.
 BLOCK_DOCS: dict[str, dict[str, tuple[str, str]]] = {
@@ -27,7 +27,7 @@ BLOCK_DOCS: dict[str, dict[str, tuple[str, str]]] = {
     "kernel_control": kernel_control.COUNT_DOCS,
     "ray_buffer": ray_buffer.COUNT_DOCS,
     "scratchpad": scratchpad.COUNT_DOCS,
-    "stream_control": replay.COUNT_DOCS,
+    "stream_control": stream_control.COUNT_DOCS,
 }
 
 

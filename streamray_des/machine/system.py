@@ -31,6 +31,7 @@ from components.interconnect import FastInterconnect, Interconnect, Interconnect
 from components.kernel_control import ComputeParams, KernelControl, MicroCodeStore
 from components.ray_buffer import FastRayBuffer, RayBuffer, RayBufferConfig
 from components.scratchpad import FastScratchpad, Scratchpad, ScratchpadConfig
+from components.stream_control import ControlLog, FastStreamControl, StreamControl
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.fast_engine import FastEngine
 from streamray_des.kernel.trace import Cause
@@ -39,9 +40,6 @@ from streamray_des.machine.counter_docs import counter_doc
 from streamray_des.machine.microcode_cache import stored_microcode
 from streamray_des.machine.replay import (
     LANE_RESULT_BYTES,
-    ControlLog,
-    FastStreamControl,
-    ReplayStreamControl,
     StreamJob,
     WorkQueue,
     require_finished,
@@ -145,7 +143,7 @@ def build_detailed(
     jobs: Sequence[StreamJob],
     trace: bool | Sequence[str] = (),
     progress: Callable[[int], None] | None = None,
-) -> tuple[Simulation, list[ReplayStreamControl], WorkQueue, Dram]:
+) -> tuple[Simulation, list[StreamControl], WorkQueue, Dram]:
     """The SimPy machine: C cores of blocks sharing one `Dram`, fed by one `WorkQueue`."""
     configs = block_configs(arch)
     patterns = ["kernel_control", "core*.kernel_control"]
@@ -171,12 +169,12 @@ def _build_core(
     queue: WorkQueue,
     dram: Dram,
     microcode: MicroCodeStore,
-) -> ReplayStreamControl:
+) -> StreamControl:
     from streamray_des.machine.replay import DramPort
 
     params = configs.compute
     lanes = params.simd_width
-    control = ReplayStreamControl(
+    control = StreamControl(
         parent,
         "stream_control",
         core=core,

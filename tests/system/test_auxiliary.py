@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
+from components.stream_control import kernel_request
 from streamray_des.analysis.auxiliary import (
     STAGES,
     StepProfile,
@@ -21,7 +22,7 @@ from streamray_des.analysis.frame_estimate import (
 )
 from streamray_des.kernel.trace import Cause
 from streamray_des.machine.config import load_config
-from streamray_des.machine.replay import StepJob, kernel_request, stream_job, traced_workload
+from streamray_des.machine.replay import StepJob, stream_job, traced_workload
 from streamray_des.machine.system import microcode_for
 from workloads.recorder import KERNEL_NAMES
 from workloads.workload_format import FIRST_SECONDARY_GENERATION

@@ -1,5 +1,5 @@
-"""The production stream controls, `ReplayStreamControl` (detailed) and `FastStreamControl`
-(fast, with the `GroupPricer` memory side production runs), on hand-worked double buffering;
+"""Stream control's two hosts, `StreamControl` (detailed) and `FastStreamControl` (fast, with
+the `GroupPricer` memory side production runs), on hand-worked double buffering;
 and a production run whose boundaries wait for the next fill."""
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from components.interconnect import FastInterconnect, InterconnectConfig
 from components.messages import KernelDone, KernelRequest, LaneOperand, SceneBroadcast
 from components.ray_buffer import FastRayBuffer, RayBufferConfig
 from components.scratchpad import Scratchpad, ScratchpadConfig
+from components.stream_control import FastStreamControl, StreamControl
 from streamray_des.analysis.results import summarize
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.fast_engine import FastEngine
@@ -24,8 +25,6 @@ from streamray_des.kernel.testing import Sink
 from streamray_des.machine.config import load_config
 from streamray_des.machine.replay import (
     LANE_RESULT_BYTES,
-    FastStreamControl,
-    ReplayStreamControl,
     StepJob,
     StreamJob,
     WorkQueue,
@@ -114,8 +113,8 @@ class KernelStub(Block):
 
 def detailed(
     jobs: list[StreamJob], kernel_cycles: int | None, lane_counts: list[int] | None = None
-) -> tuple[Simulation, ReplayStreamControl, list[Sink]]:
-    """`ReplayStreamControl` + the SimPy memory side + the test DRAM and kernel control,
+) -> tuple[Simulation, StreamControl, list[Sink]]:
+    """`StreamControl` + the SimPy memory side + the test DRAM and kernel control,
     with the default link latencies (`LINKS`)."""
     sim = Simulation(trace=True)
     afu, rb, ic = build_memory_side(
@@ -124,7 +123,7 @@ def detailed(
         RayBufferConfig(simd_width=LANES, banks=LANES),
         InterconnectConfig(simd_width=LANES, banks=LANES),
     )
-    control = ReplayStreamControl(
+    control = StreamControl(
         sim, "control", core=0, queue=WorkQueue(jobs), simd_width=LANES, record_bytes=96
     )
     dram = FixedDram(sim, "dram", DRAM_CYCLES)
@@ -317,7 +316,7 @@ def test_steps_stage_scene_data_and_gather_operands() -> None:
     (request,) = [r for _c, r in sim.block("kernel").log]
     assert (request.n_elements, request.n_active) == (3, 2)
     assert request.active_mask == (True, False, True)
-    assert control.step_count.value == 1
+    assert control.counts["steps"] == 1
 
 
 def test_guards_stop_a_long_run_and_name_an_unanswered_request() -> None:
