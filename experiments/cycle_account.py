@@ -52,6 +52,17 @@ def change(before: Any, after: Any) -> dict[str, float]:
     return {g: (new[g] - old[g]) / total if total else 0.0 for g in GROUPS}
 
 
+def ratio_without(before: Any, after: Any, group: str = "drains") -> float:
+    """`before`'s core-cycles over `after`'s with `group` taken out of both: the speedup
+    (fps ratio, relative performance) the two points would show if that group's cycles were
+    gone and every other group stayed as measured (first order: removing drains would also
+    change how the rest overlap)."""
+    old, new = group_cycles(before), group_cycles(after)
+    kept_old = sum(v for g, v in old.items() if g != group)
+    kept_new = sum(v for g, v in new.items() if g != group)
+    return kept_old / kept_new if kept_new else 0.0
+
+
 def mean_change(pairs: list[tuple[Any, Any]]) -> dict[str, float]:
     """`change` averaged over (before, after) pairs (one per scene or grid cell)."""
     each = [change(before, after) for before, after in pairs]
@@ -88,6 +99,7 @@ __all__ = [
     "mean_change",
     "mean_shares",
     "pct",
+    "ratio_without",
     "shares",
     "shares_text",
 ]

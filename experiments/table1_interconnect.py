@@ -9,7 +9,14 @@ from typing import Any
 import pandas as pd
 
 from components.energy import mux_inputs
-from experiments.cycle_account import change_text, mean_change, mean_shares, pct, shares_text
+from experiments.cycle_account import (
+    change_text,
+    mean_change,
+    mean_shares,
+    pct,
+    ratio_without,
+    shares_text,
+)
 from experiments.output import (
     ExperimentResult,
     ci_text,
@@ -92,12 +99,15 @@ def _why(rows: list[dict[str, Any]], estimates: dict[str, list[Any]]) -> list[st
         variant = row["interconnect"]
         if variant == BASE:
             continue
-        mean = mean_change(list(zip(base, estimates[variant], strict=True)))
+        pairs = list(zip(base, estimates[variant], strict=True))
+        mean = mean_change(pairs)
+        drainless = sum(ratio_without(b, v) for b, v in pairs) / len(pairs)
         notes.append(
             f"{variant}: {row['mean perf model']:.3f} (paper {row['perf paper']:.2f}, which "
             f"needs core-cycles {1 / row['perf paper'] - 1:+.0%} against {BASE}); the "
             f"model's change, mean over the scenes: {pct(sum(mean.values()))}, by group "
-            f"{change_text(mean)}."
+            f"{change_text(mean)}; with the drains taken out of both machines' cycles (the "
+            f"other groups as measured), {drainless:.3f}."
         )
     return notes
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from experiments.cycle_account import change, change_text
+from experiments.cycle_account import change, change_text, ratio_without
 from experiments.grid import Grid, fps_rows, grid_points, plot_fps, trend_counts
 from experiments.output import ExperimentResult, experiment_main
 from experiments.runner import Point, Runner
@@ -66,7 +66,9 @@ def trend_why(grid: Grid, paper: dict[Any, Any], low: int, high: int) -> list[st
             ratio += f" (paper {ref_high / ref_low:.2f}: core-cycles {ref_low / ref_high - 1:+.1%})"
         notes.append(
             f"{scene} {stream}: {ratio}; the model's core-cycles from N = {low} to {high}, by "
-            f"group: {change_text(change(est, wide))}."
+            f"group: {change_text(change(est, wide))}; with the drains taken out of both "
+            f"(the other groups as measured), fps({high}) / fps({low}) "
+            f"{ratio_without(est, wide):.3f}."
         )
     return notes
 

@@ -13,6 +13,7 @@ from experiments.cycle_account import (
     group_cycles,
     mean_change,
     mean_shares,
+    ratio_without,
     shares,
     shares_text,
 )
@@ -53,3 +54,14 @@ def test_shares_and_changes_by_hand() -> None:
     assert mean_change([(before, after), (after, after)]) == pytest.approx(
         {g: v / 2 for g, v in moved.items()}
     )
+
+
+def test_the_ratio_without_the_drains_by_hand() -> None:
+    """Before: 400 busy + 300 drains + 100 partition + 200 operand = 1000; after: 300 + 330 +
+    90 + 40 = 760. With the drains out of both: 700 / 430 = 1.628 (with them: 1000 / 760 =
+    1.316); with the operand waits out instead: 800 / 720."""
+    before = estimate(400, kernel_dependency=300, partition=100, bank_conflict=150, hop_latency=50)
+    after = estimate(300, kernel_dependency=330, partition=90, bank_conflict=40)
+    assert ratio_without(before, after) == pytest.approx(700 / 430)
+    assert ratio_without(before, after, "operand") == pytest.approx(800 / 720)
+    assert ratio_without(before, estimate(0, kernel_dependency=5)) == 0.0

@@ -545,6 +545,7 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     # the notes that say why, from the run's own core-cycles (experiments/cycle_account.py)
     assert "A core's cycles with neighbours (mean over the scenes): busy " in report
     assert "cornell 64x64: fps(12) / fps(8) " in report
+    assert report.count("with the drains taken out of both") == 4  # simple, full; two rows
     assert "Cycles at the faster clock over the slower, by group" in report  # cornell: no paper
     eight = pd.read_csv(tmp_path / "table8_frequency.csv")
     assert (eight["cycles 750 / 500"] > 1.0).all()
