@@ -854,7 +854,7 @@ class GroupPricer:
         self._taking = np.empty(1024, dtype=np.int64)  # `write_results`' scratch
         self._miss_ready = np.empty(4096, dtype=np.int64)  # per-step scratch of `gathers`
         self._records = np.empty((4096, 4), dtype=np.int64)
-        self._heap = np.empty(4096, dtype=np.int64)  # per-step scratch of gathers with copies
+        self._heap = np.empty(4096, dtype=np.int64)  # scratch of a step's or group's pricing
         self._waits = np.empty(4096, dtype=np.int64)
         self._latest = np.empty((4096, 3), dtype=np.int64)  # per element (records across banks)
 

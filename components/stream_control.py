@@ -37,6 +37,7 @@ from components.scratchpad import ScratchpadStage
 from streamray_des.kernel.arbitration import ArbitratedBlock
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.fast_engine import count_probe
+from streamray_des.kernel.model_errors import ModelError
 from streamray_des.kernel.trace import Cause
 
 #: Stream control's counters: {name: (unit, description)}, for both hosts
@@ -122,9 +123,10 @@ class StreamControlLogic:
     """The protocol above as a state machine over one core's streams (cycles throughout).
 
     A host calls `_init_logic`, then `begin` at cycle 0, and `handle` with each cycle's
-    batch of `GroupAck` and `KernelDone` (keys: `key_of`); it provides `emit(port, cycle,
-    msg)` on ports ``afu``, ``kernel`` and ``scratchpad``, and `send_step` (how a step's
-    requests travel). `enter` marks the block's state on a host's timeline (a no-op here).
+    batch of `GroupAck` and `KernelDone` (keys: `key_of`); it provides `now_cycle()` (a
+    `FastEngine` gives it on `add`), `emit(port, cycle, msg)` on ports ``afu``, ``kernel``
+    and ``scratchpad``, and `send_step` (how a step's requests travel). `enter` marks the
+    block's state on a host's timeline (a no-op here).
     """
 
     def _init_logic(self, core: int, queue: Any, simd_width: int, record_bytes: int) -> None:
@@ -177,12 +179,14 @@ class StreamControlLogic:
         for _key, msg in batch:
             if isinstance(msg, GroupAck):
                 self._fill_left[self._fill_buffer.pop(msg.tag)] -= 1
-            else:  # KernelDone
+            elif isinstance(msg, KernelDone):
                 self.log.steps.append((self.current.steps[self.step_index], self.sent_at, now))
                 self.counts["steps"] += 1
                 self.step_index += 1
                 self.state = "steps"
                 self.enter(Cause.BUSY)
+            else:
+                raise ModelError(f"stream control of core {self.core}: unexpected message {msg}")
         self._proceed(now)
 
     def now_cycle(self) -> int:
@@ -341,9 +345,6 @@ class FastStreamControl(StreamControlLogic):
     def __init__(self, core: int, queue: Any, simd_width: int, record_bytes: int) -> None:
         self._init_logic(core, queue, simd_width, record_bytes)
         self._direct: tuple[Any, ...] | None = None  # `_direct_routes`, once known
-
-    def now_cycle(self) -> int:
-        return int(self.fast_engine.now)
 
     def start(self) -> None:
         self.fast_engine.push(0, self, "start", (1,))

@@ -12,6 +12,7 @@ core-cycles; the figures are the estimates' frame totals, not paired per stream.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from streamray_des.analysis.results import NOT_OPERAND_CAUSES
@@ -57,10 +58,11 @@ def ratio_without(before: Any, after: Any, group: str = "drains") -> float:
     (fps ratio, relative performance) the two points would show if that group's cycles were
     gone and every other group stayed as measured (first order: removing drains would also
     change how the rest overlap)."""
+    assert group in GROUPS, group
     old, new = group_cycles(before), group_cycles(after)
     kept_old = sum(v for g, v in old.items() if g != group)
     kept_new = sum(v for g, v in new.items() if g != group)
-    return kept_old / kept_new if kept_new else 0.0
+    return kept_old / kept_new if kept_new else math.nan
 
 
 def mean_change(pairs: list[tuple[Any, Any]]) -> dict[str, float]:

@@ -106,7 +106,7 @@ def _why(rows: list[dict[str, Any]], estimates: dict[str, list[Any]]) -> list[st
             f"{variant}: {row['mean perf model']:.3f} (paper {row['perf paper']:.2f}, which "
             f"needs core-cycles {1 / row['perf paper'] - 1:+.0%} against {BASE}); the "
             f"model's change, mean over the scenes: {pct(sum(mean.values()))}, by group "
-            f"{change_text(mean)}; with the drains taken out of both machines' cycles (the "
+            f"{change_text(mean)}; with the drains taken out of both machines' frame cycles (the "
             f"other groups as measured), {drainless:.3f}."
         )
     return notes

@@ -66,7 +66,7 @@ def trend_why(grid: Grid, paper: dict[Any, Any], low: int, high: int) -> list[st
             ratio += f" (paper {ref_high / ref_low:.2f}: core-cycles {ref_low / ref_high - 1:+.1%})"
         notes.append(
             f"{scene} {stream}: {ratio}; the model's core-cycles from N = {low} to {high}, by "
-            f"group: {change_text(change(est, wide))}; with the drains taken out of both "
+            f"group: {change_text(change(est, wide))}; with the drains taken out of both frames "
             f"(the other groups as measured), fps({high}) / fps({low}) "
             f"{ratio_without(est, wide):.3f}."
         )

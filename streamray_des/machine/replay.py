@@ -244,7 +244,7 @@ class DramPort(Block):
 def require_finished(controls: Sequence[Any]) -> None:
     """Raise if a core's stream control did not finish (a model bug, never user input)."""
     for control in controls:
-        if not (control.finished if hasattr(control, "finished") else control.done.triggered):
+        if not control.finished:
             raise ModelError(f"stream control of core {control.core} did not finish")
 
 

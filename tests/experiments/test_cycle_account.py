@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import pytest
@@ -64,4 +65,6 @@ def test_the_ratio_without_the_drains_by_hand() -> None:
     after = estimate(300, kernel_dependency=330, partition=90, bank_conflict=40)
     assert ratio_without(before, after) == pytest.approx(700 / 430)
     assert ratio_without(before, after, "operand") == pytest.approx(800 / 720)
-    assert ratio_without(before, estimate(0, kernel_dependency=5)) == 0.0
+    assert math.isnan(ratio_without(before, estimate(0, kernel_dependency=5)))
+    with pytest.raises(AssertionError):
+        ratio_without(before, after, "drain")
