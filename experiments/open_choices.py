@@ -22,7 +22,9 @@ Every option of a choice simulates the same streams of its scene (the runner's d
 the scene and stream size: common random numbers, the same seed), and each ratio is paired on
 the streams both its points simulated. The points that coincide with other tables' (every
 choice's preset option, the N = 12 interconnect, placement and 750 MHz points) share their
-simulations (`Runner`). A choice whose field this build's `ArchConfig` lacks is reported as
+simulations (`Runner`), and so do the options of the cores and the energy figures, which no
+simulation reads (`frame_estimate.simulated_config`: each stream simulated once, priced at
+each option): those choices cost no simulation. A choice whose field this build's `ArchConfig` lacks is reported as
 "not in this build" (checked at run time, `in_this_build`); adding a choice is one entry of
 `CHOICES`. A choice marked `Choice.figures` simulates only the figures it can move and says
 why the others cannot. ``--quick`` covers the choices with ``quick=True`` only, and the
@@ -83,6 +85,7 @@ CHOICES: tuple[Choice, ...] = (
         "cores",
         "core.cores",
         ("16", "4"),
+        quick=True,
         figures=("T5",),
         why="every stream is simulated alone on one core (frame_estimate: core.cores = 1) "
         "and the frame's cycles are the streams' over the cores, so the cores scale fps "
@@ -100,6 +103,7 @@ CHOICES: tuple[Choice, ...] = (
         "energy: 45 → 90 nm scale (×)",
         "energy.scale_45_to_90nm",
         ("4.0", "3.6"),
+        quick=True,
         figures=("T7",),
         why="the timing reads no energy.* field: T7 (power) only",
     ),

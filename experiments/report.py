@@ -48,17 +48,13 @@ EXPERIMENTS: dict[str, str] = {
 #: Experiments whose ``--quick`` run covers fewer points (their `experiment_points` take
 #: ``quick``): the section says which.
 QUICK_SUBSETS: frozenset[str] = frozenset({"open"})
-#: Experiments run only when ``--tables`` names them: "What the paper leaves open" simulates
-#: 78 points beyond the paper's tables' 63 in a full run (30 with ``--quick``), more than the
-#: default run's time allows (`make demo`'s ``--quick`` within 10 minutes).
-ON_REQUEST: frozenset[str] = frozenset({"open"})
-#: The keys a run without ``--tables`` covers, in report order.
-DEFAULT_TABLES: tuple[str, ...] = tuple(k for k in EXPERIMENTS if k not in ON_REQUEST)
+#: The keys a run without ``--tables`` covers, in report order: every experiment.
+DEFAULT_TABLES: tuple[str, ...] = tuple(EXPERIMENTS)
 
 
 def parse_tables(text: str | None) -> list[str]:
-    """The experiment keys of ``--tables 1,4,buffer`` (`DEFAULT_TABLES` when None; ``all``:
-    every experiment, `ON_REQUEST` ones too), in report order."""
+    """The experiment keys of ``--tables 1,4,buffer`` (`DEFAULT_TABLES` when None or
+    ``all``), in report order."""
     if text is None:
         return list(DEFAULT_TABLES)
     if text.strip() == "all":

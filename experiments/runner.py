@@ -15,8 +15,10 @@ on any `concurrent.futures.Executor` the runner is given (`streamray reproduce -
 a Dask cluster's); each task is a function of its arguments alone, so where it runs changes
 no figure. A measurement is kept per (scene, full `ArchConfig`, stream): every experiment
 asking for the same point, however its overrides are spelled, shares one simulation of each
-stream, and `Runner.plan` measures the first streams of every experiment's points in one
-batch before any experiment runs (one wait for the workers instead of one per experiment).
+stream, and so do points that differ only in what a stream's simulation does not read (their
+cores and energy figures, `frame_estimate.simulated_config`: one run, priced at each).
+`Runner.plan` measures the first streams of every experiment's points in one batch before any
+experiment runs (one wait for the workers instead of one per experiment).
 
 Each point simulates a prefix of its population's draw order (the first `Settings.streams`
 to begin with: a stratified subsample of the first phase, as any prefix is). With
@@ -52,9 +54,10 @@ from streamray_des.analysis.frame_estimate import (
     WindowPlan,
     estimate,
     first_phase_figures,
-    measure_windows,
+    measure_each,
     paired_ratio,
     second_phase,
+    simulated_config,
     stream_windows,
     traced_population,
 )
@@ -207,12 +210,14 @@ def _profile_task(task: tuple[_Source, list[int]]) -> list[StepProfile]:
 
 
 def _measure_task(
-    task: tuple[tuple[_Source, int, WindowPlan | None], str, tuple[str, ...]],
-) -> StreamMeasure:
-    (source, unit, windows), preset, overrides = task
+    task: tuple[tuple[_Source, int, WindowPlan | None], list[tuple[str, tuple[str, ...]]]],
+) -> list[StreamMeasure]:
+    """One stream of a population measured at each (preset, overrides): configurations that
+    simulate alike (`simulated_config`), so the stream is simulated once."""
+    (source, unit, windows), configs = task
     job = source.population().job_of(unit)
     pieces = job if windows is None else stream_windows(job, windows)
-    return measure_windows(pieces, _arch(preset, overrides), "fast")
+    return measure_each(pieces, [_arch(preset, overrides) for preset, overrides in configs])
 
 
 class Runner:
@@ -232,7 +237,7 @@ class Runner:
         self._first_phases: dict[tuple[str, ArchConfig], FirstPhase] = {}
         #: streams of its population's draw order each point simulates
         self._counts: dict[tuple[str, ArchConfig], int] = {}
-        #: stream simulations run (each (point, stream) at most once)
+        #: stream simulations run (each stream at most once per `simulated_config`)
         self.simulations = 0
         self._paired: dict[tuple[Point, Point], int] = {}  # (top, bottom) -> ratio's streams
         self._pool: ProcessPoolExecutor | None = None
@@ -312,17 +317,27 @@ class Runner:
         todo = [task for key, task in keyed.items() if key not in self._measures]
         if not todo:
             return
+        # points that differ only in what the simulation does not read (their cores, their
+        # energy figures) share one simulation of each stream, priced at each
+        alike: dict[tuple[str, ArchConfig, int], list[Point]] = {}
+        for point, unit in todo:
+            alike.setdefault((point.scene, simulated_config(point.arch()), unit), []).append(point)
         windows = self.settings.windows
         if windows is not None:
             windows = replace(windows, seed=self.settings.seed)
+        groups = list(alike.items())
         payload = [
-            ((self._population(point).source, unit, windows), point.preset, point.overrides)
-            for point, unit in todo
+            (
+                (self._population(points[0]).source, unit, windows),
+                [(p.preset, p.overrides) for p in points],
+            )
+            for (_, _, unit), points in groups
         ]
-        results = self._map(_measure_task, payload, "streams measured", len(todo))
-        self.simulations += len(todo)
-        for (point, unit), measure in zip(todo, results, strict=True):
-            self._measures[(point.identity(), unit)] = measure
+        results = self._map(_measure_task, payload, "streams measured", len(groups))
+        self.simulations += len(groups)
+        for ((_, _, unit), points), measures in zip(groups, results, strict=True):
+            for point, measure in zip(points, measures, strict=True):
+                self._measures[(point.identity(), unit)] = measure
 
     def _map(self, task: Callable[[Any], Any], payload: list[Any], what: str, total: int,
              streams: Callable[[Any], int] = lambda _: 1) -> list[Any]:  # fmt: skip

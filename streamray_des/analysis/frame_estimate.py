@@ -577,10 +577,10 @@ def _counters_of(counters: Any, keep_dram: bool) -> Any:
     return counters[~names.str.startswith("link.") & ~names.str.startswith("dram.")]
 
 
-def _energy_pj(run: MachineRun, cycles: int) -> tuple[float, float, dict[str, float]]:
+def _energy_pj(run: MachineRun, cycles: int, arch: Any) -> tuple[float, float, dict[str, float]]:
     """(energy, of which the core's leakage, {block: energy}) of the run (every block + the
-    DRAM, "dram" in the dict) as if it lasted `cycles` core cycles (pJ)."""
-    arch = run.arch
+    DRAM, "dram" in the dict) as if it lasted `cycles` core cycles, priced with `arch`'s
+    energy figures (pJ)."""
     clock = arch.clock()
     inputs = energy_inputs(arch)
     core = energy_by_block(
@@ -619,15 +619,65 @@ def _counter(run: MachineRun, suffix: str) -> float:
     return float(run.counters.loc[names.str.endswith(suffix), "value"].sum())
 
 
+def simulated_config(arch: Any) -> Any:
+    """What a stream's simulation reads of `arch`: all of it but the cores (a stream is
+    simulated alone on one core) and the energy figures (`components.energy` prices the
+    run's counters afterwards; no block reads them). Configurations alike here simulate
+    alike: `measure_each` simulates them once."""
+    return replace(apply_overrides(arch, ["core.cores=1"]), energy=type(arch.energy)())
+
+
 def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasure:
     """Simulate `job` alone on one core of `arch` and take its additive figures."""
+    return measure_each(job, [arch], mode)[0]
+
+
+def measure_each(
+    item: StreamJob | StreamWindows, archs: Sequence[Any], mode: str = "fast"
+) -> list[StreamMeasure]:
+    """`measure_windows(item, arch, mode)` at each of `archs`, which must simulate alike
+    (one `simulated_config`): each stream or window is simulated once and priced at each."""
+    if not archs:
+        return []
+    simulated = simulated_config(archs[0])
+    for arch in archs[1:]:
+        if simulated_config(arch) != simulated:
+            raise ValueError("measure_each: the configurations do not simulate alike")
+
+    def runs(job: StreamJob) -> list[StreamMeasure]:
+        run = run_machine(simulated, [job], mode)
+        return [_stream_measure(job, run, arch) for arch in archs]
+
+    if isinstance(item, StreamJob):
+        return runs(item)
+    fills = runs(item.fill)
+    windows = [(weight, runs(both), runs(warm)) for weight, warm, both in item.windows]
+    out = []
+    for i, arch in enumerate(archs):
+        terms = [(1.0, fills[i])]
+        terms += [(w, _window_marginal(both[i], warm[i], arch)) for w, both, warm in windows]
+        estimate = _weighted_sum(terms, windowed=True)
+        used, possible = oracle_lanes(item.steps, arch.core.simd_width)
+        out.append(
+            replace(
+                estimate,
+                useful=secondary_useful(item.steps, arch),
+                oracle_used=used,
+                oracle_offered=possible,
+            )
+        )
+    return out
+
+
+def _stream_measure(job: StreamJob, run: MachineRun, arch: Any) -> StreamMeasure:
+    """The additive figures of `run` (`job` simulated alone on one core), priced with
+    `arch`'s energy figures."""
     one = apply_overrides(arch, ["core.cores=1"])
-    run = run_machine(one, [job], mode)
     log = run.cores[0].log
     fill = int(log.first_fill_wait)
     steady = int(run.cycles) - fill
-    full_energy, _, blocks = _energy_pj(run, int(run.cycles))
-    steady_energy, steady_leakage, steady_blocks = _energy_pj(run, steady)
+    full_energy, _, blocks = _energy_pj(run, int(run.cycles), one)
+    steady_energy, steady_leakage, steady_blocks = _energy_pj(run, steady, one)
     steady_dram = steady_blocks["dram"]
     causes = {k: float(v) for k, v in run.cores[0].kernel_causes.items()}
     busy = causes.pop(Cause.BUSY.value, 0.0)
@@ -929,26 +979,7 @@ def measure_windows(
     whole stream's exact ones (`secondary_useful`: no simulation needed, and far steadier
     than the windows' estimate where step sizes vary); a whole `StreamJob` is measured
     whole."""
-    if isinstance(item, StreamJob):
-        return measure_stream(item, arch, mode)
-    terms = [(1.0, measure_stream(item.fill, arch, mode))]
-    for weight, warm, both in item.windows:
-        terms.append(
-            (
-                weight,
-                _window_marginal(
-                    measure_stream(both, arch, mode), measure_stream(warm, arch, mode), arch
-                ),
-            )
-        )
-    estimate = _weighted_sum(terms, windowed=True)
-    used, possible = oracle_lanes(item.steps, arch.core.simd_width)
-    return replace(
-        estimate,
-        useful=secondary_useful(item.steps, arch),
-        oracle_used=used,
-        oracle_offered=possible,
-    )
+    return measure_each(item, [arch], mode)[0]
 
 
 def _window_marginal(both: StreamMeasure, warm: StreamMeasure, arch: Any) -> StreamMeasure:
@@ -1719,12 +1750,14 @@ __all__ = [
     "estimate",
     "estimate_frame",
     "first_phase_figures",
+    "measure_each",
     "measure_stream",
     "measure_windows",
     "paired_ratio",
     "ratio_interval",
     "recorded_population",
     "second_phase",
+    "simulated_config",
     "stratified_total",
     "stream_windows",
     "total_interval",

@@ -37,11 +37,11 @@ TINY = Settings(
 
 
 def test_points_of_one_population_share_streams_and_measurements(monkeypatch: Any) -> None:
-    calls: list[tuple[str, ...]] = []
+    calls: list[Any] = []
     real = runner_module._measure_task
 
     def counting(task: Any) -> Any:
-        calls.append(task[2])
+        calls.append(task[1])
         return real(task)
 
     monkeypatch.setattr(runner_module, "_measure_task", counting)
@@ -152,11 +152,11 @@ def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more()
 def test_points_configured_alike_share_their_simulations(monkeypatch: Any) -> None:
     """A point is its scene and full configuration: spelled with its overrides in another
     order, or with one that changes nothing, it is simulated once."""
-    calls: list[tuple[str, ...]] = []
+    calls: list[Any] = []
     real = runner_module._measure_task
 
     def counting(task: Any) -> Any:
-        calls.append(task[2])
+        calls.append(task[1])
         return real(task)
 
     monkeypatch.setattr(runner_module, "_measure_task", counting)
@@ -169,6 +169,50 @@ def test_points_configured_alike_share_their_simulations(monkeypatch: Any) -> No
     both = runner.run([canonical, respelled])
     assert len(calls) == TINY.streams  # nothing simulated again
     assert both[canonical].frame_cycles == both[respelled].frame_cycles
+
+
+def test_points_that_simulate_alike_share_one_run_priced_at_each(monkeypatch: Any) -> None:
+    """Points that differ only in their cores and energy figures (which no block reads) are
+    simulated once per stream and priced at each: the same measures as simulating each
+    alone, the energy priced at each point's figures."""
+    calls: list[Any] = []
+    real = runner_module._measure_task
+
+    def counting(task: Any) -> Any:
+        calls.append(task[1])
+        return real(task)
+
+    monkeypatch.setattr(runner_module, "_measure_task", counting)
+    runner = Runner(TINY, progress=False)
+    base = point("cornell", 8, "32x32")
+    leaky = point("cornell", 8, "32x32", "energy.leakage_mw_per_mm2=30")
+    cores = point("cornell", 8, "32x32", "core.cores=4")
+    assert len({base.identity(), leaky.identity(), cores.identity()}) == 3
+    assert runner.plan([base, leaky, cores]) == 3
+    assert len(calls) == runner.simulations == TINY.streams  # one run per stream
+    assert all(len(configs) == 3 for configs in calls)
+    shared = runner.run([base, leaky, cores])
+    alone = {p: Runner(TINY, progress=False).run([p])[p] for p in (base, leaky, cores)}
+    for p in (base, leaky, cores):
+        flat = [m for group in shared[p].measures for m in group]
+        assert flat == [m for group in alone[p].measures for m in group]
+    m_base, m_leaky = shared[base].measures[0][0], shared[leaky].measures[0][0]
+    assert m_leaky.steady_cycles == m_base.steady_cycles
+    assert m_leaky.counters == m_base.counters
+    # leakage is area x rate x time: three times the rate, three times the leakage
+    assert m_leaky.steady_leakage_pj == pytest.approx(3 * m_base.steady_leakage_pj)
+    assert m_leaky.steady_energy_pj > m_base.steady_energy_pj
+    # a quarter of the preset's 16 cores: fill + steady / 4 against fill + steady / 16
+    slower = shared[cores].frame_cycles.value / shared[base].frame_cycles.value
+    assert 1 < slower < 4
+
+
+def test_measure_each_refuses_configurations_that_simulate_differently() -> None:
+    from streamray_des.analysis.frame_estimate import measure_each
+
+    archs = [point("cornell", 8).arch(), point("cornell", 16).arch()]
+    with pytest.raises(ValueError, match="do not simulate alike"):
+        measure_each(None, archs)  # type: ignore[arg-type]
 
 
 def _reproduction(directory: Path) -> dict[str, bytes]:
@@ -190,11 +234,11 @@ def test_sharing_simulates_each_point_once_and_changes_no_figure(
 
     from experiments.report import experiment_points
 
-    calls: list[tuple[str, ...]] = []
+    calls: list[Any] = []
     real = runner_module._measure_task
 
     def counting(task: Any) -> Any:
-        calls.append(task[2])
+        calls.append(task[1])
         return real(task)
 
     monkeypatch.setattr(runner_module, "_measure_task", counting)
@@ -231,8 +275,7 @@ def test_sharing_simulates_each_point_once_and_changes_no_figure(
 
 
 def test_parse_tables() -> None:
-    assert parse_tables(None) == [k for k in EXPERIMENTS if k != "open"]  # open: on request
-    assert parse_tables("all") == list(EXPERIMENTS)
+    assert parse_tables(None) == parse_tables("all") == list(EXPERIMENTS)  # open included
     assert parse_tables("buffer,1") == ["1", "buffer"]  # report order
     with pytest.raises(BadInputError, match="--tables"):
         parse_tables("1,9")
@@ -526,8 +569,7 @@ def test_reproduce_on_a_dask_cluster_gives_the_local_figures(
 @pytest.mark.slow
 def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     results = reproduce(replace(TINY, workers=2), tmp_path, progress=False)
-    # every experiment but "open" (on request; its own tiny-frame test is test_open_choices)
-    assert [r.name for r in results] == [n for k, n in EXPERIMENTS.items() if k != "open"]
+    assert [r.name for r in results] == list(EXPERIMENTS.values())
     for result in results:
         assert isinstance(result, ExperimentResult) and result.tables
         for path in result.figures:
@@ -547,6 +589,7 @@ def test_every_experiment_runs_on_a_tiny_frame(tmp_path: Path) -> None:
     assert "cornell 64x64: fps(12) / fps(8) " in report
     assert report.count("with the drains taken out of both") == 4  # simple, full; two rows
     assert "Cycles at the faster clock over the slower, by group" in report  # cornell: no paper
+    assert "## What the paper leaves open" in report and "--quick covers assembly" in report
     eight = pd.read_csv(tmp_path / "table8_frequency.csv")
     assert (eight["cycles 750 / 500"] > 1.0).all()
     assert ((eight["speedup model"] > 1.2) & (eight["speedup model"] < 1.5)).all()
