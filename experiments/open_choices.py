@@ -23,12 +23,12 @@ the scene and stream size: common random numbers, the same seed), and each ratio
 the streams both its points simulated. The points that coincide with other tables' (every
 choice's preset option, the N = 12 interconnect, placement and 750 MHz points) share their
 simulations (`Runner`), and so do the options of the cores and the energy figures, which no
-simulation reads (`frame_estimate.simulated_config`: each stream simulated once, priced at
-each option): those choices cost no simulation. A choice whose field this build's `ArchConfig` lacks is reported as
-"not in this build" (checked at run time, `in_this_build`); adding a choice is one entry of
-`CHOICES`. A choice marked `Choice.figures` simulates only the figures it can move and says
-why the others cannot. ``--quick`` covers the choices with ``quick=True`` only, and the
-section names the others.
+simulation reads (`frame_estimate.simulated_config`: each stream simulated once, priced at each
+option): those choices cost no simulation. A choice whose field this build's `ArchConfig` lacks
+is reported as "not in this build" (checked at run time, `in_this_build`); adding a choice is
+one entry of `CHOICES`. A choice marked `Choice.figures` simulates only the figures it can move
+and says why the others cannot. ``--quick`` covers the choices with ``quick=True`` only, and
+the section names the others.
 """
 
 from __future__ import annotations

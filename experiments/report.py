@@ -28,6 +28,7 @@ from typing import Any
 
 from experiments.output import ExperimentResult, markdown_table
 from experiments.runner import Point, Runner, Settings
+from streamray_des.analysis.frame_estimate import simulated_config
 from streamray_des.kernel.errors import BadInputError
 from streamray_des.kernel.outputs import dumps_strict
 from streamray_des.machine.config import load_config
@@ -88,18 +89,22 @@ def experiment_points(key: str, scenes: tuple[str, ...], quick: bool = False) ->
 @dataclass(frozen=True)
 class SharedPlan:
     """What `Runner.plan` measured before the experiments: `distinct` points of the
-    `asked` the experiments list, their first `streams` streams each, in `seconds`."""
+    `asked` the experiments list, `simulated` configurations of them as the simulation
+    reads them (`simulated_config`), their first `streams` streams each, in `seconds`."""
 
     asked: int
     distinct: int
+    simulated: int
     streams: int
     seconds: float
 
     def describe(self) -> str:
         return (
             f"Shared simulations: the experiments ask for {self.asked} points, "
-            f"{self.distinct} of them distinct (scene and full configuration); the first "
-            f"{self.streams} streams of each were simulated once, up front, in "
+            f"{self.distinct} of them distinct (scene and full configuration), "
+            f"{self.simulated} as the simulation reads them (the cores and the energy figures "
+            f"are priced after it); the first {self.streams} streams of each were simulated "
+            "once, up front, in "
             f"{self.seconds:.0f} s, and every experiment reads the same measurements (an "
             "experiment's time is what it added)"
         )
@@ -140,7 +145,9 @@ def reproduce(
             if progress:
                 print(f"[plan] the first streams of {len(asked)} points", file=sys.stderr)
             distinct = runner.plan(asked)
-            plan = SharedPlan(len(asked), distinct, settings.streams, time.perf_counter() - start)
+            simulated = len({(p.scene, simulated_config(p.arch())) for p in asked})
+            seconds = time.perf_counter() - start
+            plan = SharedPlan(len(asked), distinct, simulated, settings.streams, seconds)
         for i, key in enumerate(keys, 1):
             if progress:
                 name = EXPERIMENTS[key]

@@ -1,9 +1,9 @@
-"""`streamray reproduce [--quick] [--tables 1,4,5,6,7,8,buffer,simd] [--scheduler ADDRESS]
+"""`streamray reproduce [--quick] [--tables 1,4,5,6,7,8,buffer,simd,open] [--scheduler ADDRESS]
 --out report/`: regenerate the paper's tables from the model and write ``report/report.md``
-with every table (model | paper | difference), the plots, the configuration used and the
-confidence intervals, and ``report/headline.json`` with the headline figures
-(`experiments/report.py`). The simulations run on local processes (``--workers``), or on an
-existing Dask cluster (``--scheduler``, as `streamray sweep`), with the same figures."""
+with every table (model | paper | difference), what the paper leaves open, the plots, the
+configuration used and the confidence intervals, and ``report/headline.json`` with the headline
+figures (`experiments/report.py`). The simulations run on local processes (``--workers``), or
+on an existing Dask cluster (``--scheduler``, as `streamray sweep`), with the same figures."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--tables",
         default=None,
         metavar="KEYS",
-        help="comma-separated subset of 1,4,5,6,7,8,buffer,simd,open, or all (default: not open)",
+        help="comma-separated subset of 1,4,5,6,7,8,buffer,simd,open (default: all)",
     )
     parser.add_argument("--out", type=Path, default=Path("report"), help="report directory")
     parser.add_argument("--workers", type=int, default=None, help="measuring processes (default 2)")
