@@ -272,6 +272,7 @@ def test_sharing_simulates_each_point_once_and_changes_no_figure(
     assert len(_reproduction(tmp_path / "shared")) == len(pair) + 1
     report = (tmp_path / "shared" / "report.md").read_text()
     assert f"ask for {len(asked)} points, {len(distinct)} of them distinct" in report
+    assert f"configuration), {len(distinct)} as the simulation reads them" in report
 
 
 def test_parse_tables() -> None:
