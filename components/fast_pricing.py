@@ -40,10 +40,10 @@ Records across banks (``record_layout = "across_banks"``: block ``j`` of slot ``
 ``(s + j) mod B``, the rule `components.ray_buffer.bank_of_block`): with the ray engine and
 one-block results, a step's gathers are booked block by block in time order
 (`price_gathers_in_order`: each block on its bank's AGU, port, copy and route; the operand
-arrives with its last block); fills write each block (`FillCompletions`); results stay one
-block, so `route_results` and `write_results` address block 0's bank, as under
-``one_bank``. With lane-sent addresses (``filter_engine``) or results of several blocks, the
-message path.
+arrives with its last block); with lane-sent addresses (``filter_engine``) a group's
+addresses start each block's read the same way (`price_addresses`); fills write each block
+(`FillCompletions`); results stay one block, so `route_results` and `write_results` address
+block 0's bank, as under ``one_bank``. With results of several blocks, the message path.
 
 Counts (AFU, ray buffer, interconnect energy activities) are those the message path would
 have counted for the same elements; `COUNT_NAMES` gives each block's names.
@@ -292,21 +292,26 @@ def price_addresses(
     heap: Any,
     waits: Any,
     latest: Any,
+    blocks: int,
+    layout: int,
     rank: Any,
     entry_at: Any,
 ) -> None:
     """A filter-lane group's addresses (filter-engine placement), sent at ``begin + offset``:
     one slot of the lane's mux, the lane's AGU; access 0 of an element of the announced
-    gather (`slots`, empty when none) starts its read of the element's record (one bank,
-    ``one_bank``), as `AfuLogic._address`. The reads are booked in time order with
-    `price_gathers_in_order`'s rule (`_book_in_time_order`: a read more than `reach` hops
-    from its lane is copied through the lane's bank).
+    gather (`slots`, empty when none) starts its read of each of the record's `blocks`
+    blocks (block ``j`` of slot ``s`` in bank ``bank_of_block(s, j)``; one block under
+    ``one_bank``), each on the lane's AGU in turn, as `AfuLogic._address`. The reads are
+    booked in time order with `price_gathers_in_order`'s rule (`_book_in_time_order`: a read
+    more than `reach` hops from its lane is copied through the lane's bank; the operand
+    arrives with its latest block).
 
     The (lane, access, offset) triples come in the order the interconnect books them
     (send cycle, then lane, then access). record: one row, the group's [arrived, latest,
-    lane, cause]; miss_ready[lane]: the cycle a missing element's address is ready (-1:
-    resident). `heap`, `waits` and `latest` are scratch of a row per lane; `rank` and
-    `entry_at`: `same_cycle_rank` of a step of `lanes` one-block elements.
+    lane, cause]; miss_ready[lane * blocks + j]: the cycle a missing element's block-j
+    address is ready (-1: resident). `heap` and `waits` are scratch of an entry per block
+    access (``lanes * blocks``), `latest` of a row per lane; `rank` and `entry_at`:
+    `same_cycle_rank` of a step of `lanes` elements of `blocks` blocks.
     """
     size = 0
     no_results, no_order = np.empty((0, 5), dtype=np.int64), np.empty(0, dtype=np.int64)
@@ -319,33 +324,40 @@ def price_addresses(
         # first what reaches the ray buffer or the interconnect before this address reaches
         # its mux: every access of an earlier cycle, and in this cycle the lanes up to this
         # one (the interconnect's same-cycle order: lane, then data before addresses)
-        before = (at_mux << CYCLE_SHIFT) | ((rank[2 * lane + WRITE] + 1) << 2)
+        last = lane * blocks + blocks - 1  # the lane's last block access: its highest rank
+        before = (at_mux << CYCLE_SHIFT) | ((rank[2 * last + WRITE] + 1) << 2)
         if size and heap[0] < before:
             size = _book_in_time_order(
                 ports, booked, counts, lane_operands, routes, lengths, slots, buffer,
                 occupancy, recovery, banks, lanes, reach, delay, wires, record, heap, size,
-                waits, 1, ONE_BANK, latest, no_results, no_order, 0, buffer, occupancy, rank,
-                entry_at, before,
+                waits, blocks, layout, latest, no_results, no_order, 0, buffer, occupancy,
+                rank, entry_at, before,
             )  # fmt: skip
         at_afu = book_transfer(booked, counts, lane, at_mux, delay) + wires[W_INTERCONNECT_TO_AFU]
-        ready = reserve_agu(agu_free, lane, at_afu, agu_cycles)
-        counts[A_RECEIVED] += 1
         if access != 0 or lane >= slots.shape[0]:
-            continue  # another field block, or no announced element: the AGU cycle only
-        counts[A_BANK_REQUESTS] += 1
-        if slots[lane] >= resident:
-            miss_ready[lane] = ready
+            # another field block, or no announced element: the AGU cycle only
+            reserve_agu(agu_free, lane, at_afu, agu_cycles)
+            counts[A_RECEIVED] += 1
             continue
-        counts[R_HITS] += 1
-        waits[lane] = 0
         latest[lane, 0] = -1
         latest[lane, 1] = CAUSE_NONE
-        latest[lane, 2] = 1
-        at_buffer = ready + wires[W_AFU_TO_BUFFER]
-        size = _heap_push(heap, size, (at_buffer << CYCLE_SHIFT) | (rank[2 * lane + READ] << 2))
+        latest[lane, 2] = blocks
+        for j in range(blocks):  # the lane's AGU forwards one request per record block
+            ready = reserve_agu(agu_free, lane, at_afu, agu_cycles)
+            counts[A_RECEIVED] += 1
+            counts[A_BANK_REQUESTS] += 1
+            block = lane * blocks + j
+            if slots[lane] >= resident:
+                miss_ready[block] = ready
+                continue
+            counts[R_HITS] += 1
+            waits[block] = 0
+            at_buffer = ready + wires[W_AFU_TO_BUFFER]
+            key = (at_buffer << CYCLE_SHIFT) | (rank[2 * block + READ] << 2)
+            size = _heap_push(heap, size, key)
     _book_in_time_order(
         ports, booked, counts, lane_operands, routes, lengths, slots, buffer, occupancy,
-        recovery, banks, lanes, reach, delay, wires, record, heap, size, waits, 1, ONE_BANK,
+        recovery, banks, lanes, reach, delay, wires, record, heap, size, waits, blocks, layout,
         latest, no_results, no_order, 0, buffer, occupancy, rank, entry_at, ALL_EVENTS,
     )  # fmt: skip
 
@@ -831,9 +843,9 @@ class GroupPricer:
         #: whether the pricer books the step's accesses (else the message path does): a
         #: step's gathers (ray engine, `price_gathers_in_order`) or a group's lane-sent
         #: addresses (``filter_engine``, `price_addresses`), each in time order, bank copies
-        #: included. Records across banks: with the ray engine and results of one block
-        #: (results are routed and written as block 0)
-        self.eager = self.layout == ONE_BANK or (self.ray_engine and result_blocks == 1)
+        #: included. Records across banks: with results of one block (results are routed
+        #: and written as block 0)
+        self.eager = self.layout == ONE_BANK or result_blocks == 1
         self.operand_routes = interconnect.operand_routes
         self.result_routes = interconnect.result_routes
         self.lane_operands = np.zeros(lanes, dtype=np.int64)
@@ -1054,22 +1066,33 @@ class GroupPricer:
             until = first_at_afu - 1
         self.take_results(until)
         record = np.array([[0, -1, 0, 0]], dtype=np.int64)
-        miss_ready = np.full(lanes, -1, dtype=np.int64)
         routes, lengths = self.operand_routes
         buffer = self.afu.active_buffer
         data_bytes = self.compute.operand_bytes.get(step, 32)
+        width = self.bank_width
+        blocks = int(_record_blocks(data_bytes, width, self.layout))
+        miss_ready = np.full(lanes * blocks, -1, dtype=np.int64)
+        if len(self._heap) < lanes * blocks:
+            self._heap = np.empty(2 * lanes * blocks, dtype=np.int64)
+            self._waits = np.empty(2 * lanes * blocks, dtype=np.int64)
+        # one block's access (a whole record's under ``one_bank``), as `_price_gathers`
+        occupancy = self.ray_buffer.schedule.occupancy(
+            int(_block_bytes(data_bytes, width, self.layout, 0))
+        )
         price_addresses(
             self.agu_free, self.ports, self.booked, self.counts, self.lane_operands,
             self.lane_addresses, routes, lengths, order_lane, order_access, order_offset,
-            slots, begin, buffer, self.ray_buffer.schedule.occupancy(data_bytes), self.recovery,
-            self.resident, self.banks, self.lanes, self.reach, self.delay, self.wires,
-            self.agu_cycles, record, miss_ready, self._heap, self._waits, self._latest,
-            *self.ranks(lanes, 1),
+            slots, begin, buffer, occupancy, self.recovery, self.resident, self.banks,
+            self.lanes, self.reach, self.delay, self.wires, self.agu_cycles, record,
+            miss_ready, self._heap, self._waits, self._latest, blocks, self.layout,
+            *self.ranks(lanes, blocks),
         )  # fmt: skip
-        for lane in np.flatnonzero(miss_ready >= 0).tolist():
+        for access in np.flatnonzero(miss_ready >= 0).tolist():
+            lane, block = divmod(access, blocks)
             self._send_miss(
-                step, group, lane, buffer, int(slots[lane]), "read", data_bytes,
-                int(miss_ready[lane]),
+                step, group, lane, buffer, int(slots[lane]), "read",
+                int(_block_bytes(data_bytes, width, self.layout, block)),
+                int(miss_ready[access]), block, blocks,
             )  # fmt: skip
         return record[0].tolist()
 
