@@ -28,7 +28,6 @@ from typing import Any
 
 from experiments.output import ExperimentResult, markdown_table
 from experiments.runner import Point, Runner, Settings
-from streamray_des.analysis.frame_estimate import simulated_config
 from streamray_des.kernel.errors import BadInputError
 from streamray_des.kernel.outputs import dumps_strict
 from streamray_des.machine.config import load_config
@@ -90,7 +89,7 @@ def experiment_points(key: str, scenes: tuple[str, ...], quick: bool = False) ->
 class SharedPlan:
     """What `Runner.plan` measured before the experiments: `distinct` points of the
     `asked` the experiments list, `simulated` configurations of them as the simulation
-    reads them (`simulated_config`), their first `streams` streams each, in `seconds`."""
+    reads them (`Point.simulation`), their first `streams` streams each, in `seconds`."""
 
     asked: int
     distinct: int
@@ -145,7 +144,7 @@ def reproduce(
             if progress:
                 print(f"[plan] the first streams of {len(asked)} points", file=sys.stderr)
             distinct = runner.plan(asked)
-            simulated = len({(p.scene, simulated_config(p.arch())) for p in asked})
+            simulated = len({p.simulation() for p in asked})
             seconds = time.perf_counter() - start
             plan = SharedPlan(len(asked), distinct, simulated, settings.streams, seconds)
         for i, key in enumerate(keys, 1):

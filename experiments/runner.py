@@ -152,14 +152,25 @@ class Point:
         return _arch(self.preset, self.overrides)
 
     def identity(self) -> tuple[str, ArchConfig]:
-        """What its simulations depend on: the scene and the full configuration (two points
+        """What its figures depend on: the scene and the full configuration (two points
         spelled differently but configured alike are the same point)."""
         return self.scene, self.arch()
+
+    def simulation(self) -> tuple[str, ArchConfig]:
+        """What its simulations depend on: the scene and the configuration as a stream's
+        simulation reads it (`simulated_config`: points differing only in their cores or
+        energy figures share their runs)."""
+        return self.scene, _simulated(self.preset, self.overrides)
 
 
 @functools.lru_cache(maxsize=256)
 def _arch(preset: str, overrides: tuple[str, ...]) -> ArchConfig:
     return load_config(preset_name=preset, overrides=list(overrides))
+
+
+@functools.lru_cache(maxsize=256)
+def _simulated(preset: str, overrides: tuple[str, ...]) -> ArchConfig:
+    return simulated_config(_arch(preset, overrides))
 
 
 @dataclass(frozen=True)
@@ -319,9 +330,9 @@ class Runner:
             return
         # points that differ only in what the simulation does not read (their cores, their
         # energy figures) share one simulation of each stream, priced at each
-        alike: dict[tuple[str, ArchConfig, int], list[Point]] = {}
+        alike: dict[tuple[tuple[str, ArchConfig], int], list[Point]] = {}
         for point, unit in todo:
-            alike.setdefault((point.scene, simulated_config(point.arch()), unit), []).append(point)
+            alike.setdefault((point.simulation(), unit), []).append(point)
         windows = self.settings.windows
         if windows is not None:
             windows = replace(windows, seed=self.settings.seed)
@@ -331,11 +342,11 @@ class Runner:
                 (self._population(points[0]).source, unit, windows),
                 [(p.preset, p.overrides) for p in points],
             )
-            for (_, _, unit), points in groups
+            for (_, unit), points in groups
         ]
         results = self._map(_measure_task, payload, "streams measured", len(groups))
         self.simulations += len(groups)
-        for ((_, _, unit), points), measures in zip(groups, results, strict=True):
+        for ((_, unit), points), measures in zip(groups, results, strict=True):
             for point, measure in zip(points, measures, strict=True):
                 self._measures[(point.identity(), unit)] = measure
 

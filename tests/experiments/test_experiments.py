@@ -36,7 +36,9 @@ TINY = Settings(
 )
 
 
-def test_points_of_one_population_share_streams_and_measurements(monkeypatch: Any) -> None:
+def _counted_measure_tasks(monkeypatch: Any) -> list[Any]:
+    """The runner's measuring tasks, counted: each appends its configurations (one per
+    point it measures the stream for) to the returned list, then runs."""
     calls: list[Any] = []
     real = runner_module._measure_task
 
@@ -45,6 +47,11 @@ def test_points_of_one_population_share_streams_and_measurements(monkeypatch: An
         return real(task)
 
     monkeypatch.setattr(runner_module, "_measure_task", counting)
+    return calls
+
+
+def test_points_of_one_population_share_streams_and_measurements(monkeypatch: Any) -> None:
+    calls = _counted_measure_tasks(monkeypatch)
     runner = Runner(TINY, progress=False)
     a, b = point("cornell", 8, "32x32"), point("cornell", 16, "32x32")
     first = runner.run([a, b])
@@ -152,14 +159,7 @@ def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more()
 def test_points_configured_alike_share_their_simulations(monkeypatch: Any) -> None:
     """A point is its scene and full configuration: spelled with its overrides in another
     order, or with one that changes nothing, it is simulated once."""
-    calls: list[Any] = []
-    real = runner_module._measure_task
-
-    def counting(task: Any) -> Any:
-        calls.append(task[1])
-        return real(task)
-
-    monkeypatch.setattr(runner_module, "_measure_task", counting)
+    calls = _counted_measure_tasks(monkeypatch)
     runner = Runner(TINY, progress=False)
     canonical = point("cornell", 8, "32x32")
     respelled = Point("cornell", ("stream_size=32x32", "simd_width=8", "buffer_kb=512"))
@@ -175,14 +175,7 @@ def test_points_that_simulate_alike_share_one_run_priced_at_each(monkeypatch: An
     """Points that differ only in their cores and energy figures (which no block reads) are
     simulated once per stream and priced at each: the same measures as simulating each
     alone, the energy priced at each point's figures."""
-    calls: list[Any] = []
-    real = runner_module._measure_task
-
-    def counting(task: Any) -> Any:
-        calls.append(task[1])
-        return real(task)
-
-    monkeypatch.setattr(runner_module, "_measure_task", counting)
+    calls = _counted_measure_tasks(monkeypatch)
     runner = Runner(TINY, progress=False)
     base = point("cornell", 8, "32x32")
     leaky = point("cornell", 8, "32x32", "energy.leakage_mw_per_mm2=30")
@@ -234,14 +227,7 @@ def test_sharing_simulates_each_point_once_and_changes_no_figure(
 
     from experiments.report import experiment_points
 
-    calls: list[Any] = []
-    real = runner_module._measure_task
-
-    def counting(task: Any) -> Any:
-        calls.append(task[1])
-        return real(task)
-
-    monkeypatch.setattr(runner_module, "_measure_task", counting)
+    calls = _counted_measure_tasks(monkeypatch)
     scenes = TINY.scenes
     every = {key: experiment_points(key, scenes) for key in EXPERIMENTS}
     identities = {key: {p.identity() for p in points} for key, points in every.items()}
