@@ -246,6 +246,8 @@ class Runner:
         # keyed by `Point.identity`: points configured alike share everything below
         self._measures: dict[tuple[tuple[str, ArchConfig], int], StreamMeasure] = {}
         self._first_phases: dict[tuple[str, ArchConfig], FirstPhase] = {}
+        #: (identity, the (stratum, unit) streams) -> the estimate on them
+        self._estimates: dict[tuple[Any, tuple[tuple[int, int], ...]], FrameEstimate] = {}
         #: streams of its population's draw order each point simulates
         self._counts: dict[tuple[str, ArchConfig], int] = {}
         #: stream simulations run (each stream at most once per `simulated_config`)
@@ -385,10 +387,18 @@ class Runner:
             self._pool = None
 
     def _estimate(self, point: Point, count: int | None = None) -> FrameEstimate:
-        """The point's estimate on the first `count` streams it simulates (None: all)."""
+        """The point's estimate on the first `count` streams it simulates (None: all): a
+        function of its identity and those streams, computed once."""
+        units = tuple(self._units(point, count))
+        key = (point.identity(), units)
+        if key not in self._estimates:
+            self._estimates[key] = self._estimate_on(point, units)
+        return self._estimates[key]
+
+    def _estimate_on(self, point: Point, units: Sequence[tuple[int, int]]) -> FrameEstimate:
         pop = self._population(point)
         measures: list[list[StreamMeasure]] = [[] for _ in pop.first.strata]
-        for h, unit in self._units(point, count):
+        for h, unit in units:
             measures[h].append(self._measures[(point.identity(), unit)])
         return estimate(
             measures,

@@ -1390,10 +1390,25 @@ class FirstPhase:
     simulated units must be among them."""
 
     strata: list[dict[int, dict[str, float]]]
+    #: (names) -> per stratum, the (units, len(names)) array of those figures, in the
+    #: strata's unit order: built once per choice of auxiliary figures, for every estimate
+    _arrays: dict[tuple[str, ...], list[np.ndarray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     @property
     def units(self) -> int:
         return sum(len(s) for s in self.strata)
+
+    def arrays(self, names: tuple[str, ...]) -> list[np.ndarray]:
+        """Per stratum, every unit's figures `names` as one row (the first phase's side of
+        a two-phase total, shared by every total regressed on the same figures)."""
+        if names not in self._arrays:
+            self._arrays[names] = [
+                _matrix([[figures[n] for n in names] for figures in stratum.values()])
+                for stratum in self.strata
+            ]
+        return self._arrays[names]
 
 
 #: The auxiliary figures (`streamray_des.analysis.auxiliary`; the first is the unit's size) each
@@ -1453,8 +1468,7 @@ def estimate(
             [[known[m.stream_id][n] for n in names] for m in group]
             for group, known in zip(measures, first_phase.strata, strict=True)
         ]
-        first_aux = [[[a[n] for n in names] for a in k.values()] for k in first_phase.strata]
-        return values, aux, first_aux
+        return values, aux, first_phase.arrays(names)
 
     def total(get: Callable[[StreamMeasure], float], figure: str = "") -> Interval:
         value, variance, df, _ = two_phase_total(*columns(get, figure), sizes, fpc)
