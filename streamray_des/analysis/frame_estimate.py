@@ -254,7 +254,7 @@ def two_phase_variance(
 def two_phase_total(
     values: Sequence[Sequence[float]],
     aux: Sequence[Sequence[Any]],
-    first_aux: Sequence[Sequence[Any]],
+    first_aux: Sequence[Any],
     sizes: Sequence[int],
     fpc: bool = True,
 ) -> tuple[float, float, float, np.ndarray]:
@@ -293,7 +293,7 @@ class _Regression:
 def _regress(
     values: Sequence[Sequence[float]],
     aux: Sequence[Sequence[Any]],
-    first_aux: Sequence[Sequence[Any]],
+    first_aux: Sequence[Any],
     sizes: Sequence[int],
 ) -> _Regression:
     """The point estimate and fit of `two_phase_total` (no variance)."""
@@ -339,7 +339,7 @@ def _expanded_rows(rows: Sequence[np.ndarray], sizes: Sequence[int], width: int)
 
 
 #: (values, aux, first_aux) of one total, per stratum (`two_phase_total`).
-Columns = tuple[Sequence[Sequence[float]], Sequence[Sequence[Any]], Sequence[Sequence[Any]]]
+Columns = tuple[Sequence[Sequence[float]], Sequence[Sequence[Any]], Sequence[Any]]
 
 
 def two_phase_ratio(
