@@ -268,8 +268,11 @@ def run(runner: Runner, out: Path, choices: Sequence[Choice] | None = None) -> E
     # the figures are ratios, Table 5's fps, Table 4's utilisation and Table 7's power: the
     # target (a full run) applies to the estimates those read
     estimates = runner.run(list(points.values()), figures=())
-    bases = [p for (_, _, _, role), p in points.items() if role in ("base", "low")]
+    # T4 reads the base's utilisation; T5's fps(N = 8) needs only the low point's cycles
+    bases = [p for (_, _, _, role), p in points.items() if role == "base"]
     estimates.update(runner.run(bases, figures=("cycles", "utilization_paper.*")))
+    lows = [p for (_, _, _, role), p in points.items() if role == "low"]
+    estimates.update(runner.run(lows, figures=("cycles",)))
     power = [p for (_, _, _, role), p in points.items() if role in ("base", "filter_engine")]
     estimates.update(runner.run(power, figures=("cycles", "energy_pj")))
     detail_rows = []
