@@ -62,6 +62,7 @@ from streamray_des.analysis.frame_estimate import (
     traced_population,
 )
 from streamray_des.machine.config import ArchConfig, load_config
+from streamray_des.machine.replay import StreamJob
 from workloads.utilization import LaneTally
 
 #: The paper's scenes, in its tables' order.
@@ -220,13 +221,21 @@ def _profile_task(task: tuple[_Source, list[int]]) -> list[StepProfile]:
     return [step_profile(steps_of(unit)) for unit in units]
 
 
+@functools.lru_cache(maxsize=2)
+def _job(source: _Source, unit: int) -> StreamJob:
+    """One stream of a population, traced (kept for the next tasks: `Runner._measure` hands
+    out a stream's configurations one after another, and tracing one is 10–25% of
+    simulating it)."""
+    return source.population().job_of(unit)
+
+
 def _measure_task(
     task: tuple[tuple[_Source, int, WindowPlan | None], list[tuple[str, tuple[str, ...]]]],
 ) -> list[StreamMeasure]:
     """One stream of a population measured at each (preset, overrides): configurations that
     simulate alike (`simulated_config`), so the stream is simulated once."""
     (source, unit, windows), configs = task
-    job = source.population().job_of(unit)
+    job = _job(source, unit)
     pieces = job if windows is None else stream_windows(job, windows)
     return measure_each(pieces, [_arch(preset, overrides) for preset, overrides in configs])
 
@@ -338,7 +347,8 @@ class Runner:
         windows = self.settings.windows
         if windows is not None:
             windows = replace(windows, seed=self.settings.seed)
-        groups = list(alike.items())
+        # a stream's configurations in a row: a worker traces the stream once for them (`_job`)
+        groups = sorted(alike.items(), key=lambda item: self._stream_order(item[1][0], item[0][1]))
         payload = [
             (
                 (self._population(points[0]).source, unit, windows),
@@ -351,6 +361,10 @@ class Runner:
         for ((_, unit), points), measures in zip(groups, results, strict=True):
             for point, measure in zip(points, measures, strict=True):
                 self._measures[(point.identity(), unit)] = measure
+
+    def _stream_order(self, point: Point, unit: int) -> tuple[str, int, int, int]:
+        source = self._population(point).source
+        return source.scene, *source.stream_size, unit
 
     def _map(self, task: Callable[[Any], Any], payload: list[Any], what: str, total: int,
              streams: Callable[[Any], int] = lambda _: 1) -> list[Any]:  # fmt: skip

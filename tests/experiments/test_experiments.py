@@ -37,13 +37,14 @@ TINY = Settings(
 
 
 def _counted_measure_tasks(monkeypatch: Any) -> list[Any]:
-    """The runner's measuring tasks, counted: each appends its configurations (one per
-    point it measures the stream for) to the returned list, then runs."""
+    """The runner's measuring tasks, counted: each appends itself (((source, unit, windows),
+    its configurations: one per point it measures the stream for)) to the returned list,
+    then runs."""
     calls: list[Any] = []
     real = runner_module._measure_task
 
     def counting(task: Any) -> Any:
-        calls.append(task[1])
+        calls.append(task)
         return real(task)
 
     monkeypatch.setattr(runner_module, "_measure_task", counting)
@@ -183,7 +184,7 @@ def test_points_that_simulate_alike_share_one_run_priced_at_each(monkeypatch: An
     assert len({base.identity(), leaky.identity(), cores.identity()}) == 3
     assert runner.plan([base, leaky, cores]) == 3
     assert len(calls) == runner.simulations == TINY.streams  # one run per stream
-    assert all(len(configs) == 3 for configs in calls)
+    assert all(len(configs) == 3 for _stream, configs in calls)
     shared = runner.run([base, leaky, cores])
     alone = {p: Runner(TINY, progress=False).run([p])[p] for p in (base, leaky, cores)}
     for p in (base, leaky, cores):
@@ -198,6 +199,36 @@ def test_points_that_simulate_alike_share_one_run_priced_at_each(monkeypatch: An
     # a quarter of the preset's 16 cores: fill + steady / 4 against fill + steady / 16
     slower = shared[cores].frame_cycles.value / shared[base].frame_cycles.value
     assert 1 < slower < 4
+
+
+def test_a_streams_configurations_are_measured_in_a_row_on_one_trace(monkeypatch: Any) -> None:
+    """The runner hands out each stream's configurations one after another, and a worker
+    traces the stream once for them (`runner._job`): the same measures as tracing it afresh
+    for each configuration."""
+    calls = _counted_measure_tasks(monkeypatch)
+    traced: list[int] = []
+    real_job = runner_module._job.__wrapped__
+
+    def counting_job(source: Any, unit: int) -> Any:
+        traced.append(unit)
+        return real_job(source, unit)
+
+    cached = runner_module.functools.lru_cache(maxsize=2)(counting_job)
+    monkeypatch.setattr(runner_module, "_job", cached)
+    settings = replace(TINY, windows=None)
+    runner = Runner(settings, progress=False)
+    points = [point("cornell", n, "32x32") for n in (8, 12, 16)]
+    runner.plan(points)
+    units = [unit for (_source, unit, _windows), _configs in calls]
+    assert len(units) == 3 * settings.streams
+    assert units == sorted(units)  # each stream's three configurations in a row
+    assert len(traced) == settings.streams  # each stream traced once, not once per point
+    shared = runner.run(points)
+    for p in points:
+        alone = Runner(settings, progress=False).run([p])[p]
+        assert [m for g in shared[p].measures for m in g] == [
+            m for g in alone.measures for m in g
+        ]
 
 
 def test_measure_each_refuses_configurations_that_simulate_differently() -> None:
