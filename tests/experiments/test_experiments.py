@@ -226,9 +226,7 @@ def test_a_streams_configurations_are_measured_in_a_row_on_one_trace(monkeypatch
     shared = runner.run(points)
     for p in points:
         alone = Runner(settings, progress=False).run([p])[p]
-        assert [m for g in shared[p].measures for m in g] == [
-            m for g in alone.measures for m in g
-        ]
+        assert [m for g in shared[p].measures for m in g] == [m for g in alone.measures for m in g]
 
 
 def test_measure_each_refuses_configurations_that_simulate_differently() -> None:
