@@ -10,7 +10,8 @@ second phase simulates a subsample of those streams, whole or in equal-work wind
 (`Settings.windows`), at every point: common random numbers, so that ratios between
 configurations (speedups, relative performance) are far tighter than either figure's own
 interval. The frame's figures are two-phase ratio estimates (`frame_estimate.FirstPhase`).
-Tracing and measuring run on `Settings.workers` processes (each traces what it measures), or
+Tracing and measuring run on `Settings.workers` processes (each traces what it measures: a
+stream's configurations are handed out in a row, and traced once for them), or
 on any `concurrent.futures.Executor` the runner is given (`streamray reproduce --scheduler`:
 a Dask cluster's); each task is a function of its arguments alone, so where it runs changes
 no figure. A measurement is kept per (scene, full `ArchConfig`, stream): every experiment
