@@ -11,7 +11,8 @@ second phase simulates a subsample of those streams, whole or in equal-work wind
 configurations (speedups, relative performance) are far tighter than either figure's own
 interval. The frame's figures are two-phase ratio estimates (`frame_estimate.FirstPhase`).
 Tracing and measuring run on `Settings.workers` processes (each traces what it measures: a
-stream's configurations are handed out in a row, and traced once for them), or
+stream's configurations are handed out in a row, so a worker traces a stream about once for
+them), or
 on any `concurrent.futures.Executor` the runner is given (`streamray reproduce --scheduler`:
 a Dask cluster's); each task is a function of its arguments alone, so where it runs changes
 no figure. A measurement is kept per (scene, full `ArchConfig`, stream): every experiment
@@ -222,11 +223,17 @@ def _profile_task(task: tuple[_Source, list[int]]) -> list[StepProfile]:
     return [step_profile(steps_of(unit)) for unit in units]
 
 
+def _stream_order(stream: tuple[_Source, int, WindowPlan | None]) -> tuple[str, int, int, int]:
+    """A measuring task's place in a batch: by population (scene, stream size), then stream."""
+    source, unit, _windows = stream
+    return source.scene, *source.stream_size, unit
+
+
 @functools.lru_cache(maxsize=2)
 def _job(source: _Source, unit: int) -> StreamJob:
-    """One stream of a population, traced (kept for the next tasks: `Runner._measure` hands
-    out a stream's configurations one after another, and tracing one is 10–25% of
-    simulating it)."""
+    """One stream of a population, traced (a worker keeps its last two for its next tasks:
+    `Runner._measure` hands out a stream's configurations one after another, and tracing one
+    is 10–25% of simulating it; an executor that reorders tasks only traces more)."""
     return source.population().job_of(unit)
 
 
@@ -348,24 +355,19 @@ class Runner:
         windows = self.settings.windows
         if windows is not None:
             windows = replace(windows, seed=self.settings.seed)
-        # a stream's configurations in a row: a worker traces the stream once for them (`_job`)
-        groups = sorted(alike.items(), key=lambda item: self._stream_order(item[1][0], item[0][1]))
-        payload = [
-            (
-                (self._population(points[0]).source, unit, windows),
-                [(p.preset, p.overrides) for p in points],
-            )
-            for (_, unit), points in groups
-        ]
-        results = self._map(_measure_task, payload, "streams measured", len(groups))
-        self.simulations += len(groups)
-        for ((_, unit), points), measures in zip(groups, results, strict=True):
+        batch: list[tuple[Any, list[Point]]] = []  # (a measuring task, the points it serves)
+        for (_, unit), points in alike.items():
+            stream = (self._population(points[0]).source, unit, windows)
+            batch.append(((stream, [(p.preset, p.overrides) for p in points]), points))
+        # a stream's configurations in a row: a worker traces it about once for them (`_job`)
+        batch.sort(key=lambda item: _stream_order(item[0][0]))
+        payload = [task for task, _ in batch]
+        results = self._map(_measure_task, payload, "streams measured", len(payload))
+        self.simulations += len(payload)
+        for ((stream, _configs), points), measures in zip(batch, results, strict=True):
+            unit = stream[1]
             for point, measure in zip(points, measures, strict=True):
                 self._measures[(point.identity(), unit)] = measure
-
-    def _stream_order(self, point: Point, unit: int) -> tuple[str, int, int, int]:
-        source = self._population(point).source
-        return source.scene, *source.stream_size, unit
 
     def _map(self, task: Callable[[Any], Any], payload: list[Any], what: str, total: int,
              streams: Callable[[Any], int] = lambda _: 1) -> list[Any]:  # fmt: skip

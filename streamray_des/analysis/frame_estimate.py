@@ -1404,10 +1404,13 @@ class FirstPhase:
         """Per stratum, every unit's figures `names` as one row (the first phase's side of
         a two-phase total, shared by every total regressed on the same figures)."""
         if names not in self._arrays:
-            self._arrays[names] = [
+            arrays = [
                 _matrix([[figures[n] for n in names] for figures in stratum.values()])
                 for stratum in self.strata
             ]
+            for array in arrays:
+                array.setflags(write=False)  # shared by every later estimate
+            self._arrays[names] = arrays
         return self._arrays[names]
 
 

@@ -202,31 +202,45 @@ def test_points_that_simulate_alike_share_one_run_priced_at_each(monkeypatch: An
 
 
 def test_a_streams_configurations_are_measured_in_a_row_on_one_trace(monkeypatch: Any) -> None:
-    """The runner hands out each stream's configurations one after another, and a worker
-    traces the stream once for them (`runner._job`): the same measures as tracing it afresh
-    for each configuration."""
+    """The runner hands out each stream's configurations one after another, so a worker's
+    cache of its last two traced streams (`runner._job`) traces each stream once for three
+    configurations (point by point it would trace all three streams three times): the same
+    measures as tracing it afresh for each configuration."""
     calls = _counted_measure_tasks(monkeypatch)
-    traced: list[int] = []
-    real_job = runner_module._job.__wrapped__
-
-    def counting_job(source: Any, unit: int) -> Any:
-        traced.append(unit)
-        return real_job(source, unit)
-
-    cached = runner_module.functools.lru_cache(maxsize=2)(counting_job)
-    monkeypatch.setattr(runner_module, "_job", cached)
-    settings = replace(TINY, windows=None)
+    settings = replace(TINY, width=64, height=64, streams=3, windows=None)
     runner = Runner(settings, progress=False)
     points = [point("cornell", n, "32x32") for n in (8, 12, 16)]
+    runner_module._job.cache_clear()
     runner.plan(points)
     units = [unit for (_source, unit, _windows), _configs in calls]
     assert len(units) == 3 * settings.streams
     assert units == sorted(units)  # each stream's three configurations in a row
-    assert len(traced) == settings.streams  # each stream traced once, not once per point
+    assert runner_module._job.cache_info().misses == settings.streams  # one trace per stream
     shared = runner.run(points)
     for p in points:
+        runner_module._job.cache_clear()
         alone = Runner(settings, progress=False).run([p])[p]
         assert [m for g in shared[p].measures for m in g] == [m for g in alone.measures for m in g]
+
+
+def test_an_estimate_is_kept_per_prefix_of_streams_and_renewed_when_a_point_grows() -> None:
+    """`Runner._estimate` is computed once per (point, streams): a point that simulates more
+    streams gets an estimate on all of them, and its estimate on the first ones is kept."""
+    settings = replace(TINY, width=64, height=64, first_phase=12, streams=2, windows=None)
+    runner = Runner(settings, progress=False)
+    here = point("cornell", 8, "16x16")
+    before = runner.run([here])[here]
+    assert runner.run([here])[here] is before  # nothing new: the same estimate
+    runner.settings = replace(settings, target_ci=1e-9, batch=1, max_streams=3)
+    after = runner.run([here])[here]
+    assert (before.streams_simulated, after.streams_simulated) == (2, 3)
+    assert after.frame_cycles != before.frame_cycles
+    fresh = Runner(runner.settings, progress=False).run([here])[here]
+    assert after.frame_cycles == fresh.frame_cycles
+    first = runner.first_phase(here)
+    (array, *_) = first.arrays(("work",))
+    with pytest.raises(ValueError):
+        array[0, 0] = 0.0  # the first phase's arrays are shared by every estimate: read-only
 
 
 def test_measure_each_refuses_configurations_that_simulate_differently() -> None:
