@@ -10,9 +10,10 @@ streams of every point on ``--workers`` processes, whole, as `streamray reproduc
 prints its wall seconds, split into the first phase and the batch, and the simulations run.
 
 Figures are medians over ``--rounds`` rounds, one process of each checkout per round, after an
-unmeasured warm-up round (numba's cache), so that load from other processes falls on both.
-``--peer DIR``: another checkout (``git worktree add --detach DIR COMMIT``), run with this
-interpreter and its sources first on ``sys.path``.
+unmeasured warm-up round (numba's cache), so that load from other processes falls on both
+(`benchmarks.startup.interleaved`, whose processes these are). ``--peer DIR``: another
+checkout (``git worktree add --detach DIR COMMIT``), run with this interpreter and its sources
+first on ``sys.path``.
 
     .venv/bin/python -m benchmarks.reproduce --peer ../peer --rounds 3
 """
@@ -21,11 +22,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
+
+from benchmarks.startup import Run, interleaved
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -55,15 +56,10 @@ print(json.dumps({"first_phase_s": traced - start, "batch_s": done - traced,
 """
 
 
-def run_once(tree: Path, args: argparse.Namespace) -> dict[str, float]:
-    """One measured process from checkout `tree`."""
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+def _run(tree: Path, args: argparse.Namespace) -> Run:
+    """The measured process of checkout `tree`."""
     argv = [str(args.first_phase), str(args.streams), str(args.workers)]
-    out = subprocess.run(
-        [sys.executable, "-c", CHILD, args.scene, *argv],
-        cwd=tree, env=env, check=True, capture_output=True, text=True,
-    ).stdout  # fmt: skip
-    return json.loads(out.strip().splitlines()[-1])
+    return [sys.executable, "-c", CHILD, args.scene, *argv], tree
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,16 +78,16 @@ def main(argv: list[str] | None = None) -> int:
         if not (args.peer / "experiments" / "runner.py").is_file():
             parser.error(f"--peer {args.peer}: no experiments/runner.py there")
         trees["peer"] = args.peer.resolve()
-    for tree in trees.values():  # warm-up: numba's cache, the scene cache
-        run_once(tree, args)
-    runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
+    samples = interleaved({name: _run(tree, args) for name, tree in trees.items()}, args.rounds)
+    runs = {name: [json.loads(out.strip().splitlines()[-1]) for _, _, out in got]
+            for name, got in samples.items()}  # fmt: skip
     for round_ in range(args.rounds):
-        for name, tree in trees.items():
-            result = run_once(tree, args)
-            runs[name].append(result)
-            print(f"round {round_ + 1} {name}: batch {result['batch_s']:.1f} s, first phase "
-                  f"{result['first_phase_s']:.1f} s, {result['simulations']} simulations",
-                  flush=True)  # fmt: skip
+        for name, results in runs.items():
+            result = results[round_]
+            print(
+                f"round {round_ + 1} {name}: batch {result['batch_s']:.1f} s, first phase "
+                f"{result['first_phase_s']:.1f} s, {result['simulations']} simulations"
+            )
     print(
         f"{args.scene}, 8 configurations x {args.streams} whole 64x64 streams on "
         f"{args.workers} workers, {args.first_phase} traced; medians of {args.rounds}:"

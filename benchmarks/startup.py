@@ -124,7 +124,7 @@ def _timed(run: Run) -> Sample:
     return seconds, cpu, done.stdout
 
 
-def _interleaved(runs: dict[str, Run], repeats: int) -> dict[str, list[Sample]]:
+def interleaved(runs: dict[str, Run], repeats: int) -> dict[str, list[Sample]]:
     """Each run once unmeasured (warm-up), then `repeats` rounds of one of each."""
     for run in runs.values():
         _timed(run)
@@ -235,7 +235,7 @@ def main() -> None:
             for label, argv in commands.items()
             for tag, run in streamray(*argv).items()
         }
-        start = _interleaved(runs, args.repeats)
+        start = interleaved(runs, args.repeats)
         print(f"start-up, median of {args.repeats} interleaved rounds (whole processes): "
               "wall clock, CPU (user + system)")  # fmt: skip
         targets = {"streamray --help": "help", "raycast, tiny input": "before_work",
@@ -263,7 +263,7 @@ def main() -> None:
             if have_embree:
                 peer = ["--embree-peer", str(args.mesh), str(rays), str(directory / "peer.npz")]
                 whole["embreex"] = ([sys.executable, "-m", "benchmarks.startup", *peer], REPO)
-            samples = _interleaved(whole, args.repeats)
+            samples = interleaved(whole, args.repeats)
             for name in (name for name in whole if name.startswith("streamray")):
                 ours = _median(samples[name])
                 build = _printed_seconds(samples[name], "build")
