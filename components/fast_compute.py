@@ -275,19 +275,21 @@ class _PlanCache:
 
 #: The process's plan caches, by (compute configuration, micro-code store identity).
 _PLAN_CACHES: dict[tuple[ComputeParams, int], _PlanCache] = {}
-#: Plan caches kept (the oldest is dropped beyond this many configurations): a whole conf
-#: 64x64 stream at N = 16 leaves ~5,000 plans holding ~60 MB, so a full cache may hold ~200 MB.
+#: Plan caches kept (the least recently used is dropped beyond this many configurations): a
+#: whole conf 64x64 stream at N = 16 leaves ~5,000 plans holding ~60 MB, so a full cache may
+#: hold ~200 MB.
 PLAN_CACHES_KEPT = 2
 
 
 def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCache:
-    """The shared `_PlanCache` of `params` and `microcode`."""
+    """The shared `_PlanCache` of `params` and `microcode` (the most recently used last)."""
     key = (params, id(microcode))
-    cache = _PLAN_CACHES.get(key)
+    cache = _PLAN_CACHES.pop(key, None)
     if cache is None or cache.microcode is not microcode:
         while len(_PLAN_CACHES) >= PLAN_CACHES_KEPT:
             del _PLAN_CACHES[next(iter(_PLAN_CACHES))]
-        cache = _PLAN_CACHES[key] = _PlanCache(params, microcode)
+        cache = _PlanCache(params, microcode)
+    _PLAN_CACHES[key] = cache
     return cache
 
 

@@ -12,8 +12,7 @@ configurations (speedups, relative performance) are far tighter than either figu
 interval. The frame's figures are two-phase ratio estimates (`frame_estimate.FirstPhase`).
 Tracing and measuring run on `Settings.workers` processes (each traces what it measures: a
 stream's configurations are handed out in a row, so a worker traces a stream about once for
-them), or
-on any `concurrent.futures.Executor` the runner is given (`streamray reproduce --scheduler`:
+them, and compiles kernel control's plans about once for those that share them), or on any `concurrent.futures.Executor` the runner is given (`streamray reproduce --scheduler`:
 a Dask cluster's); each task is a function of its arguments alone, so where it runs changes
 no figure. A measurement is kept per (scene, full `ArchConfig`, stream): every experiment
 asking for the same point, however its overrides are spelled, shares one simulation of each
@@ -58,6 +57,7 @@ from streamray_des.analysis.frame_estimate import (
     first_phase_figures,
     measure_each,
     paired_ratio,
+    plan_config,
     second_phase,
     simulated_config,
     stream_windows,
@@ -359,8 +359,15 @@ class Runner:
         for (_, unit), points in alike.items():
             stream = (self._population(points[0]).source, unit, windows)
             batch.append(((stream, [(p.preset, p.overrides) for p in points]), points))
-        # a stream's configurations in a row: a worker traces it about once for them (`_job`)
-        batch.sort(key=lambda item: _stream_order(item[0][0]))
+        # a stream's configurations in a row, a worker traces it about once for them (`_job`);
+        # among them, those whose kernel-control plans coincide in a row, so that a worker
+        # compiles a stream's plans about once for them (`plan_config`)
+        plans: dict[Any, int] = {}
+        for _, points in batch:
+            plans.setdefault(plan_config(points[0].arch()), len(plans))
+        batch.sort(
+            key=lambda item: (*_stream_order(item[0][0]), plans[plan_config(item[1][0].arch())])
+        )
         payload = [task for task, _ in batch]
         results = self._map(_measure_task, payload, "streams measured", len(payload))
         self.simulations += len(payload)

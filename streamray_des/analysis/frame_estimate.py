@@ -627,6 +627,14 @@ def simulated_config(arch: Any) -> Any:
     return replace(apply_overrides(arch, ["core.cores=1"]), energy=type(arch.energy)())
 
 
+def plan_config(arch: Any) -> ComputeParams:
+    """What kernel control's plans of a stream depend on (`ComputeParams`). A process keeps
+    the compiled plans of its last configurations (`components.fast_compute.plan_cache_for`),
+    so a stream measured at configurations alike here one after another compiles its plans
+    once: compiling a conf 64x64 stream's ~5,000 costs about a quarter of simulating it."""
+    return ComputeParams.from_arch(arch)
+
+
 def measure_stream(job: StreamJob, arch: Any, mode: str = "fast") -> StreamMeasure:
     """Simulate `job` alone on one core of `arch` and take its additive figures."""
     return measure_each(job, [arch], mode)[0]

@@ -337,6 +337,7 @@ def stage_cycles(
     params = ComputeParams.from_arch(arch)
     lanes = params.simd_width
     links = arch.links
+    custom = plans is not None
     if plans is None:
 
         def plans(step: StepJob) -> StepPlanCycles:
@@ -349,26 +350,33 @@ def stage_cycles(
                 step_overlaps(params.control, step.feeds_next),
             )
 
+    hold = links.kernel_hold_cycles
+    known: dict[tuple[Any, ...], StepPlanCycles] = {}  # this call's memo of the default plans
     rows: list[tuple[StepJob, int, StepPlanCycles]] = []
     hidden_total = 0
     excess_total = 0
     for step, sent, received in steps:
-        held = links.kernel_hold_cycles(sent, received)
-        plan = plans(step)
+        held = hold(sent, received)
+        if custom:
+            plan = plans(step)
+        else:
+            key = (step.kernel, len(step.ray_ids), step.mask, step.feeds_next)
+            plan = known.get(key)
+            if plan is None:
+                plan = known[key] = plans(step)
         rows.append((step, held, plan))
         hidden_total += plan.hidden_cycles
         excess_total += held - plan.schedule_cycles
     operand_total = sum(v for k, v in kernel_causes.items() if k not in NOT_OPERAND_CAUSES)
     residual = operand_total - excess_total  # hidden under drains (0 unless hidden_total)
+    if not hidden_total:
+        return _integer_stage_sums(rows, lanes)
     out: dict[tuple[str, str], dict[str, float]] = {}
     for step, held, plan in rows:
         stall = float(held - plan.schedule_cycles)
-        if hidden_total:
-            stall += residual * plan.hidden_cycles / hidden_total
-        secondary = step.generation >= FIRST_SECONDARY_GENERATION
-        classes = ("all", "secondary") if secondary else ("all",)
-        for rays in classes:
-            row = out.setdefault((STAGES[step.stage], rays), dict.fromkeys(STAGE_SUMS, 0.0))
+        stall += residual * plan.hidden_cycles / hidden_total
+        for key in _row_keys(step):
+            row = out.setdefault(key, dict.fromkeys(STAGE_SUMS, 0.0))
             row["steps"] += 1
             row["groups"] += plan.groups
             row["useful_lane_cycles"] += plan.useful_lane_cycles
@@ -380,6 +388,50 @@ def stage_cycles(
             row["issue_offered_lane_cycles"] += lanes * plan.issue_cycles
             row["kernel_offered_lane_cycles"] += lanes * (plan.issue_cycles - plan.partition_cycles)
     return out
+
+
+def _row_keys(step: StepJob) -> tuple[tuple[str, str], ...]:
+    """The `stage_cycles` rows a step counts in: its stage's "all", and "secondary" too."""
+    stage = STAGES[step.stage]
+    if step.generation >= FIRST_SECONDARY_GENERATION:
+        return (stage, "all"), (stage, "secondary")
+    return ((stage, "all"),)
+
+
+def _integer_stage_sums(
+    rows: Sequence[tuple[StepJob, int, StepPlanCycles]], lanes: int
+) -> dict[tuple[str, str], dict[str, float]]:
+    """`stage_cycles`'s rows when no operand stall is shared out (every term an integer):
+    the steps of one row and plan counted together, the same sums in the same row order."""
+    tally: dict[tuple[tuple[tuple[str, str], ...], int], list[Any]] = {}
+    for step, held, plan in rows:
+        entry = tally.get((_row_keys(step), id(plan)))
+        if entry is None:
+            tally[(_row_keys(step), id(plan))] = [plan, 1, held]
+        else:
+            entry[1] += 1
+            entry[2] += held
+    sums: dict[tuple[str, str], list[int]] = {}
+    for (keys, _), (plan, count, held) in tally.items():
+        issue = plan.issue_cycles
+        stall = held - count * plan.schedule_cycles
+        terms = (
+            count,
+            count * plan.groups,
+            count * plan.useful_lane_cycles,
+            lanes * held,
+            count * issue,
+            count * plan.partition_cycles,
+            stall,
+            lanes * (count * issue + stall),
+            lanes * count * issue,
+            lanes * count * (issue - plan.partition_cycles),
+        )
+        for key in keys:
+            row = sums.setdefault(key, [0] * len(STAGE_SUMS))
+            for i, term in enumerate(terms):
+                row[i] += term
+    return {key: dict(zip(STAGE_SUMS, map(float, row), strict=True)) for key, row in sums.items()}
 
 
 def utilization_of(row: dict[str, float]) -> tuple[float, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import replace
@@ -20,6 +21,7 @@ from experiments.table7_address_separation import core_energy_mj, lane_power_mw
 from streamray_des.analysis.frame_estimate import WindowPlan
 from streamray_des.cli import main
 from streamray_des.kernel.errors import BadInputError
+from streamray_des.machine.config import load_config
 from tests.experiments import golden
 from tests.system.conftest import assert_agrees_with_truth
 
@@ -223,6 +225,58 @@ def test_a_streams_configurations_are_measured_in_a_row_on_one_trace(monkeypatch
         assert [m for g in shared[p].measures for m in g] == [m for g in alone.measures for m in g]
 
 
+def test_a_streams_configurations_sharing_plans_are_measured_in_a_row(monkeypatch: Any) -> None:
+    """Among a stream's configurations, those whose kernel-control plans coincide
+    (`plan_config`: here the two interconnects at each width) go out one after another,
+    however the points were listed, so that a worker compiles a stream's plans once for them;
+    the measures are those of each point measured alone."""
+    from streamray_des.analysis.frame_estimate import plan_config
+
+    calls = _counted_measure_tasks(monkeypatch)
+    settings = replace(TINY, width=64, height=64, streams=2, windows=None)
+    points = [
+        point("cornell", n, "32x32", *extra)
+        for extra in ((), ("interconnect=simple",))
+        for n in (8, 12)
+    ]  # listed width by width within each interconnect: the plans alternate
+    runner = Runner(settings, progress=False)
+    shared = runner.run(points)
+    assert len(calls) == len(points) * settings.streams
+    for unit in {u for (_source, u, _windows), _configs in calls}:
+        plans = [
+            plan_config(load_config(preset_name=preset, overrides=list(overrides)))
+            for (_source, u, _windows), configs in calls
+            if u == unit
+            for preset, overrides in configs
+        ]
+        assert len(plans) == len(points)
+        runs = [plans[0]] + [b for a, b in itertools.pairwise(plans) if a != b]
+        assert len(runs) == 2  # each width's two interconnects in a row
+    for p in points:
+        alone = Runner(settings, progress=False).run([p])[p]
+        assert [m for g in shared[p].measures for m in g] == [m for g in alone.measures for m in g]
+
+
+def test_the_plan_caches_drop_the_least_recently_used() -> None:
+    """`plan_cache_for` keeps `PLAN_CACHES_KEPT` configurations' plans and drops the one
+    used longest ago: a cache used again is kept."""
+    from components import fast_compute
+    from components.kernel_control import ComputeParams
+    from streamray_des.machine.system import microcode_for
+
+    params = [ComputeParams.from_arch(point("cornell", n).arch()) for n in (8, 12, 16)]
+    stores = [microcode_for(p) for p in params]
+    fast_compute._PLAN_CACHES.clear()
+    first = fast_compute.plan_cache_for(params[0], stores[0])
+    fast_compute.plan_cache_for(params[1], stores[1])
+    assert fast_compute.plan_cache_for(params[0], stores[0]) is first  # used again
+    fast_compute.plan_cache_for(params[2], stores[2])  # drops the second, not the first
+    assert fast_compute.PLAN_CACHES_KEPT == 2
+    assert fast_compute.plan_cache_for(params[0], stores[0]) is first
+    kept = {key[0] for key in fast_compute._PLAN_CACHES}
+    assert kept == {params[0], params[2]}
+
+
 def test_an_estimate_is_kept_per_prefix_of_streams_and_renewed_when_a_point_grows() -> None:
     """`Runner._estimate` is computed once per (point, streams): a point that simulates more
     streams gets an estimate on all of them, and its estimate on the first ones is kept."""
@@ -266,7 +320,6 @@ def test_sharing_simulates_each_point_once_and_changes_no_figure(
     its own `Runner` (as run alone): byte-identical CSVs and headline.json, and each distinct
     point's streams simulated once instead of once per experiment asking for it. (The pair
     asking for the fewest points, so that the check stays cheap.)"""
-    import itertools
 
     from experiments.report import experiment_points
 
