@@ -12,9 +12,10 @@ configurations (speedups, relative performance) are far tighter than either figu
 interval. The frame's figures are two-phase ratio estimates (`frame_estimate.FirstPhase`).
 Tracing and measuring run on `Settings.workers` processes (each traces what it measures: a
 stream's configurations are handed out in a row, so a worker traces a stream about once for
-them, and compiles kernel control's plans about once for those that share them), or on any `concurrent.futures.Executor` the runner is given (`streamray reproduce --scheduler`:
-a Dask cluster's); each task is a function of its arguments alone, so where it runs changes
-no figure. A measurement is kept per (scene, full `ArchConfig`, stream): every experiment
+them, and compiles kernel control's plans about once for those that share them), or on any
+`concurrent.futures.Executor` the runner is given (`streamray reproduce --scheduler`: a Dask
+cluster's); each task is a function of its arguments alone, so where it runs changes no
+figure. A measurement is kept per (scene, full `ArchConfig`, stream): every experiment
 asking for the same point, however its overrides are spelled, shares one simulation of each
 stream, and so do points that differ only in what a stream's simulation does not read (their
 cores and energy figures, `frame_estimate.simulated_config`: one run, priced at each).
