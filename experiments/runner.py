@@ -36,6 +36,7 @@ well-sampled baseline need not simulate as many streams as the baseline did.
 from __future__ import annotations
 
 import functools
+import gc
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -230,6 +231,20 @@ def _stream_order(stream: tuple[_Source, int, WindowPlan | None]) -> tuple[str, 
     return source.scene, *source.stream_size, unit
 
 
+#: A measuring worker's garbage-collector thresholds (allocations before a generation-0
+#: collection, then generation-0 collections per generation-1 one, generation-1 per
+#: generation-2): a worker keeps ~10^6 long-lived objects (kernel control's compiled plans, its
+#: traced streams) that every generation-2 collection walks, and at Python's default
+#: (700, 10, 10) collecting took about a tenth of its time (`benchmarks/HISTORY.md`). When
+#: garbage is collected changes no figure.
+WORKER_GC_THRESHOLDS = (50_000, 20, 10)
+
+
+def _start_worker() -> None:
+    """A measuring worker's set-up (`WORKER_GC_THRESHOLDS`)."""
+    gc.set_threshold(*WORKER_GC_THRESHOLDS)
+
+
 @functools.lru_cache(maxsize=2)
 def _job(source: _Source, unit: int) -> StreamJob:
     """One stream of a population, traced (a worker keeps its last two for its next tasks:
@@ -403,7 +418,9 @@ class Runner:
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
             # spawn: the parent has numba's threads running; forking them is unsafe
-            self._pool = ProcessPoolExecutor(self.settings.workers, mp_context=get_context("spawn"))
+            self._pool = ProcessPoolExecutor(
+                self.settings.workers, mp_context=get_context("spawn"), initializer=_start_worker
+            )
         return self._pool
 
     def close(self) -> None:

@@ -257,6 +257,21 @@ def test_a_streams_configurations_sharing_plans_are_measured_in_a_row(monkeypatc
         assert [m for g in shared[p].measures for m in g] == [m for g in alone.measures for m in g]
 
 
+def test_the_measuring_workers_collect_garbage_less_often() -> None:
+    """The runner's worker processes start with `WORKER_GC_THRESHOLDS`, and the calling
+    process keeps its own."""
+    import gc
+
+    own = gc.get_threshold()
+    runner = Runner(replace(TINY, workers=2), progress=False)
+    try:
+        thresholds = runner._executor().submit(gc.get_threshold).result()
+    finally:
+        runner.close()
+    assert thresholds == runner_module.WORKER_GC_THRESHOLDS != own
+    assert gc.get_threshold() == own
+
+
 def test_the_plan_caches_drop_the_least_recently_used() -> None:
     """`plan_cache_for` keeps `PLAN_CACHES_KEPT` configurations' plans and drops the one
     used longest ago: a cache used again is kept."""
