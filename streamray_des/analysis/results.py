@@ -360,10 +360,11 @@ def stage_cycles(
         if custom:
             plan = plans(step)
         else:
-            key = (step.kernel, len(step.ray_ids), step.mask, step.feeds_next)
-            plan = known.get(key)
-            if plan is None:
-                plan = known[key] = plans(step)
+            step_key = (step.kernel, len(step.ray_ids), step.mask, step.feeds_next)
+            found = known.get(step_key)
+            if found is None:
+                found = known[step_key] = plans(step)
+            plan = found
         rows.append((step, held, plan))
         hidden_total += plan.hidden_cycles
         excess_total += held - plan.schedule_cycles
@@ -375,8 +376,8 @@ def stage_cycles(
     for step, held, plan in rows:
         stall = float(held - plan.schedule_cycles)
         stall += residual * plan.hidden_cycles / hidden_total
-        for key in _row_keys(step):
-            row = out.setdefault(key, dict.fromkeys(STAGE_SUMS, 0.0))
+        for row_key in _row_keys(step):
+            row = out.setdefault(row_key, dict.fromkeys(STAGE_SUMS, 0.0))
             row["steps"] += 1
             row["groups"] += plan.groups
             row["useful_lane_cycles"] += plan.useful_lane_cycles
