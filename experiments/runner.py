@@ -378,12 +378,10 @@ class Runner:
         # a stream's configurations in a row, a worker traces it about once for them (`_job`);
         # among them, those whose kernel-control plans coincide in a row, so that a worker
         # compiles a stream's plans about once for them (`plan_config`)
-        plans: dict[Any, int] = {}
-        for _, points in batch:
-            plans.setdefault(plan_config(points[0].arch()), len(plans))
-        batch.sort(
-            key=lambda item: (*_stream_order(item[0][0]), plans[plan_config(item[1][0].arch())])
-        )
+        plans: dict[Any, int] = {}  # plan group -> its rank (first appearance in the batch)
+        ranks = [plans.setdefault(plan_config(points[0].arch()), len(plans)) for _, points in batch]
+        order = sorted(range(len(batch)), key=lambda i: (*_stream_order(batch[i][0][0]), ranks[i]))
+        batch = [batch[i] for i in order]
         payload = [task for task, _ in batch]
         results = self._map(_measure_task, payload, "streams measured", len(payload))
         self.simulations += len(payload)

@@ -337,34 +337,30 @@ def stage_cycles(
     params = ComputeParams.from_arch(arch)
     lanes = params.simd_width
     links = arch.links
-    custom = plans is not None
     if plans is None:
+        known: dict[tuple[Any, ...], StepPlanCycles] = {}  # this call's memo
 
         def plans(step: StepJob) -> StepPlanCycles:
-            return step_plan_cycles(
-                params,
-                step.kernel,
-                len(step.ray_ids),
-                step.n_active,
-                step.mask,
-                step_overlaps(params.control, step.feeds_next),
-            )
+            key = (step.kernel, len(step.ray_ids), step.mask, step.feeds_next)
+            plan = known.get(key)
+            if plan is None:
+                plan = known[key] = step_plan_cycles(
+                    params,
+                    step.kernel,
+                    len(step.ray_ids),
+                    step.n_active,
+                    step.mask,
+                    step_overlaps(params.control, step.feeds_next),
+                )
+            return plan
 
     hold = links.kernel_hold_cycles
-    known: dict[tuple[Any, ...], StepPlanCycles] = {}  # this call's memo of the default plans
     rows: list[tuple[StepJob, int, StepPlanCycles]] = []
     hidden_total = 0
     excess_total = 0
     for step, sent, received in steps:
         held = hold(sent, received)
-        if custom:
-            plan = plans(step)
-        else:
-            step_key = (step.kernel, len(step.ray_ids), step.mask, step.feeds_next)
-            found = known.get(step_key)
-            if found is None:
-                found = known[step_key] = plans(step)
-            plan = found
+        plan = plans(step)
         rows.append((step, held, plan))
         hidden_total += plan.hidden_cycles
         excess_total += held - plan.schedule_cycles
@@ -406,9 +402,10 @@ def _integer_stage_sums(
     the steps of one row and plan counted together, the same sums in the same row order."""
     tally: dict[tuple[tuple[tuple[str, str], ...], int], list[Any]] = {}
     for step, held, plan in rows:
-        entry = tally.get((_row_keys(step), id(plan)))
+        key = (_row_keys(step), id(plan))
+        entry = tally.get(key)
         if entry is None:
-            tally[(_row_keys(step), id(plan))] = [plan, 1, held]
+            tally[key] = [plan, 1, held]
         else:
             entry[1] += 1
             entry[2] += held
@@ -428,11 +425,11 @@ def _integer_stage_sums(
             lanes * count * issue,
             lanes * count * (issue - plan.partition_cycles),
         )
-        for key in keys:
-            row = sums.setdefault(key, [0] * len(STAGE_SUMS))
+        for row_key in keys:
+            row = sums.setdefault(row_key, [0] * len(STAGE_SUMS))
             for i, term in enumerate(terms):
                 row[i] += term
-    return {key: dict(zip(STAGE_SUMS, map(float, row), strict=True)) for key, row in sums.items()}
+    return {k: dict(zip(STAGE_SUMS, map(float, row), strict=True)) for k, row in sums.items()}
 
 
 def utilization_of(row: dict[str, float]) -> tuple[float, float]:
