@@ -69,7 +69,7 @@ def trace(
     def open_source() -> Any:
         return traced_workload(
             str(scene), stream, width=width, height=height, spp=spp, max_depth=max_depth,
-            seed=seed, simd_width=arch.core.simd_width,
+            seed=seed, simd_width=arch.core.simd_width, leaf_size=arch.frame.bvh_leaf_size,
         )  # fmt: skip
 
     description = f"{width}x{height} px at {spp} spp of {scene}, traced with seed {seed}"
@@ -88,10 +88,12 @@ def record(
     seed: int = 0,
     threads: int | None = 1,
 ) -> Workload:
-    """Trace `scene`'s frame and write it as a workload directory `out` (as `streamray
-    workload`); the `Workload` it returns reads it back."""
+    """Trace `scene`'s frame on a BVH of ``arch.frame.bvh_leaf_size`` triangles per leaf and
+    write it as a workload directory `out` (as `streamray workload`); the `Workload` it
+    returns reads it back."""
     from scenes import load_scene
     from scenes.model import RenderSettings
+    from workloads.bvh import build_bvh
     from workloads.tracer import check_settings
     from workloads.workload_format import record_workload
 
@@ -100,7 +102,10 @@ def record(
     settings = RenderSettings(width=width, height=height, spp=spp, max_depth=depth)
     check_settings(settings)
     stream = (arch.core.stream_width, arch.core.stream_height)
-    record_workload(loaded, settings, arch.core.simd_width, stream, None, seed, out, None, threads)
+    bvh = build_bvh(loaded.triangles, max_leaf_size=arch.frame.bvh_leaf_size)
+    record_workload(
+        loaded, settings, arch.core.simd_width, stream, None, seed, out, None, threads, bvh=bvh
+    )
     return load_workload(out)
 
 
@@ -146,7 +151,7 @@ def estimate(
     population = traced_population(
         str(scene), (arch.core.stream_width, arch.core.stream_height),
         width=frame.width_px, height=frame.height_px, spp=frame.samples_per_pixel,
-        seed=seed, simd_width=arch.core.simd_width,
+        seed=seed, simd_width=arch.core.simd_width, leaf_size=frame.bvh_leaf_size,
     )  # fmt: skip
     return estimate_frame(
         population, arch, mode=mode, streams=streams, seed=sample_seed, first_phase=first_phase

@@ -71,6 +71,7 @@ def test_huge_sizes_are_refused_before_any_work(
         (["render", "cornell", "--stream", "100000x100000"], "at most 65536 rays"),
         (["simulate", "cornell", "--set", "stream_size=1024x1024"], "at most 65536 rays"),
         (["workload", "cornell", "--simd", "8", "--stream", "512x512", "--out", "w"], "65536"),
+        (["simulate", "cornell", "--set", "frame.bvh_leaf_size=5000"], "must be <= 1,024"),
         (["sweep", "s.toml", "--out", "o", "--workers", "100000"], "--workers: must be <= 1024"),
         (["reproduce", "--workers", "100000"], "--workers: must be <= 1024"),
     ],
@@ -80,6 +81,14 @@ def test_huge_counts_are_refused_before_any_work(
 ) -> None:
     assert main(argv) == 2
     assert reason in one_error_line(capsys)
+
+
+def test_a_workloads_bvh_leaf_size_is_bounded_before_any_work(
+    capsys: pytest.CaptureFixture[str], no_work: None
+) -> None:
+    argv = ["workload", "cornell", "--simd", "8", "--stream", "8x8", "--out", "w"]
+    assert main([*argv, "--leaf-size", "0"]) == 2
+    assert "--leaf-size: must be >= 1" in one_error_line(capsys)
 
 
 @pytest.mark.parametrize(

@@ -43,6 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from streamray_des.kernel.limits import DEFAULT_LEAF_SIZE
+
 #: Twice-area / (longest edge)^2 at or below which a triangle is a line or a point. Rounding of a
 #: truly collinear triangle in float64 leaves ~1e-16; 1e-12 catches those with a wide margin,
 #: and a real triangle thinner than this is a sliver that no renderer needs.
@@ -424,7 +426,7 @@ def _sibling_aligned_nodes(node_total: int) -> np.ndarray:
 
 def build_bvh(
     triangles: np.ndarray,
-    max_leaf_size: int = 4,
+    max_leaf_size: int = DEFAULT_LEAF_SIZE,
     bin_count: int = 16,
     traversal_cost: float = 1.0,
     intersection_cost: float = 1.0,

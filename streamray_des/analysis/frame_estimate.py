@@ -84,6 +84,7 @@ from components.kernel_control import ComputeParams, plan_request, useful_lane_c
 from components.messages import MaskedKernelRequest
 from streamray_des.analysis.results import COMPUTE_KINDS, stage_cycles
 from streamray_des.kernel.errors import BadInputError
+from streamray_des.kernel.limits import DEFAULT_LEAF_SIZE
 from streamray_des.kernel.outputs import Staging, check_output_dir, dumps_strict
 from streamray_des.kernel.params import apply_overrides
 from streamray_des.kernel.trace import Cause
@@ -1052,14 +1053,16 @@ def traced_population(
     max_depth: int | None = None,
     seed: int = 0,
     simd_width: int = 12,
+    leaf_size: int = DEFAULT_LEAF_SIZE,
 ) -> FramePopulation:
-    """The streams of a frame of `scene_name`, each traced (with recording) when drawn."""
+    """The streams of a frame of `scene_name`, each traced (with recording) when drawn, on a
+    BVH of at most `leaf_size` triangles per leaf."""
     from workloads.tracer import image_tiles
     from workloads.workload_format import steps_from_pass, stream_id_of
 
     scene, tracer, address_map = recording_tracer(
         scene_name, stream_size, width=width, height=height, spp=spp,
-        max_depth=max_depth, seed=seed, simd_width=simd_width,
+        max_depth=max_depth, seed=seed, simd_width=simd_width, leaf_size=leaf_size,
     )  # fmt: skip
     grid = image_tiles(width, height, stream_size)
 
@@ -1078,7 +1081,8 @@ def traced_population(
         job_of,
         width * height * spp,
         description=f"{width}x{height} px at {spp} spp, {stream_size[0]}x{stream_size[1]} "
-        f"streams, traced with seed {seed}",
+        f"streams, traced with seed {seed}"
+        + ("" if leaf_size == DEFAULT_LEAF_SIZE else f" on BVH leaves of <= {leaf_size} triangles"),
         steps_of=steps_of,
     )
 

@@ -686,9 +686,11 @@ def summarize(
     )
 
 
-def check_stream_size(source: WorkloadSource, arch: Any, where: Any = None) -> None:
-    """Refuse a workload recorded with another stream size than ``core.stream_size`` (its
-    streams would not fit the ray buffer's slots as recorded)."""
+def check_recorded_workload(source: WorkloadSource, arch: Any, where: Any = None) -> None:
+    """Refuse a workload `arch` cannot replay as recorded: another stream size than
+    ``core.stream_size`` (its streams would not fit the ray buffer's slots as recorded), or
+    traced on another BVH leaf size than ``frame.bvh_leaf_size`` (its filter steps are that
+    tree's)."""
     recorded = str(source.settings.get("stream_size", ""))
     if recorded and recorded != arch.core.stream_size:
         raise BadInputError(
@@ -696,6 +698,14 @@ def check_stream_size(source: WorkloadSource, arch: Any, where: Any = None) -> N
             "settings.stream_size",
             f"recorded with {recorded} streams but core.stream_size is "
             f"{arch.core.stream_size} (use --set stream_size={recorded})",
+        )
+    leaf = source.settings.get("bvh", {}).get("max_leaf_size")
+    if leaf is not None and int(leaf) != arch.frame.bvh_leaf_size:
+        raise BadInputError(
+            where if where is not None else source.scene,
+            "settings.bvh.max_leaf_size",
+            f"traced on BVH leaves of <= {leaf} triangles but frame.bvh_leaf_size is "
+            f"{arch.frame.bvh_leaf_size} (use --set frame.bvh_leaf_size={leaf})",
         )
 
 
@@ -711,7 +721,7 @@ def simulate_workload(
     `progress(1)` each time a core finishes simulating a stream."""
     if streams is not None and streams < 1:
         raise BadInputError(None, "--streams", f"must be >= 1, got {streams}")
-    check_stream_size(source, arch)
+    check_recorded_workload(source, arch)
     lanes = arch.core.simd_width
     tally = LaneTally((lanes,))
     jobs = stream_jobs(source, streams, tally)
@@ -731,7 +741,7 @@ __all__ = [
     "STAGE_SUMS",
     "SimulationResult",
     "StepPlanCycles",
-    "check_stream_size",
+    "check_recorded_workload",
     "plan_cycles",
     "simulate_workload",
     "stage_cycles",

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from streamray_des.kernel.errors import BadInputError
-from streamray_des.kernel.limits import MAX_BINS, MAX_LEAF_SIZE, check_count
+from streamray_des.kernel.limits import DEFAULT_LEAF_SIZE, MAX_BINS, check_count, check_leaf_size
 from streamray_des.kernel.outputs import check_output_file, staged_file
 
 if TYPE_CHECKING:
@@ -36,7 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="float64 (M, 8) .npy: origin, direction, tmin, tmax",
     )
     parser.add_argument("--out", required=True, type=Path, help="output .npz with t and prim")
-    parser.add_argument("--leaf-size", type=int, default=4, help="most triangles per BVH leaf")
+    parser.add_argument(
+        "--leaf-size", type=int, default=DEFAULT_LEAF_SIZE, help="most triangles per BVH leaf"
+    )
     parser.add_argument("--bins", type=int, default=16, help="SAH bins per axis")
 
 
@@ -96,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
     rays = load_rays(args.rays)
     check_output_file(args.out, "--out")
-    check_count(args.leaf_size, "--leaf-size", 1, MAX_LEAF_SIZE, "a bigger leaf only slows tracing")
+    check_leaf_size(args.leaf_size)
     check_count(args.bins, "--bins", 2, MAX_BINS, "finer SAH splits stop improving the BVH")
     triangles = file_triangles(args.scene)
 

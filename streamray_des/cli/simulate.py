@@ -156,7 +156,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def workload_source(args: argparse.Namespace, arch: Any) -> Any:
     """The workload `simulate` replays: `--workload DIR` if given, else traced on the fly."""
-    from streamray_des.analysis.results import check_stream_size
+    from streamray_des.analysis.results import check_recorded_workload
     from streamray_des.machine.replay import recorded_workload, traced_workload
 
     stream = (arch.core.stream_width, arch.core.stream_height)
@@ -164,7 +164,7 @@ def workload_source(args: argparse.Namespace, arch: Any) -> Any:
         if not (args.workload / "manifest.json").is_file():
             raise BadInputError(args.workload, "manifest.json", "not a workload directory")
         source = recorded_workload(args.workload)
-        check_stream_size(source, arch, args.workload)
+        check_recorded_workload(source, arch, args.workload)
         return source
     return traced_workload(args.scene, stream, **traced_frame(args, arch))
 
@@ -206,6 +206,7 @@ def traced_frame(args: argparse.Namespace, arch: Any) -> dict[str, Any]:
         "max_depth": args.max_depth,
         "seed": args.seed,
         "simd_width": arch.core.simd_width,
+        "leaf_size": arch.frame.bvh_leaf_size,
     }
 
 

@@ -36,6 +36,10 @@ MAX_PARALLEL = 1024
 MAX_BINS = 1024
 #: Most triangles in a BVH leaf: 1024, far past where a larger leaf only slows tracing.
 MAX_LEAF_SIZE = 1024
+#: Most triangles in a BVH leaf unless told otherwise (``frame.bvh_leaf_size``, `build_bvh`).
+DEFAULT_LEAF_SIZE = 4
+#: Why `MAX_LEAF_SIZE` bounds a leaf (the reason its errors give).
+LEAF_SIZE_WHY = "a bigger leaf only slows tracing"
 #: Largest random seed: the tracer's and the sampler's random keys are 64-bit integers.
 MAX_SEED = 2**63 - 1
 #: Widest SIMD a command's lane accounting takes: the model's widest (`core.simd_width`).
@@ -103,6 +107,11 @@ def check_count(value: int | None, field: str, low: int, high: int, why: str) ->
         raise BadInputError(None, field, f"must be >= {low}, got {value}")
     if value > high:
         raise BadInputError(None, field, f"must be <= {high} ({why}), got {value}")
+
+
+def check_leaf_size(value: int | None, field: str = "--leaf-size") -> None:
+    """`check_count` of a BVH leaf size: 1 to `MAX_LEAF_SIZE` triangles."""
+    check_count(value, field, 1, MAX_LEAF_SIZE, LEAF_SIZE_WHY)
 
 
 def seed_argument(text: str) -> int:

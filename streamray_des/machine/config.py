@@ -34,7 +34,15 @@ from components.ray_buffer import RayBufferConfig
 from components.scratchpad import ScratchpadConfig
 from streamray_des.kernel.clock import Clock
 from streamray_des.kernel.errors import BadInputError
-from streamray_des.kernel.limits import MAX_IMAGE_SIDE, MAX_SPP, check_image_size, check_stream_size
+from streamray_des.kernel.limits import (
+    DEFAULT_LEAF_SIZE,
+    LEAF_SIZE_WHY,
+    MAX_IMAGE_SIDE,
+    MAX_LEAF_SIZE,
+    MAX_SPP,
+    check_image_size,
+    check_stream_size,
+)
 from streamray_des.kernel.params import (
     Config,
     ConfigError,
@@ -128,6 +136,14 @@ class FrameConfig(Config):
     samples_per_pixel: int = param(
         64, "samples/pixel", "Table 2: 64 samples per pixel", min=1, max=MAX_SPP,
         max_why="1000x the paper's 64 (streamray_des.kernel.limits)",
+    )  # fmt: skip
+    # The traced workload's, not the machine's: the BVH the frame is traced on
+    # (workloads.bvh.build_bvh). No block reads it; its streams' filter steps differ.
+    bvh_leaf_size: int = param(
+        DEFAULT_LEAF_SIZE, "triangles", "not stated by the paper: at most 4 triangles per "
+        "BVH leaf, where the binned SAH finds a leaf no dearer than a split "
+        "(workloads.bvh.build_bvh)",
+        min=1, max=MAX_LEAF_SIZE, max_why=f"{LEAF_SIZE_WHY} (streamray_des.kernel.limits)",
     )  # fmt: skip
 
     def validate(self) -> None:

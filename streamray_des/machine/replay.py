@@ -23,7 +23,7 @@ from components.dram import DramRequest, DramResponse
 from components.kernel_control import feeds_next_step
 from streamray_des.kernel.block import Block, Simulation
 from streamray_des.kernel.errors import BadInputError
-from streamray_des.kernel.limits import DEFAULT_FRAME
+from streamray_des.kernel.limits import DEFAULT_FRAME, DEFAULT_LEAF_SIZE
 from streamray_des.kernel.model_errors import ModelError
 from workloads.ray_layout import KERNEL_RAY_ACCESS, AddressMap, field_bytes
 from workloads.recorder import KERNEL_NAMES as KERNELS
@@ -273,10 +273,13 @@ def recording_tracer(
     max_depth: int | None,
     seed: int,
     simd_width: int,
+    leaf_size: int = DEFAULT_LEAF_SIZE,
 ) -> tuple[Any, Any, AddressMap]:
-    """(scene, stream tracer, address map) for tracing `scene_name`'s frame with recording."""
+    """(scene, stream tracer, address map) for tracing `scene_name`'s frame with recording,
+    on a BVH of at most `leaf_size` triangles per leaf (``frame.bvh_leaf_size``)."""
     from scenes import load_scene
     from scenes.model import RenderSettings
+    from workloads.bvh import build_bvh
     from workloads.tracer import StreamTracer
 
     scene = load_scene(scene_name)
@@ -286,7 +289,8 @@ def recording_tracer(
         spp=spp,
         max_depth=max_depth if max_depth is not None else scene.render.max_depth,
     )
-    tracer = StreamTracer(scene, settings, seed, simd_width, stream_size)
+    bvh = build_bvh(scene.triangles, max_leaf_size=leaf_size)
+    tracer = StreamTracer(scene, settings, seed, simd_width, stream_size, bvh=bvh)
     capacity = stream_size[0] * stream_size[1]
     return scene, tracer, AddressMap.build(tracer.bvh, len(scene.materials), capacity)
 
@@ -301,14 +305,16 @@ def traced_workload(
     max_depth: int | None = None,
     seed: int = 0,
     simd_width: int = 12,
+    leaf_size: int = DEFAULT_LEAF_SIZE,
 ) -> WorkloadSource:
-    """Trace `scene_name`'s frame (every tile, `spp` samples) with recording on, lazily."""
+    """Trace `scene_name`'s frame (every tile, `spp` samples) with recording on, lazily, on a
+    BVH of at most `leaf_size` triangles per leaf."""
     from workloads.frame_sampling import choose_tiles, trace_passes
     from workloads.workload_format import steps_from_pass, stream_id_of
 
     scene, tracer, address_map = recording_tracer(
         scene_name, stream_size, width=width, height=height, spp=spp,
-        max_depth=max_depth, seed=seed, simd_width=simd_width,
+        max_depth=max_depth, seed=seed, simd_width=simd_width, leaf_size=leaf_size,
     )  # fmt: skip
     sample = choose_tiles(width, height, stream_size, None, seed)
     tiles = sample.streams(stream_size)
@@ -331,6 +337,7 @@ def traced_workload(
             "max_depth": tracer.settings.max_depth,
             "stream_size": f"{stream_size[0]}x{stream_size[1]}",
             "seed": seed,
+            "bvh": {"max_leaf_size": tracer.bvh.max_leaf_size},
         },
     )
 

@@ -1,5 +1,6 @@
 """`streamray_des.api`: its docstring's example runs as written; a workload recorded with another
-stream size is refused, as the command line refuses it; `result.config` is the `ArchConfig`."""
+stream size or BVH leaf size is refused, as the command line refuses it; `result.config` is the
+`ArchConfig`."""
 
 from __future__ import annotations
 
@@ -35,3 +36,19 @@ def test_a_mismatched_workload_is_refused_and_config_is_the_object(tmp_path: Pat
     other = api.load_config(overrides=["cores=1", "stream_size=16x16"])
     with pytest.raises(BadInputError, match="recorded with 8x8 streams"):
         api.simulate(api.load_workload(tmp_path / "w"), other)
+
+
+def test_a_workload_is_traced_on_the_configured_bvh_leaf_size(tmp_path: Path) -> None:
+    """``frame.bvh_leaf_size`` is the traced workload's: recorded and traced on the fly alike,
+    it changes the filter steps (and so the cycles), and a workload traced on another tree
+    is refused, naming the field to set."""
+    one = api.load_config(overrides=["cores=1", "stream_size=8x8", "frame.bvh_leaf_size=1"])
+    four = api.load_config(overrides=["cores=1", "stream_size=8x8"])
+    frame = {"width": 8, "height": 8, "spp": 1}
+    recorded = api.record("cornell", one, tmp_path / "w", **frame)
+    assert recorded.open().settings["bvh"]["max_leaf_size"] == 1
+    on_the_fly = api.simulate(api.trace("cornell", one, **frame), one)
+    assert api.simulate(recorded, one).cycles == on_the_fly.cycles
+    assert api.simulate(api.trace("cornell", four, **frame), four).cycles != on_the_fly.cycles
+    with pytest.raises(BadInputError, match=r"use --set frame\.bvh_leaf_size=1"):
+        api.simulate(recorded, four)
