@@ -9,8 +9,10 @@ frequency_speedup`, the estimates' `fps` and `utilization_paper`), at 64x64 stre
 
 - **T1 simple, T1 full**: relative performance against neighbours at N = 12, mean over the
   scenes (Table 1's ``mean perf model``);
-- **T5 trend in N**: fps(N = 12) / fps(N = 8), the lowest and highest over the scenes
-  (Table 5's rows; the 32x32 rows are left out);
+- **T5 trend in N**: fps(N = 12) / fps(N = 8) = steady cycles at N = 8 / at N = 12, paired
+  on the same simulated streams (the per-core first fill, negligible in a full frame, left
+  out, as in Table 8's speedup), the lowest and highest over the scenes (Table 5's rows; the
+  32x32 rows are left out);
 - **T4**: the paper's utilisation T / I / S at N = 12 (Table 4's metric), mean over the
   scenes, and its mean absolute error against the paper's cells at N = 12;
 - **T7**: address/data separation at N = 12: speedup and per-core power saving, means over
@@ -20,15 +22,17 @@ frequency_speedup`, the estimates' `fps` and `utilization_paper`), at 64x64 stre
 
 Every option of a choice simulates the same streams of its scene (the runner's draw order for
 the scene and stream size: common random numbers, the same seed), and each ratio is paired on
-the streams both its points simulated. The points that coincide with other tables' (every
+the streams both its points simulated. The BVH leaf size (``frame.bvh_leaf_size``) is the traced
+workload's, not the machine's: each of its options traces a population of its own (its own first
+phase and filter steps), on the same streams. The points that coincide with other tables' (every
 choice's preset option, the N = 12 interconnect, placement and 750 MHz points) share their
 simulations (`Runner`), and so do the options of the cores and the energy figures, which no
 simulation reads (`frame_estimate.simulated_config`: each stream simulated once, priced at each
 option): those choices cost no simulation. A choice whose field this build's `ArchConfig` lacks
 is reported as "not in this build" (checked at run time, `in_this_build`); adding a choice is
 one entry of `CHOICES`. A choice marked `Choice.figures` simulates only the figures it can move
-and says why the others cannot. ``--quick`` covers the choices with ``quick=True`` only, and
-the section names the others.
+and says why the others cannot. ``--quick`` covers the choices with ``quick=True`` only, and the
+section names the others.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ import pandas as pd
 
 from experiments.grid import STAGE_LETTERS
 from experiments.output import ExperimentResult, experiment_main, paper_lookup, paper_table
-from experiments.runner import Point, Runner, point
+from experiments.runner import Point, Runner, point, steady_cycles
 from experiments.table1_interconnect import relative_performance
 from experiments.table7_address_separation import power_saving_pct, speedup
 from experiments.table8_frequency import frequency_speedup
@@ -107,14 +111,7 @@ CHOICES: tuple[Choice, ...] = (
         figures=("T7",),
         why="the timing reads no energy.* field: T7 (power) only",
     ),
-    Choice(
-        "BVH leaf size (triangles)",
-        None,
-        ("4", "2", "8"),
-        why="the BVH's leaf size (workloads/bvh.py build_bvh max_leaf_size, 4 in every "
-        "traced workload) is an argument of the workload's build, not an ArchConfig field: "
-        "the runner traces one workload per scene and stream size",
-    ),
+    Choice("BVH leaf size (triangles)", "frame.bvh_leaf_size", ("4", "2", "8")),
 )
 
 
@@ -171,6 +168,20 @@ def experiment_points(
     }
 
 
+#: The roles read only through paired ratios against ``base`` (T1's relative performance, T5's
+#: trend, T8's speedup): a full run starts them on fewer streams, which their ratios grow as
+#: they need (`Runner.plan`). T7's baseline is also read for its power.
+PAIRED_ROLES: tuple[str, ...] = ("simple", "full", "low", "750")
+
+
+def paired_points(
+    scenes: tuple[str, ...], quick: bool = False, choices: Sequence[Choice] | None = None
+) -> list[Point]:
+    """The points of `experiment_points` in `PAIRED_ROLES`."""
+    points = experiment_points(scenes, quick, choices)
+    return [p for (_, _, _, role), p in points.items() if role in PAIRED_ROLES]
+
+
 def _scene_figures(
     runner: Runner,
     figures: tuple[str, ...],
@@ -183,12 +194,17 @@ def _scene_figures(
     row: dict[str, Any] = {}
     base = roles["base"]
     est = estimates[base]
+    # the fewest streams a figure rests on: a paired role's are its ratio's
+    streams = [estimates[p].streams_simulated for r, p in roles.items() if r not in PAIRED_ROLES]
     if "T1" in figures:
         for variant in ("simple", "full"):
             rel = relative_performance(runner, base, roles[variant])
             row[f"T1 {variant} (x neighbours)"] = rel.value
+            streams.append(runner.paired_streams(base, roles[variant]))
     if "T5" in figures:
-        row["T5 fps(12)/fps(8) (x)"] = est.fps.value / estimates[roles["low"]].fps.value
+        trend = runner.ratio(roles["low"], base, steady_cycles)  # = fps(12) / fps(8)
+        row["T5 fps(12)/fps(8) (x)"] = trend.value
+        streams.append(runner.paired_streams(roles["low"], base))
         row["fps N=12 (frames/s)"] = est.fps.value
     if "T4" in figures:
         ref = paper.get((scene, SIMD, STREAM))
@@ -203,7 +219,8 @@ def _scene_figures(
         row["T7 mW/core"] = est.power_mw_per_core
     if "T8" in figures:
         row["T8 speedup (x)"] = frequency_speedup(runner, base, roles["750"])[0].value
-    row["streams"] = min(estimates[p].streams_simulated for p in roles.values())
+        streams.append(runner.paired_streams(base, roles["750"]))
+    row["streams"] = min(streams)
     return row
 
 
@@ -268,11 +285,9 @@ def run(runner: Runner, out: Path, choices: Sequence[Choice] | None = None) -> E
     # the figures are ratios, Table 5's fps, Table 4's utilisation and Table 7's power: the
     # target (a full run) applies to the estimates those read
     estimates = runner.run(list(points.values()), figures=())
-    # T4 reads the base's utilisation; T5's fps(N = 8) needs only the low point's cycles
+    # T4 reads the base's utilisation (and T5 its fps)
     bases = [p for (_, _, _, role), p in points.items() if role == "base"]
     estimates.update(runner.run(bases, figures=("cycles", "utilization_paper.*")))
-    lows = [p for (_, _, _, role), p in points.items() if role == "low"]
-    estimates.update(runner.run(lows, figures=("cycles",)))
     power = [p for (_, _, _, role), p in points.items() if role in ("base", "filter_engine")]
     estimates.update(runner.run(power, figures=("cycles", "energy_pj")))
     detail_rows = []
@@ -326,12 +341,16 @@ def run(runner: Runner, out: Path, choices: Sequence[Choice] | None = None) -> E
         "every option simulates the same streams of each scene (a prefix of one draw order "
         f"per scene and stream size, seed {runner.settings.seed}; the first ones "
         "everywhere, more where a full run's target asks for them), and each ratio is paired "
-        "on the streams both its points simulated.",
+        "on the streams both its points simulated (T1's variants, T5's N = 8 and T8's 750 MHz, "
+        "read only in those ratios, simulate as many as their ratios need). The column "
+        "streams of the per-scene table: the fewest streams any of the row's figures rests on.",
         f"Figures at {STREAM} streams over {', '.join(scenes)}: T1 = fps(variant) / "
         f"fps(neighbours) at N = {SIMD}, mean over the scenes (Table 1); T5 = fps(N = {SIMD}) "
-        f"/ fps(N = {LOW_SIMD}), lowest–highest over the scenes (Table 5's rows at {STREAM}; "
-        "paper 1.31–1.75); T4 = the paper's utilisation T/I/S (%) at N = 12, mean over the "
-        "scenes, and its mean absolute error against the paper's cells at N = 12 (points); "
+        f"/ fps(N = {LOW_SIMD}) = steady cycles at N = {LOW_SIMD} / at N = {SIMD}, paired on "
+        "the same streams (the per-core first fill, negligible in a full frame, left out), "
+        f"lowest–highest over the scenes (Table 5's rows at {STREAM}; paper 1.31–1.75); "
+        "T4 = the paper's utilisation T/I/S (%) at N = 12, mean over the scenes, and its "
+        "mean absolute error against the paper's cells at N = 12 (points); "
         "T7 = address/data separation at N = 12: speedup (×) and per-core power saving (%), "
         "means over the scenes (paper 1.48–1.67×, +8.4 to +13.3%); T8 = 750 MHz with the "
         "interconnect delay doubled at N = 12: speedup (×), mean over the scenes (paper "

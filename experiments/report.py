@@ -85,25 +85,54 @@ def experiment_points(key: str, scenes: tuple[str, ...], quick: bool = False) ->
     return list(module.experiment_points(scenes).values())
 
 
+def paired_points(key: str, scenes: tuple[str, ...], quick: bool = False) -> list[Point]:
+    """Those of experiment `key`'s points it reads only through paired ratios (its module's
+    `paired_points`, if it has one; `Runner.plan` may start them on fewer streams)."""
+    module = importlib.import_module(f"experiments.{EXPERIMENTS[key]}")
+    if not hasattr(module, "paired_points"):
+        return []
+    return list(module.paired_points(scenes, quick))
+
+
+def paired_only(keys: Sequence[str], scenes: tuple[str, ...], quick: bool) -> list[Point]:
+    """The points of experiments `keys` that every experiment asking for them reads only
+    through paired ratios (`paired_points`)."""
+    paired = {key: paired_points(key, scenes, quick) for key in keys}
+    read = {
+        p.identity()
+        for key in keys
+        for p in set(experiment_points(key, scenes, quick)) - set(paired[key])
+    }
+    return [p for points in paired.values() for p in points if p.identity() not in read]
+
+
 @dataclass(frozen=True)
 class SharedPlan:
     """What `Runner.plan` measured before the experiments: `distinct` points of the
     `asked` the experiments list, `simulated` configurations of them as the simulation
-    reads them (`Point.simulation`), their first `streams` streams each, in `seconds`."""
+    reads them (`Point.simulation`), their first `streams` streams each (`paired` of them,
+    read only in paired ratios, their first `ratio_streams`), in `seconds`."""
 
     asked: int
     distinct: int
     simulated: int
     streams: int
     seconds: float
+    paired: int = 0
+    ratio_streams: int = 0
 
     def describe(self) -> str:
+        first = f"the first {self.streams} streams of each"
+        if self.paired:
+            first += (
+                f" ({self.ratio_streams} of the {self.paired} read only in paired ratios, "
+                "which grow them as they need)"
+            )
         return (
             f"Shared simulations: the experiments ask for {self.asked} points, "
             f"{self.distinct} of them distinct (scene and full configuration), "
             f"{self.simulated} as the simulation reads them (the cores and the energy figures "
-            f"are priced after it); the first {self.streams} streams of each were simulated "
-            "once, up front, in "
+            f"are priced after it); {first} were simulated once, up front, in "
             f"{self.seconds:.0f} s, and every experiment reads the same measurements (an "
             "experiment's time is what it added)"
         )
@@ -143,10 +172,13 @@ def reproduce(
             ]
             if progress:
                 print(f"[plan] the first streams of {len(asked)} points", file=sys.stderr)
-            distinct = runner.plan(asked)
+            distinct = runner.plan(asked, paired_only(keys, settings.scenes, settings.quick))
             simulated = len({p.simulation() for p in asked})
             seconds = time.perf_counter() - start
-            plan = SharedPlan(len(asked), distinct, simulated, settings.streams, seconds)
+            plan = SharedPlan(
+                len(asked), distinct, simulated, settings.streams, seconds,
+                len(runner.paired_only), settings.ratio_streams,
+            )  # fmt: skip
         for i, key in enumerate(keys, 1):
             if progress:
                 name = EXPERIMENTS[key]

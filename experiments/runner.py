@@ -1,8 +1,9 @@
 """Frame estimates for the experiments: many configurations, the same sampled streams.
 
 Every experiment asks for frame estimates (`streamray_des.analysis.frame_estimate`) at a set of
-`Point`s (a scene and `--set` overrides). The runner groups the points by *population* (scene
-and stream size: the filter sequence does not depend on the machine) and samples it in two
+`Point`s (a scene and `--set` overrides). The runner groups the points by *population* (scene,
+stream size and the BVH the frame is traced on, ``frame.bvh_leaf_size``: the filter sequence
+does not depend on the machine) and samples it in two
 phases. The first phase traces `Settings.first_phase` streams (a stratified sample) and keeps
 each one's `StepProfile`, from which every point's auxiliary figures (`streamray_des.
 auxiliary`: work, issue cycles, exact useful lane-cycles) follow without simulation. The
@@ -23,7 +24,8 @@ cores and energy figures, `frame_estimate.simulated_config`: one run, priced at 
 experiment runs (one wait for the workers instead of one per experiment).
 
 Each point simulates a prefix of its population's draw order (the first `Settings.streams`
-to begin with: a stratified subsample of the first phase, as any prefix is). With
+to begin with, or `Settings.ratio_streams` for a point no experiment reads but in paired
+ratios: a stratified subsample of the first phase, as any prefix is). With
 `Settings.target_ci`, a point whose chosen headline figures are wider than the target
 simulates the next batch of that order, up to `Settings.max_streams`; the population's other
 points keep theirs. A ratio between two points is paired on the prefix both have simulated
@@ -93,6 +95,10 @@ class Settings:
     # of freedom fell to about 1.5 and Student's t to about 6.
     strata: int = 2  # contiguous tile groups (both phases)
     streams: int = 8  # streams simulated per population before the first look
+    # A point read only through paired ratios (`Runner.plan`'s `paired`) starts on fewer:
+    # with a target, `Runner.ratio` grows the shared prefix until the ratio is narrow, and on
+    # common random numbers most are narrow on 4 (Table 8's speedups: ±0.1% on 8 streams).
+    ratio_streams: int = 4  # streams a point only ever compared in paired ratios starts on
     target_ci: float | None = 0.03  # relative 95% half-width every headline figure must reach
     # 4, not 8: a point that needs a few more streams overshoots by less (half as much).
     batch: int = 4  # streams a point (or a ratio's pair) adds while too wide
@@ -109,13 +115,15 @@ class Settings:
     def describe(self) -> str:
         sample = (
             f"two-phase sampling in {self.strata} strata of tiles: {self.first_phase} streams "
-            f"traced per scene and stream size (or all, if fewer), {self.streams} of them "
-            "simulated"
+            f"traced per scene, stream size and BVH leaf size (or all, if fewer), "
+            f"{self.streams} of them simulated"
         )
         if self.target_ci is not None:
             sample += (
                 f", more in batches of {self.batch} until every headline 95% half-width is "
-                f"<= {100 * self.target_ci:.0f}% (at most {self.max_streams})"
+                f"<= {100 * self.target_ci:.0f}% (at most {self.max_streams}; a configuration "
+                f"read only in paired ratios starts on {self.ratio_streams}, and its ratios "
+                "grow it as they need)"
             )
         w = self.windows
         measured = (
@@ -188,6 +196,7 @@ class _Source:
     height: int
     spp: int
     seed: int
+    leaf_size: int  # most triangles per BVH leaf (``frame.bvh_leaf_size``)
 
     def population(self) -> FramePopulation:
         return _traced(self)
@@ -197,14 +206,14 @@ class _Source:
 def _traced(source: _Source) -> FramePopulation:
     return traced_population(
         source.scene, source.stream_size, width=source.width, height=source.height,
-        spp=source.spp, seed=source.seed,
+        spp=source.spp, seed=source.seed, leaf_size=source.leaf_size,
     )  # fmt: skip
 
 
 @dataclass
 class _Population:
-    """One scene and stream size: its frame, the first phase's profiles and the drawn
-    (simulated) streams."""
+    """One scene, stream size and BVH leaf size: its frame, the first phase's profiles and the
+    drawn (simulated) streams."""
 
     source: _Source
     first: StratifiedSampler  # the first phase: strata of the frame, drawn units
@@ -225,10 +234,13 @@ def _profile_task(task: tuple[_Source, list[int]]) -> list[StepProfile]:
     return [step_profile(steps_of(unit)) for unit in units]
 
 
-def _stream_order(stream: tuple[_Source, int, WindowPlan | None]) -> tuple[str, int, int, int]:
-    """A measuring task's place in a batch: by population (scene, stream size), then stream."""
+def _stream_order(
+    stream: tuple[_Source, int, WindowPlan | None],
+) -> tuple[str, int, int, int, int]:
+    """A measuring task's place in a batch: by population (scene, stream size, BVH leaf
+    size), then stream."""
     source, unit, _windows = stream
-    return source.scene, *source.stream_size, unit
+    return source.scene, *source.stream_size, source.leaf_size, unit
 
 
 #: A measuring worker's garbage-collector thresholds (allocations before a generation-0
@@ -275,7 +287,7 @@ class Runner:
         self.settings = settings
         self.progress = progress
         self.executor = executor
-        self._populations: dict[tuple[str, str], _Population] = {}
+        self._populations: dict[tuple[str, str, int], _Population] = {}
         # keyed by `Point.identity`: points configured alike share everything below
         self._measures: dict[tuple[tuple[str, ArchConfig], int], StreamMeasure] = {}
         self._first_phases: dict[tuple[str, ArchConfig], FirstPhase] = {}
@@ -286,11 +298,15 @@ class Runner:
         #: stream simulations run (each stream at most once per `simulated_config`)
         self.simulations = 0
         self._paired: dict[tuple[Point, Point], int] = {}  # (top, bottom) -> ratio's streams
+        #: identities `plan` started on `Settings.ratio_streams` (read only in paired ratios)
+        self.paired_only: set[tuple[str, ArchConfig]] = set()
         self._pool: ProcessPoolExecutor | None = None
 
     # ------------------------------------------------------------------ populations
-    def _key(self, point: Point) -> tuple[str, str]:
-        return point.scene, point.arch().core.stream_size
+    def _key(self, point: Point) -> tuple[str, str, int]:
+        """Its population: scene, stream size and the BVH the workload is traced on."""
+        arch = point.arch()
+        return point.scene, arch.core.stream_size, arch.frame.bvh_leaf_size
 
     def _population(self, point: Point) -> _Population:
         key = self._key(point)
@@ -298,7 +314,8 @@ class Runner:
             s = self.settings
             arch = point.arch()
             size = (arch.core.stream_width, arch.core.stream_height)
-            source = _Source(point.scene, size, s.width, s.height, s.spp, s.seed)
+            leaf = arch.frame.bvh_leaf_size
+            source = _Source(point.scene, size, s.width, s.height, s.spp, s.seed, leaf)
             population = source.population()
             strata = max(1, min(population.tiles, s.strata, s.streams // 2))
             first = StratifiedSampler.for_frame(population.tiles, population.spp, strata, s.seed)
@@ -348,11 +365,21 @@ class Runner:
             self._first_phases[key] = figures
         return self._first_phases[key]
 
-    def plan(self, points: Iterable[Point]) -> int:
+    def plan(self, points: Iterable[Point], paired: Iterable[Point] = ()) -> int:
         """Measure the first `Settings.streams` streams of every distinct point of `points`
         (`Point.identity`) in one batch, before the experiments ask for them; returns how
         many distinct points. The figures are those of measuring them as asked: each
-        measurement is a function of its point and stream alone."""
+        measurement is a function of its point and stream alone. `paired`: points of
+        `points` no experiment reads but through paired ratios (`ratio`); with a target, they
+        start on `Settings.ratio_streams` instead, and their ratios grow them as far as they
+        need (`paired_only` lists them; without a target nothing grows, and every point
+        keeps `Settings.streams`)."""
+        s = self.settings
+        if s.target_ci is not None and s.ratio_streams < s.streams:
+            for p in {q.identity(): q for q in paired}.values():
+                drawn = len(self._population(p).drawn)
+                if self._counts.setdefault(p.identity(), min(s.ratio_streams, drawn)) < s.streams:
+                    self.paired_only.add(p.identity())
         distinct = list({p.identity(): p for p in points}.values())
         self._measure([(p, unit) for p in distinct for _, unit in self._units(p)])
         return len(distinct)

@@ -18,7 +18,12 @@ from experiments.output import ExperimentResult, markdown_table, paper_lookup, p
 from experiments.report import EXPERIMENTS, headline_json, parse_tables, reproduce
 from experiments.runner import Point, Runner, Settings, point
 from experiments.table7_address_separation import core_energy_mj, lane_power_mw
-from streamray_des.analysis.frame_estimate import WindowPlan
+from streamray_des.analysis.frame_estimate import (
+    WindowPlan,
+    measure_each,
+    stream_windows,
+    traced_population,
+)
 from streamray_des.cli import main
 from streamray_des.kernel.errors import BadInputError
 from streamray_des.machine.config import load_config
@@ -69,6 +74,33 @@ def test_points_of_one_population_share_streams_and_measurements(monkeypatch: An
     oracle = runner.oracle(a)
     assert set(oracle) == {"traversal", "intersection", "shading"}
     assert all(0 < v <= 1 for v in oracle.values())
+
+
+def test_a_bvh_leaf_size_is_a_population_of_its_own_on_the_same_streams(monkeypatch: Any) -> None:
+    """``frame.bvh_leaf_size`` is the traced workload's: points differing in it trace their
+    own populations (their filter steps are their tree's) but draw the same streams in the
+    same order, and each is measured on the stream as traced on its own tree."""
+    calls = _counted_measure_tasks(monkeypatch)
+    runner = Runner(TINY, progress=False)
+    four = point("cornell", 8, "32x32")
+    one = point("cornell", 8, "32x32", "frame.bvh_leaf_size=1")
+    assert runner._key(four) != runner._key(one)
+    assert runner._units(four) == runner._units(one)
+    shared = runner.run([four, one])
+    assert sorted(source.leaf_size for ((source, _, _), _) in calls) == [1] * 2 + [4] * 2
+    windows = replace(TINY.windows, seed=TINY.seed)
+    for p, leaf in ((four, 4), (one, 1)):
+        alone = traced_population(
+            "cornell", (32, 32), width=TINY.width, height=TINY.height, spp=TINY.spp,
+            seed=TINY.seed, leaf_size=leaf,
+        )  # fmt: skip
+        expected = [
+            measure_each(stream_windows(alone.job_of(unit), windows), [p.arch()])[0]
+            for _, unit in runner._units(p)
+        ]
+        got = sorted((m for g in shared[p].measures for m in g), key=lambda m: m.stream_id)
+        assert got == sorted(expected, key=lambda m: m.stream_id)
+    assert shared[four].frame_cycles.value != shared[one].frame_cycles.value
 
 
 def test_the_simulated_streams_are_a_subsample_of_the_traced_ones() -> None:
@@ -157,6 +189,43 @@ def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more()
     assert ratio == first_two
     assert runner.run([narrow], figures=())[narrow].streams_simulated == 2
     assert runner.run([wide], figures=())[wide].streams_simulated == 6  # its own figures: all
+
+
+def test_a_point_read_only_in_paired_ratios_starts_on_fewer_streams() -> None:
+    """With a target, a point `plan` is told is read only through paired ratios starts on
+    `Settings.ratio_streams`; its ratio grows it only while the ratio is too wide. Without a
+    target (nothing grows) every point keeps `Settings.streams`."""
+    settings = replace(
+        TINY, width=128, height=128, streams=8, ratio_streams=4, target_ci=0.5, max_streams=16,
+        windows=None,
+    )  # fmt: skip
+    base = point("cornell", 8, "32x32")
+    variant = point("cornell", 8, "32x32", "interconnect=simple")
+    loose = Runner(settings, progress=False)
+    loose.plan([base, variant], paired=[variant])
+    assert loose.paired_only == {variant.identity()}
+    assert (len(loose._units(base)), len(loose._units(variant))) == (8, 4)
+    ratio = loose.ratio(base, variant, runner_module.steady_cycles)
+    assert loose.paired_streams(base, variant) == 4 and ratio.relative_halfwidth <= 0.5
+    strict = Runner(replace(settings, target_ci=1e-12), progress=False)
+    strict.plan([base, variant], paired=[variant])
+    strict.ratio(base, variant, runner_module.steady_cycles)
+    assert strict.paired_streams(base, variant) == 16  # grown, batch by batch, to the cap
+    untargeted = Runner(replace(settings, target_ci=None), progress=False)
+    untargeted.plan([base, variant], paired=[variant])
+    assert not untargeted.paired_only and len(untargeted._units(variant)) == 8
+
+
+def test_only_points_no_experiment_reads_alone_are_paired_only() -> None:
+    """The open section reads its T1 variants only in ratios, but Table 1 reads its own (the
+    same configurations at the preset's options) for more: those keep `Settings.streams`."""
+    from experiments.report import experiment_points, paired_only
+
+    scenes = ("cornell",)
+    alone = {p.identity() for p in paired_only(["open"], scenes, False)}
+    shared = {p.identity() for p in paired_only(["1", "open"], scenes, False)}
+    table1 = {p.identity() for p in experiment_points("1", scenes)}
+    assert table1 & alone and not table1 & shared and shared == alone - table1
 
 
 def test_points_configured_alike_share_their_simulations(monkeypatch: Any) -> None:
