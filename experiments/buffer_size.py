@@ -23,6 +23,9 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = experiment_points(scenes)
     estimates = runner.run(list(points.values()), figures=("cycles",))
+    runner.settle(
+        (points[(s, BASE_KB)], points[(s, kb)], steady_cycles) for s in scenes for kb in SIZES_KB
+    )
     rows = []
     for scene in scenes:
         base = estimates[points[(scene, BASE_KB)]]

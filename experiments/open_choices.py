@@ -48,10 +48,10 @@ import pandas as pd
 
 from experiments.grid import STAGE_LETTERS
 from experiments.output import ExperimentResult, experiment_main, paper_lookup, paper_table
-from experiments.runner import Point, Runner, point, steady_cycles
-from experiments.table1_interconnect import relative_performance
-from experiments.table7_address_separation import power_saving_pct, speedup
-from experiments.table8_frequency import frequency_speedup
+from experiments.runner import Point, RatioTerms, Runner, point, steady_cycles
+from experiments.table1_interconnect import relative_performance, relative_performance_terms
+from experiments.table7_address_separation import power_saving_pct, speedup, speedup_terms
+from experiments.table8_frequency import frequency_speedup, frequency_speedup_terms
 from streamray_des.machine.config import SHORT_NAMES, ArchConfig, load_config
 
 #: The headline figures, in the table's order (`Choice.figures` names a subset).
@@ -182,6 +182,27 @@ def paired_points(
     return [p for (_, _, _, role), p in points.items() if role in PAIRED_ROLES]
 
 
+def trend_terms(roles: dict[str, Point]) -> RatioTerms:
+    """T5's trend fps(12) / fps(8) = steady cycles at N = 8 / at N = 12, as `Runner.ratio`
+    takes it."""
+    return roles["low"], roles["base"], steady_cycles
+
+
+def ratio_terms(figures: tuple[str, ...], roles: dict[str, Point]) -> list[RatioTerms]:
+    """The paired ratios `_scene_figures` reads for `figures` (for `Runner.settle`)."""
+    base = roles["base"]
+    terms = []
+    if "T1" in figures:
+        terms += [relative_performance_terms(base, roles[v]) for v in ("simple", "full")]
+    if "T5" in figures:
+        terms.append(trend_terms(roles))
+    if "T7" in figures:
+        terms.append(speedup_terms(base, roles["filter_engine"]))
+    if "T8" in figures:
+        terms.append(frequency_speedup_terms(base, roles["750"]))
+    return terms
+
+
 def _scene_figures(
     runner: Runner,
     figures: tuple[str, ...],
@@ -202,7 +223,7 @@ def _scene_figures(
             row[f"T1 {variant} (x neighbours)"] = rel.value
             streams.append(runner.paired_streams(base, roles[variant]))
     if "T5" in figures:
-        trend = runner.ratio(roles["low"], base, steady_cycles)  # = fps(12) / fps(8)
+        trend = runner.ratio(*trend_terms(roles))  # = fps(12) / fps(8)
         row["T5 fps(12)/fps(8) (x)"] = trend.value
         streams.append(runner.paired_streams(roles["low"], base))
         row["fps N=12 (frames/s)"] = est.fps.value
@@ -290,23 +311,20 @@ def run(runner: Runner, out: Path, choices: Sequence[Choice] | None = None) -> E
     estimates.update(runner.run(bases, figures=("cycles", "utilization_paper.*")))
     power = [p for (_, _, _, role), p in points.items() if role in ("base", "filter_engine")]
     estimates.update(runner.run(power, figures=("cycles", "energy_pj")))
+    cases: dict[tuple[Choice, str, str], dict[str, Point]] = {}  # (choice, option, scene)
+    for (name, option, scene, role), p in points.items():
+        choice = next(c for c in chosen if c.name == name)
+        cases.setdefault((choice, option, scene), {})[role] = p
+    # every ratio's streams grown together, then each read as the tables read theirs
+    runner.settle(t for (c, _, _), roles in cases.items() for t in ratio_terms(c.figures, roles))
     detail_rows = []
-    for choice in covered(quick, chosen):
-        if not in_this_build(choice.field):
-            continue
-        for option in choice.options:
-            for scene in scenes:
-                roles = {
-                    role: p
-                    for (name, o, s, role), p in points.items()
-                    if (name, o, s) == (choice.name, option, scene)
-                }
-                detail_rows.append({
-                    "choice": choice.name,
-                    "option": option,
-                    "scene": scene,
-                    **_scene_figures(runner, choice.figures, roles, estimates, scene),
-                })  # fmt: skip
+    for (choice, option, scene), roles in cases.items():
+        detail_rows.append({
+            "choice": choice.name,
+            "option": option,
+            "scene": scene,
+            **_scene_figures(runner, choice.figures, roles, estimates, scene),
+        })  # fmt: skip
     detail = pd.DataFrame(detail_rows)
     rows = []
     for choice in chosen:

@@ -537,6 +537,34 @@ class Runner:
                 return result
             shared = min(shared + self.settings.batch, limit)
 
+    def settle(self, pairs: Iterable[RatioTerms]) -> None:
+        """Grow the streams of every `ratio` in `pairs` as far as that ratio alone would grow
+        them, all in one batch of simulations per round instead of one ratio after another
+        (so that the workers stay busy and a stream's configurations run in a row); their
+        `ratio` calls then find their streams measured. Without a target nothing grows."""
+        target = self.settings.target_ci
+        if target is None:
+            return
+        pending = list(pairs)
+        for top, bottom, _get in pending:
+            if self._key(top) != self._key(bottom):
+                raise ValueError(f"{top} and {bottom} do not share a population")
+        while pending:
+            points = {p.identity(): p for terms in pending for p in terms[:2]}.values()
+            self._measure([(p, unit) for p in points for _, unit in self._units(p)])
+            growing = []
+            for top, bottom, get in pending:
+                shared = min(len(self._units(top)), len(self._units(bottom)))
+                limit = min(self._limit(top), self._limit(bottom))
+                pair = self._estimate(top, shared), self._estimate(bottom, shared)
+                if paired_ratio(*pair, get).relative_halfwidth <= target or shared >= limit:
+                    continue
+                grown = min(shared + self.settings.batch, limit)
+                for p in (top, bottom):
+                    self._counts[p.identity()] = max(self._counts[p.identity()], grown)
+                growing.append((top, bottom, get))
+            pending = growing
+
     def paired_streams(self, top: Point, bottom: Point) -> int:
         """How many streams the last `ratio(top, bottom, ...)` was paired on."""
         return self._paired[(top, bottom)]
@@ -544,6 +572,10 @@ class Runner:
     def _say(self, text: str) -> None:
         if self.progress:
             print(text, file=sys.stderr, flush=True)
+
+
+#: A paired ratio's terms, as `Runner.ratio` takes them: (top, bottom, the figure per stream).
+RatioTerms = tuple[Point, Point, Callable[[StreamMeasure], float]]
 
 
 def _too_wide(estimate: FrameEstimate, figures: Sequence[str] | None, target: float | None) -> bool:

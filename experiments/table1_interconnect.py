@@ -24,7 +24,7 @@ from experiments.output import (
     paper_lookup,
     paper_table,
 )
-from experiments.runner import Point, Runner, point, steady_cycles
+from experiments.runner import Point, RatioTerms, Runner, point, steady_cycles
 from streamray_des.analysis.frame_estimate import Interval
 
 VARIANTS: tuple[str, ...] = ("full", "neighbours", "simple")
@@ -37,16 +37,25 @@ def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, str], Point]:
     return {(s, v): point(s, SIMD, "64x64", f"interconnect={v}") for s in scenes for v in VARIANTS}
 
 
+def relative_performance_terms(base: Point, variant: Point) -> RatioTerms:
+    """fps(variant) / fps(base) = cycles(base) / cycles(variant), as `Runner.ratio` takes it."""
+    return base, variant, steady_cycles
+
+
 def relative_performance(runner: Runner, base: Point, variant: Point) -> Interval:
-    """fps(variant) / fps(base) = cycles(base) / cycles(variant), paired on the same simulated
-    streams (the table's figure)."""
-    return runner.ratio(base, variant, steady_cycles)
+    """fps(variant) / fps(base), paired on the same simulated streams (the table's figure)."""
+    return runner.ratio(*relative_performance_terms(base, variant))
 
 
 def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = experiment_points(scenes)
     estimates = runner.run(list(points.values()), figures=())  # the table's figures are ratios
+    runner.settle(
+        relative_performance_terms(points[(scene, BASE)], points[(scene, variant)])
+        for variant in VARIANTS
+        for scene in scenes
+    )
     paper = paper_lookup(paper_table("table1_interconnect"), "interconnect")
     rows = []
     for variant in VARIANTS:

@@ -17,7 +17,7 @@ from experiments.output import (
     paper_lookup,
     paper_table,
 )
-from experiments.runner import Point, Runner, point, steady_cycles
+from experiments.runner import Point, RatioTerms, Runner, point, steady_cycles
 from streamray_des.analysis.frame_estimate import FrameEstimate, Interval
 
 SIMD_WIDTHS: tuple[int, ...] = (12, 16)
@@ -38,9 +38,14 @@ def core_energy_mj(estimate: Any) -> float:
     return estimate.power_mw_per_core * estimate.cores * estimate.seconds
 
 
+def speedup_terms(ray: Point, filt: Point) -> RatioTerms:
+    """cycles(filter_engine) / cycles(ray_engine), as `Runner.ratio` takes it."""
+    return filt, ray, steady_cycles
+
+
 def speedup(runner: Runner, ray: Point, filt: Point) -> Interval:
     """cycles(filter_engine) / cycles(ray_engine), paired on the same simulated streams."""
-    return runner.ratio(filt, ray, steady_cycles)
+    return runner.ratio(*speedup_terms(ray, filt))
 
 
 def power_saving_pct(ray: FrameEstimate, filt: FrameEstimate) -> float | None:
@@ -64,6 +69,11 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = experiment_points(scenes)
     estimates = runner.run(list(points.values()), figures=("cycles", "energy_pj"))
+    runner.settle(
+        speedup_terms(points[(s, n, "ray_engine")], points[(s, n, "filter_engine")])
+        for s in scenes
+        for n in SIMD_WIDTHS
+    )
     paper = paper_lookup(paper_table("table7_address_separation"), "simd", "scene")
     rows = []
     for scene in scenes:

@@ -10,7 +10,7 @@ import pandas as pd
 from experiments.cycle_account import change_text, mean_change
 from experiments.grid import fps_rows, grid_points, plot_fps, sort_grid
 from experiments.output import ExperimentResult, ci_text, experiment_main
-from experiments.runner import Point, Runner, steady_cycles
+from experiments.runner import Point, RatioTerms, Runner, steady_cycles
 from streamray_des.analysis.frame_estimate import Interval
 
 
@@ -24,11 +24,16 @@ def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, str, int, str]
     }
 
 
+def frequency_speedup_terms(p500: Point, p750: Point) -> RatioTerms:
+    """Steady cycles at 500 MHz / at 750 MHz, as `Runner.ratio` takes it."""
+    return p500, p750, steady_cycles
+
+
 def frequency_speedup(runner: Runner, p500: Point, p750: Point) -> tuple[Interval, float]:
     """((750 / 500) x steady cycles at 500 MHz / steady cycles at 750 MHz, paired on the same
     simulated streams; cycles at 750 / cycles at 500)."""
     clock = p750.arch().core.clock_mhz / p500.arch().core.clock_mhz
-    cycles = runner.ratio(p500, p750, steady_cycles)  # cycles at 500 / cycles at 750
+    cycles = runner.ratio(*frequency_speedup_terms(p500, p750))
     scaled = Interval(clock * cycles.value, clock * cycles.low, clock * cycles.high)
     return scaled, 1 / cycles.value
 
@@ -38,6 +43,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
     fast, fast_grid = fps_rows(runner, "table8_fps_750mhz", preset="paper_750mhz")
     paper_500 = slow.set_index(["scene", "N", "stream"])["fps paper"].to_dict()
     paper_750 = fast.set_index(["scene", "N", "stream"])["fps paper"].to_dict()
+    runner.settle(frequency_speedup_terms(slow_grid[k][0], p) for k, (p, _) in fast_grid.items())
     rows = []
     for key, (p750, e750) in fast_grid.items():
         p500, _ = slow_grid[key]

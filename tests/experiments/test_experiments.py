@@ -191,6 +191,44 @@ def test_a_narrow_ratio_pairs_on_the_shorter_prefix_and_simulates_nothing_more()
     assert runner.run([wide], figures=())[wide].streams_simulated == 6  # its own figures: all
 
 
+def test_settling_ratios_grows_them_together_to_what_each_alone_reaches(monkeypatch: Any) -> None:
+    """`settle` grows every ratio's streams as its `ratio` alone would, in one batch of
+    simulations per round for all of them: the same intervals on the same streams as one
+    ratio after another, in half the batches here, and `ratio` then simulates nothing."""
+    settings = replace(TINY, target_ci=1e-9, batch=2, max_streams=4)
+    pairs = [
+        (point("cornell", 8, "16x16"), point("cornell", 16, "16x16")),
+        (point("cornell", 12, "16x16"), point("cornell", 12, "16x16", "interconnect=simple")),
+    ]
+    batches: list[int] = []
+    real_map = Runner._map
+
+    def counting_map(self: Runner, task: Any, payload: list[Any], *args: Any) -> list[Any]:
+        if task is runner_module._measure_task:
+            batches.append(len(payload))
+        return real_map(self, task, payload, *args)
+
+    monkeypatch.setattr(Runner, "_map", counting_map)
+    one_by_one = Runner(settings, progress=False)
+    alone = [one_by_one.ratio(top, bottom, runner_module.steady_cycles) for top, bottom in pairs]
+    sequential, batches[:] = list(batches), []
+    runner = Runner(settings, progress=False)
+    runner.settle((top, bottom, runner_module.steady_cycles) for top, bottom in pairs)
+    settled, batches[:] = list(batches), []
+    together = [runner.ratio(top, bottom, runner_module.steady_cycles) for top, bottom in pairs]
+    assert together == alone
+    assert [runner.paired_streams(*pair) for pair in pairs] == [4, 4]
+    assert batches == []  # settled: the ratios simulate nothing more
+    # one ratio after another: 2 + 2 streams per point, each pair in its own batches
+    assert sequential == [4, 4, 4, 4]
+    assert settled == [8, 8]  # both pairs' four points in each round
+    untargeted = Runner(replace(settings, target_ci=None), progress=False)
+    untargeted.settle((top, bottom, runner_module.steady_cycles) for top, bottom in pairs)
+    assert untargeted.simulations == 0  # without a target nothing grows
+    with pytest.raises(ValueError, match="population"):
+        runner.settle([(point("cornell", 8, "16x16"), point("cornell", 8, "64x64"), len)])  # type: ignore[list-item]
+
+
 def test_a_point_read_only_in_paired_ratios_starts_on_fewer_streams() -> None:
     """With a target, a point `plan` is told is read only through paired ratios starts on
     `Settings.ratio_streams`; its ratio grows it only while the ratio is too wide. Without a
