@@ -38,7 +38,7 @@ own IDD model) is taken as picojoules directly.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -396,6 +396,46 @@ def energy_inputs(arch: Any) -> EnergyInputs:
 
 
 # --------------------------------------------------------------------------- accounting
+EVENT_COLUMNS = ("block", "counter", "event", "count", "pj_each", "pj")
+BLOCK_COLUMNS = ("block", "dynamic_pj", "area_mm2", "leakage_pj", "energy_pj", "power_mw")
+
+
+def event_rows(
+    counters: Iterable[tuple[Any, Any]],
+    table: EventEnergies | None = None,
+    events: Mapping[str, str] | None = None,
+) -> list[tuple[str, str, str, float, float, float]]:
+    """`energy_events`' rows (`EVENT_COLUMNS`) of (counter name, value) pairs."""
+    table = table if table is not None else event_energies()
+    events = events if events is not None else COUNTER_EVENTS
+    rows: list[tuple[str, str, str, float]] = []
+    direct: set[str] = set()
+    for name, value in counters:
+        block, _, leaf = str(name).rpartition(".")
+        if leaf in DIRECT_PJ_COUNTERS:
+            rows.append((block, leaf, "direct_pj", float(value)))
+            direct.add(block)
+        elif leaf in events:
+            rows.append((block, leaf, events[leaf], float(value)))
+    # (event, block) where a block inside `block` counts the same event: the aggregate's
+    # parts are counted, so it is dropped
+    parents = set()
+    for other, _, event, _ in rows:
+        dot = other.find(".")
+        while dot >= 0:
+            parents.add((event, other[:dot]))
+            dot = other.find(".", dot + 1)
+    kept = []
+    for block, leaf, event, count in rows:
+        if event in _DRAM_EVENTS and block in direct:
+            continue  # the block's own energy_pj already covers its commands
+        if block and (event, block) in parents:
+            continue
+        each = 1.0 if event == "direct_pj" else float(table[event])
+        kept.append((block, leaf, event, count, each, count * each))
+    return kept
+
+
 def energy_events(
     counters: pd.DataFrame,
     table: EventEnergies | None = None,
@@ -406,29 +446,44 @@ def energy_events(
     `counters` is ``Simulation.counters_frame()`` (columns name, value, ...). Aggregates whose
     parts are also counted are dropped (see the module docstring).
     """
-    table = table if table is not None else event_energies()
-    events = events if events is not None else COUNTER_EVENTS
-    rows: list[tuple[str, str, str, float]] = []
-    direct: set[str] = set()
-    for name, value in zip(counters["name"], counters["value"], strict=True):
-        block, _, leaf = str(name).rpartition(".")
-        if leaf in DIRECT_PJ_COUNTERS:
-            rows.append((block, leaf, "direct_pj", float(value)))
-            direct.add(block)
-        elif leaf in events:
-            rows.append((block, leaf, events[leaf], float(value)))
-    kept = []
-    for block, leaf, event, count in rows:
-        if event in _DRAM_EVENTS and block in direct:
-            continue  # the block's own energy_pj already covers its commands
-        shadowed = any(
-            other.startswith(block + ".") for other, _, e, _ in rows if e == event and other
-        )
-        if block and shadowed:
-            continue
-        each = 1.0 if event == "direct_pj" else float(table[event])
-        kept.append((block, leaf, event, count, each, count * each))
-    return pd.DataFrame(kept, columns=["block", "counter", "event", "count", "pj_each", "pj"])
+    pairs = zip(counters["name"], counters["value"], strict=True)
+    return pd.DataFrame(event_rows(pairs, table, events), columns=list(EVENT_COLUMNS))
+
+
+def block_rows(
+    counters: Iterable[tuple[Any, Any]],
+    cycles: int,
+    clock: Clock,
+    *,
+    table: EventEnergies | None = None,
+    areas: Mapping[str, float] | None = None,
+    config: EnergyConfig | None = None,
+    events: Mapping[str, str] | None = None,
+) -> list[tuple[str, float, float, float, float, float]]:
+    """`energy_by_block`'s rows (`BLOCK_COLUMNS`, by block name) of (counter name, value)
+    pairs. A block's dynamic energy is its events' sum, compensated (Kahan) as pandas'
+    group sums are."""
+    c = config if config is not None else EnergyConfig()
+    seconds = clock.cycles_to_seconds(cycles)
+    sums: dict[str, list[float]] = {}  # block -> [sum, compensation]
+    for block, *_, pj in event_rows(counters, table, events):
+        acc = sums.setdefault(block, [0.0, 0.0])
+        y = pj - acc[1]
+        t = acc[0] + y
+        acc[1] = t - acc[0] - y
+        if acc[1] != acc[1]:  # an infinite term: no compensation (as pandas)
+            acc[1] = 0.0
+        acc[0] = t
+    area = dict(areas or {})
+    rows = []
+    for block in sorted(set(sums) | set(area)):
+        dyn = sums[block][0] if block in sums else 0.0
+        mm2 = float(area.get(block, 0.0))
+        leak = mm2 * c.leakage_mw_per_mm2 * seconds * 1e9  # mW x s = mJ = 1e9 pJ
+        total = dyn + leak
+        power = total * 1e-9 / seconds if seconds > 0 else 0.0  # pJ/s -> mW
+        rows.append((block, dyn, mm2, leak, total, power))
+    return rows
 
 
 def energy_by_block(
@@ -447,19 +502,6 @@ def energy_by_block(
     or with an area in `areas` ({block: mm²}, e.g. `compute_side_areas`) appear; leakage is
     ``area × leakage_mw_per_mm2 × time``.
     """
-    c = config if config is not None else EnergyConfig()
-    seconds = clock.cycles_to_seconds(cycles)
-    dynamic = energy_events(counters, table, events).groupby("block")["pj"].sum()
-    area = dict(areas or {})
-    blocks = sorted(set(dynamic.index) | set(area))
-    rows = []
-    for block in blocks:
-        dyn = float(dynamic.get(block, 0.0))
-        mm2 = float(area.get(block, 0.0))
-        leak = mm2 * c.leakage_mw_per_mm2 * seconds * 1e9  # mW x s = mJ = 1e9 pJ
-        total = dyn + leak
-        power = total * 1e-9 / seconds if seconds > 0 else 0.0  # pJ/s -> mW
-        rows.append((block, dyn, mm2, leak, total, power))
-    return pd.DataFrame(
-        rows, columns=["block", "dynamic_pj", "area_mm2", "leakage_pj", "energy_pj", "power_mw"]
-    )
+    pairs = zip(counters["name"], counters["value"], strict=True)
+    rows = block_rows(pairs, cycles, clock, table=table, areas=areas, config=config, events=events)
+    return pd.DataFrame(rows, columns=list(BLOCK_COLUMNS))

@@ -165,9 +165,10 @@ class _CompiledPlan:
     the compiled issues whose counts a run adds. A phase's spill pass is None or (records
     per lane as an int64 array, its issue slots: `filter_accelerator.spill_cycles`)."""
 
-    __slots__ = ("entries", "issues", "loop", "phases", "spills")
+    __slots__ = ("entries", "issues", "loop", "phases", "source", "spills")
 
     def __init__(self, phases: list[Any], cache: _PlanCache) -> None:
+        self.source = phases  # `plan_request`'s phases, as planned
         self.issues: list[_CompiledIssue] = []
         self.phases: list[tuple[list[Any], tuple[Any, int] | None]] = []
         for phase in phases:
@@ -232,16 +233,30 @@ class _PlanCache:
             np.array([value for _, value in adds], dtype=np.int64),
         )
 
-    def plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
-        """`plan_request`'s phases for `request`, compiled, memoised by (kernel, verdicts): a
-        plan does not depend on the step but for the step id it stamps, and kernel control
-        takes the step from the request."""
-        key = (
+    @staticmethod
+    def _key(request: MaskedKernelRequest) -> tuple[Any, ...]:
+        """What a request's plan depends on: its kernel and verdicts."""
+        return (
             request.kernel,
             request.n_elements,
             request.n_active,
             getattr(request, "active_mask", ()),
         )
+
+    def phases(self, request: MaskedKernelRequest) -> list[Any]:
+        """`plan_request`'s phases for `request`, uncompiled: the plan a run compiled if this
+        cache holds it, else planned now (and not kept)."""
+        plan = self.plans.get(self._key(request))
+        if plan is not None:
+            return plan.source
+        phases = self.phase_plans.setdefault(request.kernel, {})
+        return plan_request(request, self.microcode[request.kernel], self.params, phases)
+
+    def plan(self, request: MaskedKernelRequest) -> _CompiledPlan:
+        """`plan_request`'s phases for `request`, compiled, memoised by (kernel, verdicts): a
+        plan does not depend on the step but for the step id it stamps, and kernel control
+        takes the step from the request."""
+        key = self._key(request)
         plan = self.plans.get(key)
         if plan is None:
             if len(self.plans) >= PLAN_CACHE_SIZE:
@@ -291,6 +306,16 @@ def plan_cache_for(params: ComputeParams, microcode: MicroCodeStore) -> _PlanCac
         cache = _PlanCache(params, microcode)
     _PLAN_CACHES[key] = cache
     return cache
+
+
+def request_phases(params: ComputeParams, microcode: MicroCodeStore, request: Any) -> list[Any]:
+    """`plan_request`'s phases for `request` on `params`: from the process's plan cache of
+    `params` when there is one (the plans a run just compiled, not planned twice), else
+    planned now. Creates no cache and reorders none (`plan_cache_for` does)."""
+    cache = _PLAN_CACHES.get((params, id(microcode)))
+    if cache is not None and cache.microcode is microcode:
+        return cache.phases(request)
+    return plan_request(request, microcode[request.kernel], params)
 
 
 class FastCompute:

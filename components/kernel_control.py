@@ -556,10 +556,11 @@ def useful_lane_cycles(phases: Iterable[PhasePlan], n_elements: int) -> int:
     but only min(n_elements, N) of them hold a ray: the paper counts a lane without a ray as
     underused, whatever it broadcasts."""
     total = 0
+    busy = Cause.BUSY.value  # once: an enum member's value is a property
     for phase in phases:
         step_wide = PHASE_APPLIES_TO[phase.phase] == "step"
         for g in phase.groups:
-            if g.work == Cause.BUSY.value:
+            if g.work == busy:
                 lanes = min(g.elements, n_elements) if step_wide else g.elements
                 total += lanes * (g.initiation_interval - g.partition_slots)
     return total

@@ -79,8 +79,9 @@ from typing import Any
 
 import numpy as np
 
-from components.energy import energy_by_block, energy_inputs
-from components.kernel_control import ComputeParams, plan_request, useful_lane_cycles
+from components.energy import block_rows, energy_inputs
+from components.fast_compute import request_phases
+from components.kernel_control import ComputeParams, useful_lane_cycles
 from components.messages import MaskedKernelRequest
 from streamray_des.analysis.results import COMPUTE_KINDS, stage_cycles
 from streamray_des.kernel.errors import BadInputError
@@ -571,34 +572,41 @@ class StreamMeasure:
     counter_docs: dict[str, tuple[str, str]] = field(default_factory=dict, repr=False)
 
 
-def _counters_of(counters: Any, keep_dram: bool) -> Any:
-    names = counters["name"].astype(str)
-    if keep_dram:
-        return counters[names.str.startswith("dram.")]
-    return counters[~names.str.startswith("link.") & ~names.str.startswith("dram.")]
+class _Counters:
+    """A run's counters (`MachineRun.counters`) as (name, value) pairs, read many times by
+    one measure: sums as the frame's column sums (`_sum`)."""
+
+    def __init__(self, table: Any) -> None:
+        self.pairs = list(zip(map(str, table["name"]), table["value"].tolist(), strict=True))
+        self.dram = [(n, v) for n, v in self.pairs if n.startswith("dram.")]
+        self.core = [(n, v) for n, v in self.pairs if not n.startswith(("link.", "dram."))]
+
+    def total(self, suffix: str) -> float:
+        """Σ of the counters whose name ends with `suffix`."""
+        return _sum([v for n, v in self.pairs if n.endswith(suffix)])
 
 
-def _energy_pj(run: MachineRun, cycles: int, arch: Any) -> tuple[float, float, dict[str, float]]:
+def _sum(values: Sequence[float]) -> float:
+    """Σ `values` as a float64 frame column sums them (numpy's pairwise sum)."""
+    return float(np.sum(np.asarray(values, dtype=np.float64)))
+
+
+def _energy_pj(
+    counters: _Counters, cycles: int, arch: Any
+) -> tuple[float, float, dict[str, float]]:
     """(energy, of which the core's leakage, {block: energy}) of the run (every block + the
     DRAM, "dram" in the dict) as if it lasted `cycles` core cycles, priced with `arch`'s
     energy figures (pJ)."""
     clock = arch.clock()
     inputs = energy_inputs(arch)
-    core = energy_by_block(
-        _counters_of(run.counters, False),
-        cycles,
-        clock,
-        table=inputs.table,
-        areas=inputs.areas,
-        config=inputs.config,
+    core = block_rows(
+        counters.core, cycles, clock, table=inputs.table, areas=inputs.areas, config=inputs.config
     )
-    dram = energy_by_block(
-        _counters_of(run.counters, True), cycles, clock, table=inputs.table, config=inputs.config
-    )
-    blocks = {str(b): float(e) for b, e in zip(core["block"], core["energy_pj"], strict=True)}
-    blocks["dram"] = float(dram["energy_pj"].sum())
-    total = float(core["energy_pj"].sum()) + blocks["dram"]
-    return total, float(core["leakage_pj"].sum()), blocks
+    dram = block_rows(counters.dram, cycles, clock, table=inputs.table, config=inputs.config)
+    blocks = {block: energy for block, _, _, _, energy, _ in core}
+    blocks["dram"] = _sum([energy for _, _, _, _, energy, _ in dram])
+    total = _sum([energy for _, _, _, _, energy, _ in core]) + blocks["dram"]
+    return total, _sum([leakage for _, _, _, leakage, _, _ in core]), blocks
 
 
 def oracle_lanes(steps: Iterable[StepJob], lanes: int) -> tuple[dict[str, float], ...]:
@@ -613,11 +621,6 @@ def oracle_lanes(steps: Iterable[StepJob], lanes: int) -> tuple[dict[str, float]
         used[STAGES[step.stage]] += n_in
         offered[STAGES[step.stage]] += lanes * -(-n_in // lanes)
     return used, offered
-
-
-def _counter(run: MachineRun, suffix: str) -> float:
-    names = run.counters["name"].astype(str)
-    return float(run.counters.loc[names.str.endswith(suffix), "value"].sum())
 
 
 def simulated_config(arch: Any) -> Any:
@@ -685,8 +688,9 @@ def _stream_measure(job: StreamJob, run: MachineRun, arch: Any) -> StreamMeasure
     log = run.cores[0].log
     fill = int(log.first_fill_wait)
     steady = int(run.cycles) - fill
-    full_energy, _, blocks = _energy_pj(run, int(run.cycles), one)
-    steady_energy, steady_leakage, steady_blocks = _energy_pj(run, steady, one)
+    counted = _Counters(run.counters)
+    full_energy, _, blocks = _energy_pj(counted, int(run.cycles), one)
+    steady_energy, steady_leakage, steady_blocks = _energy_pj(counted, steady, one)
     steady_dram = steady_blocks["dram"]
     causes = {k: float(v) for k, v in run.cores[0].kernel_causes.items()}
     busy = causes.pop(Cause.BUSY.value, 0.0)
@@ -702,15 +706,15 @@ def _stream_measure(job: StreamJob, run: MachineRun, arch: Any) -> StreamMeasure
     issue_offered = {s: row.get("issue_offered_lane_cycles", 0.0) for s, row in secondary.items()}
     kernel_offered = {s: row.get("kernel_offered_lane_cycles", 0.0) for s, row in secondary.items()}
     kinds = (*COMPUTE_KINDS, "load", "store", "scatter_gather")
-    ops = {k: _counter(run, f".ops_{k}") for k in kinds}
-    ops["partition"] = _counter(run, ".ops_partition")
-    hits = _counter(run, "ray_buffer.hits")
-    misses = _counter(run, "ray_buffer.misses")
-    refresh = _counter(run, "dram.refreshes") * _refresh_pj(one)
-    standby = _counter(run, "dram.energy_pj") - _dram_command_pj(run, one) - refresh
+    ops = {k: counted.total(f".ops_{k}") for k in kinds}
+    ops["partition"] = counted.total(".ops_partition")
+    hits = counted.total("ray_buffer.hits")
+    misses = counted.total("ray_buffer.misses")
+    refresh = counted.total("dram.refreshes") * _refresh_pj(one)
+    standby = counted.total("dram.energy_pj") - _dram_command_pj(counted, one) - refresh
     used, possible = oracle_lanes(job.steps, lanes)
     table = run.counters
-    counters = {str(n): float(v) for n, v in zip(table["name"], table["value"], strict=True)}
+    counters = dict(counted.pairs)
     docs = {
         str(n): (str(u), str(d))
         for n, u, d in zip(table["name"], table["unit"], table["description"], strict=True)
@@ -773,7 +777,7 @@ def _step_useful(
     """`useful_lane_cycles` of one step of `kernel` with `n_in` rays, `active` of them kept
     by verdicts `mask` (() : the first `active`), kept across one machine's streams."""
     request = MaskedKernelRequest(0, kernel, n_in, active, mask)
-    phases = plan_request(request, microcode_for(params)[kernel], params)
+    phases = request_phases(params, microcode_for(params), request)  # a run's, if it planned it
     return useful_lane_cycles(phases, n_in)
 
 
@@ -781,13 +785,13 @@ def _refresh_pj(arch: Any) -> float:
     return float(arch.dram.energy_per_command_pj()["refresh"]) if arch.dram.refresh else 0.0
 
 
-def _dram_command_pj(run: MachineRun, arch: Any) -> float:
+def _dram_command_pj(counters: _Counters, arch: Any) -> float:
     """The DRAM's activate, read and write energy in the run (pJ). A write request is one
     burst; the other bursts are reads."""
     energy = arch.dram.energy_per_command_pj()
-    writes = _counter(run, "dram.writes")
-    reads = _counter(run, "dram.bursts") - writes
-    activates = _counter(run, "dram.activates")
+    writes = counters.total("dram.writes")
+    reads = counters.total("dram.bursts") - writes
+    activates = counters.total("dram.activates")
     return activates * energy["activate"] + reads * energy["read"] + writes * energy["write"]
 
 

@@ -70,11 +70,11 @@ from typing import Any
 import pandas as pd
 
 from components.energy import energy_by_block, energy_inputs
+from components.fast_compute import request_phases
 from components.filter_accelerator import group_span
 from components.kernel_control import (
     ComputeParams,
     PhasePlan,
-    plan_request,
     step_end,
     step_overlaps,
     useful_lane_cycles,
@@ -279,7 +279,7 @@ def _step_plan_cycles(
     overlap: bool,
 ) -> StepPlanCycles:
     request = MaskedKernelRequest(0, kernel, n_in, n_active, mask)
-    plan = plan_request(request, microcode_for(params)[kernel], params)
+    plan = request_phases(params, microcode_for(params), request)  # a run's, if it planned it
     return plan_cycles(plan, n_in, params, overlap)
 
 
@@ -293,6 +293,7 @@ def plan_cycles(
     sync = params.control.barrier_sync_cycles
     schedule = params.control.request_decode_cycles if phases else 0
     issue = partition = hidden = groups = 0
+    partition_work = Cause.PARTITION.value  # once: an enum member's value is a property
     for index, phase in enumerate(phases):
         t, end = 0, 0
         for g in phase.groups:
@@ -300,7 +301,7 @@ def plan_cycles(
             t += g.initiation_interval
             issue += g.initiation_interval
             groups += 1
-            if g.work == Cause.PARTITION.value:
+            if g.work == partition_work:
                 partition += g.initiation_interval
             else:
                 partition += g.partition_slots

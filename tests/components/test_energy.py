@@ -230,6 +230,30 @@ def test_aggregates_are_not_counted_twice():
     )
 
 
+def test_an_aggregate_is_dropped_for_parts_at_any_depth_and_only_for_its_own():
+    """A block's count is dropped when a block inside it (a dotted prefix, at any depth)
+    counts the same event; a name that merely starts with the same letters is not inside."""
+    counters = frame(
+        {
+            "core.interconnect.transfers": 9,  # its grandchild counts transfers: dropped
+            "core.interconnect.mux1.port0.transfers": 9,
+            "core.interconnect.mux1.transfers": 1,  # the part below it: dropped too
+            "core.interconnect.mux10.transfers": 2,  # not inside mux1: kept
+            "afu.address_computations": 5,  # no part counts addresses: kept
+        }
+    )
+    table = event_energies(ROUND)
+    events = energy_events(counters, table)
+    assert list(events["block"]) == [
+        "core.interconnect.mux1.port0",
+        "core.interconnect.mux10",
+        "afu",
+    ]
+    assert events["pj"].sum() == pytest.approx(
+        11 * table["mux_transfer"] + 5 * table["agu_address"]
+    )
+
+
 def test_leakage_scales_with_cycles():
     counters = frame({"filter_engine.lane0.ops_mul": 100})
     areas = {"filter_engine.lane0": 1.0}
