@@ -6,8 +6,10 @@ both integer-unit placements, 750 MHz and both stream assemblies (8 configuratio
 stream is measured at all of them, the case the runner's kept traces and task order are for).
 Each process builds the population (a first phase of ``--first-phase`` traced streams, fewer
 than a full run's 4,096 so that the batch dominates) and measures the first ``--streams``
-streams of every point on ``--workers`` processes, whole, as `streamray reproduce` does. It
-prints its wall seconds, split into the first phase and the batch, and the simulations run.
+streams of every point on ``--workers`` processes, whole, as `streamray reproduce` does
+(``--quick``: at `--quick`'s settings, a 256x256 frame at 4 spp, each stream on sampled
+windows). It prints its wall seconds, split into the first phase and the batch, and the
+simulations run.
 
 Figures are medians over ``--rounds`` rounds, one process of each checkout per round, after an
 unmeasured warm-up round (numba's cache), so that load from other processes falls on both
@@ -15,7 +17,7 @@ unmeasured warm-up round (numba's cache), so that load from other processes fall
 checkout (``git worktree add --detach DIR COMMIT``), run with this interpreter and its sources
 first on ``sys.path``.
 
-    .venv/bin/python -m benchmarks.reproduce --peer ../peer --rounds 3
+    .venv/bin/python -m benchmarks.reproduce --peer ../peer --rounds 3 [--quick]
 """
 
 from __future__ import annotations
@@ -36,8 +38,8 @@ import json, sys, time
 from dataclasses import replace
 from experiments.runner import Runner, point, settings_for
 scene = sys.argv[1]
-first_phase, streams, workers = (int(a) for a in sys.argv[2:5])
-settings = replace(settings_for(False, workers, 0), first_phase=first_phase, streams=streams)
+first_phase, streams, workers, quick = (int(a) for a in sys.argv[2:6])
+settings = replace(settings_for(bool(quick), workers, 0), first_phase=first_phase, streams=streams)
 extras = [(), ("interconnect=simple",), ("interconnect=full",),
           ("integer_units=filter_engine",), ("afu.stream_assembly=in_place",),
           ("afu.stream_assembly=in_place", "interconnect=simple"),
@@ -58,7 +60,7 @@ print(json.dumps({"first_phase_s": traced - start, "batch_s": done - traced,
 
 def _run(tree: Path, args: argparse.Namespace) -> Run:
     """The measured process of checkout `tree`."""
-    argv = [str(args.first_phase), str(args.streams), str(args.workers)]
+    argv = [str(args.first_phase), str(args.streams), str(args.workers), str(int(args.quick))]
     return [sys.executable, "-c", CHILD, args.scene, *argv], tree
 
 
@@ -70,6 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-phase", type=int, default=256, help="streams traced")
     parser.add_argument("--streams", type=int, default=4, help="streams measured per point")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--quick", action="store_true",
+        help="--quick's settings: its frame (256x256 at 4 spp), each stream on sampled windows",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.rounds < 1 or args.streams < 1 or args.first_phase < args.streams:
         parser.error("--rounds and --streams must be >= 1, --first-phase >= --streams")
@@ -88,8 +94,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"round {round_ + 1} {name}: batch {result['batch_s']:.1f} s, first phase "
                 f"{result['first_phase_s']:.1f} s, {result['simulations']} simulations"
             )
+    measured = "64x64 streams on sampled windows (--quick)" if args.quick else "whole 64x64 streams"
     print(
-        f"{args.scene}, 8 configurations x {args.streams} whole 64x64 streams on "
+        f"{args.scene}, 8 configurations x {args.streams} {measured} on "
         f"{args.workers} workers, {args.first_phase} traced; medians of {args.rounds}:"
     )
     for name, results in runs.items():
