@@ -487,21 +487,14 @@ def block_rows(
 
 
 def energy_by_block(
-    counters: pd.DataFrame,
-    cycles: int,
-    clock: Clock,
-    *,
-    table: EventEnergies | None = None,
-    areas: Mapping[str, float] | None = None,
-    config: EnergyConfig | None = None,
-    events: Mapping[str, str] | None = None,
+    counters: pd.DataFrame, cycles: int, clock: Clock, **prices: Any
 ) -> pd.DataFrame:
     """Dynamic + leakage energy per block over `cycles` core cycles of `clock`.
 
     Columns: block, dynamic_pj, area_mm2, leakage_pj, energy_pj, power_mw. Blocks with activity
-    or with an area in `areas` ({block: mm²}, e.g. `compute_side_areas`) appear; leakage is
-    ``area × leakage_mw_per_mm2 × time``.
+    or with an area in ``areas`` ({block: mm²}, e.g. `compute_side_areas`) appear; leakage is
+    ``area × leakage_mw_per_mm2 × time``. `prices`: `block_rows`' table, areas, config and
+    events.
     """
     pairs = zip(counters["name"], counters["value"], strict=True)
-    rows = block_rows(pairs, cycles, clock, table=table, areas=areas, config=config, events=events)
-    return pd.DataFrame(rows, columns=list(BLOCK_COLUMNS))
+    return pd.DataFrame(block_rows(pairs, cycles, clock, **prices), columns=list(BLOCK_COLUMNS))
