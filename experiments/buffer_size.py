@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from experiments.output import ExperimentResult, ci_text, experiment_main
-from experiments.runner import Point, Runner, point, steady_cycles
+from experiments.runner import Point, RatioTerms, Runner, point, steady_cycles
 
 SIZES_KB: tuple[int, ...] = (256, 512, 1024)
 BASE_KB = 512
@@ -19,20 +19,24 @@ def experiment_points(scenes: tuple[str, ...]) -> dict[tuple[str, int], Point]:
     return {(s, kb): point(s, 12, "64x64", f"buffer_kb={kb}") for s in scenes for kb in SIZES_KB}
 
 
+def fps_ratio_terms(points: dict[tuple[str, int], Point], scene: str, kb: int) -> RatioTerms:
+    """fps at `kb` / fps at `BASE_KB` = cycles at the base / at `kb`, as `Runner.ratio` takes
+    it."""
+    return points[(scene, BASE_KB)], points[(scene, kb)], steady_cycles
+
+
 def run(runner: Runner, out: Path) -> ExperimentResult:
     scenes = runner.settings.scenes
     points = experiment_points(scenes)
     estimates = runner.run(list(points.values()), figures=("cycles",))
-    runner.settle(
-        (points[(s, BASE_KB)], points[(s, kb)], steady_cycles) for s in scenes for kb in SIZES_KB
-    )
+    runner.settle(fps_ratio_terms(points, s, kb) for s in scenes for kb in SIZES_KB)
     rows = []
     for scene in scenes:
         base = estimates[points[(scene, BASE_KB)]]
         for kb in SIZES_KB:
             est = estimates[points[(scene, kb)]]
-            pair = points[(scene, BASE_KB)], points[(scene, kb)]
-            rel = runner.ratio(*pair, steady_cycles)
+            terms = fps_ratio_terms(points, scene, kb)
+            rel = runner.ratio(*terms)
             rows.append({
                 "scene": scene,
                 "buffer KB": kb,
@@ -43,7 +47,7 @@ def run(runner: Runner, out: Path) -> ExperimentResult:
                 "fps vs 512 KB": rel.value,
                 "95% CI": ci_text(rel.low, rel.high),
                 "streams": est.streams_simulated,
-                "streams paired": runner.paired_streams(*pair),
+                "streams paired": runner.paired_streams(*terms[:2]),
             })  # fmt: skip
     table = pd.DataFrame(rows)
     result = ExperimentResult("buffer_size", "Ray-buffer size (Section 3)")

@@ -519,36 +519,27 @@ class Runner:
 
     def ratio(self, top: Point, bottom: Point, get: Callable[[StreamMeasure], float]) -> Interval:
         """Σ get over the frame at `top` / at `bottom`, paired on the streams both simulate
-        (with a target: on more of them, simulated as needed, until the ratio's interval is
-        narrow enough). `paired_streams` says on how many."""
-        if self._key(top) != self._key(bottom):
-            raise ValueError(f"{top} and {bottom} do not share a population")
+        (with a target: on more of them, simulated as needed until the ratio's interval is
+        narrow enough, `settle`). `paired_streams` says on how many."""
+        self.settle([(top, bottom, get)])
         shared = min(len(self._units(top)), len(self._units(bottom)))
-        limit = min(self._limit(top), self._limit(bottom))
-        while True:
-            for p in (top, bottom):
-                self._counts[p.identity()] = max(self._counts[p.identity()], shared)
-            self._measure([(p, unit) for p in (top, bottom) for _, unit in self._units(p)])
-            pair = self._estimate(top, shared), self._estimate(bottom, shared)
-            result = paired_ratio(*pair, get)
-            self._paired[(top, bottom)] = shared
-            target = self.settings.target_ci
-            if target is None or result.relative_halfwidth <= target or shared >= limit:
-                return result
-            shared = min(shared + self.settings.batch, limit)
+        self._measure([(p, unit) for p in (top, bottom) for _, unit in self._units(p)])
+        self._paired[(top, bottom)] = shared
+        return paired_ratio(self._estimate(top, shared), self._estimate(bottom, shared), get)
 
     def settle(self, pairs: Iterable[RatioTerms]) -> None:
-        """Grow the streams of every `ratio` in `pairs` as far as that ratio alone would grow
-        them, all in one batch of simulations per round instead of one ratio after another
-        (so that the workers stay busy and a stream's configurations run in a row); their
-        `ratio` calls then find their streams measured. Without a target nothing grows."""
-        target = self.settings.target_ci
-        if target is None:
-            return
+        """Grow the streams of every `ratio` in `pairs`, all in one batch of simulations per
+        round (so that the workers stay busy and a stream's configurations run in a row):
+        while a ratio on the prefix both its points simulated is wider than the target, both
+        simulate the next `Settings.batch` streams of the draw order, up to their limit; a
+        ratio stops at the first prefix narrow enough. Without a target nothing grows."""
         pending = list(pairs)
         for top, bottom, _get in pending:
             if self._key(top) != self._key(bottom):
                 raise ValueError(f"{top} and {bottom} do not share a population")
+        target = self.settings.target_ci
+        if target is None:
+            return
         while pending:
             points = {p.identity(): p for terms in pending for p in terms[:2]}.values()
             self._measure([(p, unit) for p in points for _, unit in self._units(p)])
